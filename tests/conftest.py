@@ -1,0 +1,16 @@
+import numpy as np
+import pytest
+
+
+def plummer(n, rng, scale=1.0):
+    """Positions of a Plummer sphere (Aarseth, Henon & Wielen 1974 inverse-CDF sampling)."""
+    x = rng.uniform(0.0, 1.0, n)
+    r = scale / np.sqrt(x ** (-2.0 / 3.0) - 1.0)
+    v = rng.normal(size=(n, 3))
+    v /= np.linalg.norm(v, axis=1)[:, None]
+    return r[:, None] * v
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)

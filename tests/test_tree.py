@@ -1,0 +1,106 @@
+import numpy as np
+import pytest
+
+from treesph import Tree
+from treesph.tree.keys import keys_to_coords, max_level
+from conftest import plummer
+
+
+def _invariants(tree, pos, mass):
+    hot = tree.hot
+    dim = tree.dim
+    n = len(mass)
+    leaves = hot.leaves()
+    # every particle in exactly one leaf
+    cover = np.zeros(n, dtype=int)
+    for c in leaves:
+        cover[hot.cell_start[c]:hot.cell_start[c] + hot.cell_count[c]] += 1
+    assert np.all(cover == 1)
+    assert hot.cell_count[0] == n and hot.cell_start[0] == 0
+    # each cell's particles share its key prefix and lie in its bounding box
+    levels, _ = keys_to_coords(hot.cell_key, dim)
+    bits = max_level(dim)
+    spos = pos[tree.order]
+    for c in range(hot.n_cells):
+        s, k = hot.cell_start[c], hot.cell_count[c]
+        shift = np.uint64(dim * (bits - levels[c]))
+        assert np.all((hot.keys[s:s + k] >> shift) == hot.cell_key[c])
+        assert np.all(spos[s:s + k] >= hot.cell_lo[c, :dim]) and np.all(spos[s:s + k] <= hot.cell_hi[c, :dim])
+    # children by key arithmetic through the hash table: contiguous ranges summing to the parent
+    internal = np.flatnonzero(hot.cell_childmask)
+    for c in internal:
+        kids = [o for o in range(2 ** dim) if hot.cell_childmask[c] & (1 << o)]
+        idx = hot.find((hot.cell_key[c] << np.uint64(dim)) | np.array(kids, dtype=np.uint64))
+        assert np.all(idx >= 0)
+        assert hot.cell_count[idx].sum() == hot.cell_count[c]
+        assert hot.cell_start[idx[0]] == hot.cell_start[c]
+        assert np.all(np.diff(hot.cell_start[idx]) == hot.cell_count[idx[:-1]])
+    missing = [o for o in range(2 ** dim) if not hot.cell_childmask[internal[0]] & (1 << o)]
+    if missing:
+        key = (hot.cell_key[internal[0]] << np.uint64(dim)) | np.uint64(missing[0])
+        assert hot.find([key])[0] == -1
+    assert np.array_equal(hot.find(hot.cell_key), np.arange(hot.n_cells))
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_tree_invariants_and_moments(dim, rng):
+    n = 3000
+    pos = plummer(n, rng)[:, :dim]
+    mass = rng.uniform(0.5, 1.5, n)
+    tree = Tree(pos, mass, leaf_size=6)
+    _invariants(tree, pos, mass)
+    hot = tree.hot
+    assert not hot.has_moments
+    hot.build_moments()
+    spos = np.zeros((n, 3))
+    spos[:, :dim] = pos[tree.order]
+    smass = mass[tree.order]
+    for c in rng.choice(hot.n_cells, 200, replace=False):
+        s, k = hot.cell_start[c], hot.cell_count[c]
+        m = smass[s:s + k]
+        x = spos[s:s + k]
+        com = (m[:, None] * x).sum(0) / m.sum()
+        assert np.isclose(hot.cell_mass[c], m.sum(), rtol=1e-13)
+        assert np.allclose(hot.cell_com[c], com, rtol=1e-12, atol=1e-12 * np.abs(x).max())
+        d = x - com
+        r2 = (d ** 2).sum(1)
+        q = np.einsum("i,ij,ik->jk", m, 3 * d, d) - np.eye(3) * (m * r2).sum()
+        qref = q[np.triu_indices(3)]
+        assert np.allclose(hot.cell_quad[c], qref, rtol=1e-9, atol=1e-10 * np.abs(qref).max() + 1e-300)
+        assert np.isclose(hot.cell_bmax[c], np.sqrt(r2.max()), rtol=1e-12)
+        assert np.isclose(hot.cell_b3[c], (m * r2 ** 1.5).sum(), rtol=1e-12)
+    # the masses of the leaves sum to the total
+    assert np.isclose(hot.cell_mass[hot.leaves()].sum(), mass.sum(), rtol=1e-13)
+
+
+def test_periodic_box_and_mixed_axes(rng):
+    pos = rng.uniform(0, 1, (2000, 3)) * [2.0, 1.0, 3.0]
+    tree = Tree(pos, 1.0, box=[2.0, 1.0, None])
+    _invariants(tree, pos, np.ones(2000))
+    lo, size, period = tree.hot.root
+    assert np.allclose(period, [2.0, 1.0, 0.0])
+    assert np.allclose(size[:2], [2.0, 1.0]) and lo[0] == 0.0
+
+
+def test_coincident_particles_stop_at_depth_limit(rng):
+    pos = np.vstack([np.zeros((500, 3)), rng.uniform(-1, 1, (100, 3))])
+    tree = Tree(pos, 1.0, leaf_size=4)
+    _invariants(tree, pos, np.ones(600))
+    leaves = tree.hot.leaves()
+    assert tree.hot.cell_count[leaves].max() >= 500  # one deep leaf holds them all
+
+
+def test_single_particle_and_line():
+    tree = Tree([[1.0, 2.0, 3.0]], [2.0])
+    assert tree.n_cells == 1
+    x = np.linspace(0, 1, 1000)
+    line = np.stack([x, 2 * x, -x], axis=1)
+    tree = Tree(line, 1.0)
+    _invariants(tree, line, np.ones(1000))
+
+
+def test_memory_per_particle_is_bounded(rng):
+    n = 20000
+    tree = Tree(plummer(n, rng), 1.0)
+    tree.hot.build_moments()
+    assert tree.memory_bytes() / n < 200

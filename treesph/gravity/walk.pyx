@@ -1,0 +1,299 @@
+"""Group-wise multipole tree walk: accelerations and potentials.
+
+For each group (the largest cells with at most `group_size` particles) the
+tree is walked once from the root and the cells and particles it needs are
+gathered into three interaction lists shared by all the group's particles:
+
+* cells accepted by the opening criterion: monopole + traceless quadrupole;
+* particles farther from the group's box than any softening length: Newtonian;
+* particles within a softening length of the group's box: spline softened.
+
+The first two loops carry no branches and vectorise; the third is short.
+
+Opening criteria (r = distance from the cell's centre of mass to the nearest
+point of the group's bounding box; a cell is always opened if r <= bmax + h,
+so a cell never acts on its own members nor within softening range):
+
+* ``"bh"``, Barnes-Hut with the Barnes (1994) offset: accept when
+  r > l / theta + delta, l the cell's edge, delta the distance between its
+  centre of mass and geometric centre.  theta = 0 opens everything (direct sum).
+* ``"sw"``, Salmon & Warren (1994) error bound for a p = 2 expansion:
+  accept when  G / r^2 / (1 - b/r)^2 (4 B3 / r^3 - 3 B4 / r^4) <= tol,
+  b = bmax, B_n = sum m |x - com|^n; tol absolute (acceleration units) or
+  relative to the smallest |a| of the group's particles.
+"""
+import numpy as np
+cimport numpy as cnp
+from libc.stdint cimport int64_t, uint8_t, uint64_t
+from libc.stdlib cimport malloc, free
+from libc.string cimport memcpy
+from libc.math cimport sqrt
+
+from treesph.tree.hot cimport HashedOctTree, TreeData, child_cell, find_cell, point_box_gap2
+from treesph.gravity.softening cimport spline_softened
+from treesph.tree.keys cimport key_level
+
+cnp.import_array()
+
+CRITERIA = {"bh": 0, "sw": 1}
+
+
+cdef struct Columns:
+    int ncol
+    int64_t n
+    int64_t cap
+    double* data      # column k at data + k * cap
+
+
+cdef int _reserve(Columns* c, int64_t need) noexcept nogil:
+    cdef int64_t cap, k
+    cdef double* fresh
+    if need <= c.cap:
+        return 0
+    cap = 2 * c.cap
+    if cap < need:
+        cap = need
+    if cap < 256:
+        cap = 256
+    fresh = <double*>malloc(c.ncol * cap * sizeof(double))
+    if fresh == NULL:
+        return -1
+    if c.data != NULL:
+        for k in range(c.ncol):
+            memcpy(fresh + k * cap, c.data + k * c.cap, c.n * sizeof(double))
+        free(c.data)
+    c.data = fresh
+    c.cap = cap
+    return 0
+
+
+cdef void _cell_support_max(const TreeData* t, const double* support, double* cell_hmax) noexcept nogil:
+    """Largest softening support in each cell (children before parents in a reverse sweep)."""
+    cdef int64_t c, i, p
+    for c in range(t.n_cells):
+        cell_hmax[c] = 0.0
+    for c in range(t.n_cells - 1, -1, -1):
+        if t.cell_childmask[c] == 0:
+            for i in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
+                if support[i] > cell_hmax[c]:
+                    cell_hmax[c] = support[i]
+        if c > 0:
+            p = find_cell(t, t.cell_key[c] >> t.dim)
+            if cell_hmax[c] > cell_hmax[p]:
+                cell_hmax[p] = cell_hmax[c]
+
+
+cdef int _walk_group(const TreeData* t, const double* glo, const double* ghi, double hgroup,
+                     const double* support, const double* cell_hmax, const double* rcrit2,
+                     int criterion, double tol_abs, double G,
+                     Columns* P, Columns* S, Columns* C) noexcept nogil:
+    cdef int64_t stack[1100]
+    cdef int top = 1, o, nchild = 1 << t.dim
+    cdef int64_t c, j, k
+    cdef double hsoft, r2, r, reach, ratio, bound, hj
+    cdef bint accept
+    P.n = 0
+    S.n = 0
+    C.n = 0
+    stack[0] = 0
+    while top > 0:
+        top -= 1
+        c = stack[top]
+        r2 = point_box_gap2(t, &t.cell_com[3 * c], glo, ghi)
+        hsoft = hgroup if hgroup > cell_hmax[c] else cell_hmax[c]
+        reach = t.cell_bmax[c] + hsoft
+        accept = False
+        if r2 > reach * reach and t.cell_mass[c] > 0.0:
+            if criterion == 0:
+                accept = r2 > rcrit2[c]
+            else:
+                r = sqrt(r2)
+                ratio = t.cell_bmax[c] / r
+                bound = G / (r2 * (1.0 - ratio) * (1.0 - ratio)) * (
+                    4.0 * t.cell_b3[c] / (r2 * r) - 3.0 * t.cell_b4[c] / (r2 * r2))
+                accept = bound <= tol_abs
+        if accept:
+            if _reserve(C, C.n + 1) != 0:
+                return -1
+            k = C.n
+            C.data[k] = t.cell_com[3 * c]
+            C.data[C.cap + k] = t.cell_com[3 * c + 1]
+            C.data[2 * C.cap + k] = t.cell_com[3 * c + 2]
+            C.data[3 * C.cap + k] = t.cell_mass[c]
+            for o in range(6):
+                C.data[(4 + o) * C.cap + k] = t.cell_quad[6 * c + o]
+            C.n += 1
+        elif t.cell_childmask[c] == 0:
+            if _reserve(P, P.n + t.cell_count[c]) != 0 or _reserve(S, S.n + t.cell_count[c]) != 0:
+                return -1
+            for j in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
+                hj = support[j] if support[j] > hgroup else hgroup
+                r2 = point_box_gap2(t, &t.pos[3 * j], glo, ghi)
+                if r2 > hj * hj:
+                    k = P.n
+                    P.data[k] = t.pos[3 * j]
+                    P.data[P.cap + k] = t.pos[3 * j + 1]
+                    P.data[2 * P.cap + k] = t.pos[3 * j + 2]
+                    P.data[3 * P.cap + k] = t.mass[j]
+                    P.n += 1
+                else:
+                    k = S.n
+                    S.data[k] = t.pos[3 * j]
+                    S.data[S.cap + k] = t.pos[3 * j + 1]
+                    S.data[2 * S.cap + k] = t.pos[3 * j + 2]
+                    S.data[3 * S.cap + k] = t.mass[j]
+                    S.data[4 * S.cap + k] = support[j]
+                    S.data[5 * S.cap + k] = <double>j
+                    S.n += 1
+        else:
+            for o in range(nchild - 1, -1, -1):
+                if t.cell_childmask[c] & (1 << o):
+                    stack[top] = child_cell(t, c, o)
+                    top += 1
+    return 0
+
+
+cdef extern from "kernels.h" nogil:
+    void treesph_newtonian(const double* px, const double* py, const double* pz, const double* pm,
+                           int64_t n, double xi, double yi, double zi, double* out)
+    void treesph_quadrupoles(const double* base, int64_t stride, int64_t n,
+                             double xi, double yi, double zi, double* out)
+
+
+cdef void _evaluate_group(const TreeData* t, int64_t gstart, int64_t gcount, const double* support, double G,
+                          const Columns* P, const Columns* S, const Columns* C,
+                          double* acc, double* pot, double* work) noexcept nogil:
+    cdef int64_t i, j, js
+    cdef double out[4]
+    cdef double xi, yi, zi, hi, hij, dx, dy, dz, r2, f, p
+    cdef const double* sx = S.data
+    cdef const double* sy = S.data + S.cap
+    cdef const double* sz = S.data + 2 * S.cap
+    cdef const double* sm = S.data + 3 * S.cap
+    cdef const double* sh = S.data + 4 * S.cap
+    cdef const double* sidx = S.data + 5 * S.cap
+    for i in range(gstart, gstart + gcount):
+        xi = t.pos[3 * i]
+        yi = t.pos[3 * i + 1]
+        zi = t.pos[3 * i + 2]
+        hi = support[i]
+        out[0] = 0.0
+        out[1] = 0.0
+        out[2] = 0.0
+        out[3] = 0.0
+        if P.n > 0:
+            treesph_newtonian(P.data, P.data + P.cap, P.data + 2 * P.cap, P.data + 3 * P.cap, P.n,
+                              xi, yi, zi, out)
+        if C.n > 0:
+            treesph_quadrupoles(C.data, C.cap, C.n, xi, yi, zi, out)
+        for j in range(S.n):
+            js = <int64_t>sidx[j]
+            if js == i:
+                continue
+            dx = sx[j] - xi
+            dy = sy[j] - yi
+            dz = sz[j] - zi
+            r2 = dx * dx + dy * dy + dz * dz
+            hij = hi if hi > sh[j] else sh[j]
+            if r2 == 0.0 and hij == 0.0:
+                continue
+            spline_softened(r2, hij, &f, &p)
+            out[0] += sm[j] * f * dx
+            out[1] += sm[j] * f * dy
+            out[2] += sm[j] * f * dz
+            out[3] += sm[j] * p
+        acc[3 * i] = G * out[0]
+        acc[3 * i + 1] = G * out[1]
+        acc[3 * i + 2] = G * out[2]
+        pot[i] = G * out[3]
+        work[i] = <double>(P.n + S.n + C.n)
+
+
+def tree_gravity(HashedOctTree tree, support, double G, double theta, str criterion,
+                 double tolerance, reference_acc, Py_ssize_t group_size):
+    """Accelerations (N, 3), potentials (N,) and interactions per particle (N,), all in key order.
+
+    support: (N,) spline softening support per particle in key order.
+    reference_acc: (N, 3) in key order for the relative "sw" tolerance, or None
+    (then `tolerance` is absolute).  Also returns (particle-particle,
+    particle-cell) interaction totals.
+    """
+    if criterion not in CRITERIA:
+        raise ValueError(f"criterion must be one of {sorted(CRITERIA)}, got {criterion!r}")
+    cdef int crit = CRITERIA[criterion]
+    tree.build_moments()
+    cdef const TreeData* t = tree.ptr()
+    cdef int64_t n = t.n_particles
+    cdef double[::1] h = np.ascontiguousarray(support, dtype=np.float64)
+    gstart, gcount, glo, ghi = tree.groups(group_size)
+    cdef int64_t[::1] gs = gstart
+    cdef int64_t[::1] gc = gcount
+    cdef double[:, ::1] gl = glo
+    cdef double[:, ::1] gh = ghi
+    cdef int64_t ng = gs.shape[0]
+    acc = np.zeros((n, 3))
+    pot = np.zeros(n)
+    work = np.zeros(n)
+    cell_hmax = np.empty(t.n_cells)
+    # Barnes-Hut: squared acceptance radius (l / theta + delta)^2 per cell, once per call
+    if crit == 0 and theta > 0.0:
+        side = t.root_side * 0.5 ** cell_levels(tree.cell_key, t.dim)
+        rcrit2 = (side / theta + tree.cell_delta) ** 2
+    else:
+        rcrit2 = np.full(t.n_cells, np.inf)
+    cdef double[::1] rc2 = rcrit2
+    cdef double[:, ::1] a = acc
+    cdef double[::1] ph = pot
+    cdef double[::1] wk = work
+    cdef double[::1] chm = cell_hmax
+    cdef bint relative = reference_acc is not None
+    cdef double[::1] amag = (np.sqrt(np.einsum("ij,ij->i", reference_acc, reference_acc))
+                             if relative else np.zeros(1))
+    cdef Columns P, S, C
+    P.ncol = 4
+    S.ncol = 6
+    C.ncol = 10
+    P.n = S.n = C.n = 0
+    P.cap = S.cap = C.cap = 0
+    P.data = S.data = C.data = NULL
+    cdef int64_t gi, i, npp = 0, npc = 0
+    cdef double tol_abs, amin, hgroup
+    cdef int status = 0
+    with nogil:
+        _cell_support_max(t, &h[0], &chm[0])
+        for gi in range(ng):
+            tol_abs = tolerance
+            hgroup = 0.0
+            amin = 1e300
+            for i in range(gs[gi], gs[gi] + gc[gi]):
+                if h[i] > hgroup:
+                    hgroup = h[i]
+                if relative and amag[i] < amin:
+                    amin = amag[i]
+            if relative:
+                tol_abs = tolerance * amin
+            if _walk_group(t, &gl[gi, 0], &gh[gi, 0], hgroup, &h[0], &chm[0], &rc2[0], crit, tol_abs, G,
+                           &P, &S, &C) != 0:
+                status = -1
+                break
+            _evaluate_group(t, gs[gi], gc[gi], &h[0], G, &P, &S, &C, &a[0, 0], &ph[0], &wk[0])
+            npp += gc[gi] * (P.n + S.n)
+            npc += gc[gi] * C.n
+    free(P.data)
+    free(S.data)
+    free(C.data)
+    if status != 0:
+        raise MemoryError("tree walk: out of memory for the interaction lists")
+    return acc, pot, work, (int(npp), int(npc))
+
+
+def cell_levels(cell_key, int dim):
+    """Level of each cell from its key (position of the place-holder bit)."""
+    cdef uint64_t[::1] k = np.ascontiguousarray(cell_key, dtype=np.uint64)
+    out = np.empty(k.shape[0])
+    cdef double[::1] o = out
+    cdef Py_ssize_t c
+    with nogil:
+        for c in range(k.shape[0]):
+            o[c] = key_level(k[c], dim)
+    return out

@@ -1,0 +1,511 @@
+"""Build of the Warren-Salmon hashed oct-tree.
+
+Particles are sorted by Morton key; a cell is a contiguous range of the sorted
+particles.  Cells are created depth first (pre-order, children in key order),
+stored as a struct of arrays and entered in a hash table keyed by cell key
+(open addressing, linear probing).  Children are found by key arithmetic
+(child key = parent key << d | octant) and a per-cell child bit mask, never by
+pointers.  A cell is split while it holds more than `leaf_size` particles and
+is above the deepest key level; at the deepest level a leaf holds all its
+(coincident or nearly coincident) particles, so the build never recurses
+without end.
+
+Multipole moments are built only on first use (`build_moments`), so a pure
+hydrodynamics run never pays for them.
+"""
+import numpy as np
+cimport numpy as cnp
+from libc.stdint cimport uint64_t, int64_t, uint8_t
+from libc.stdlib cimport malloc, realloc, free
+from libc.math cimport sqrt
+
+from treesph.tree.keys cimport bits_per_axis, key_level, key_coords
+from treesph.tree.keys import positions_to_keys
+
+cnp.import_array()
+
+HASH_DTYPE = np.dtype([("key", np.uint64), ("cell", np.int64)])
+
+
+cdef struct CellBuffer:
+    int64_t n
+    int64_t capacity
+    uint64_t* key
+    int64_t* start
+    int64_t* count
+    uint8_t* childmask
+
+
+cdef int _buffer_grow(CellBuffer* b) noexcept nogil:
+    cdef int64_t cap = b.capacity + b.capacity // 2 + 16
+    cdef void* p
+    p = realloc(b.key, cap * sizeof(uint64_t))
+    if p == NULL:
+        return -1
+    b.key = <uint64_t*>p
+    p = realloc(b.start, cap * sizeof(int64_t))
+    if p == NULL:
+        return -1
+    b.start = <int64_t*>p
+    p = realloc(b.count, cap * sizeof(int64_t))
+    if p == NULL:
+        return -1
+    b.count = <int64_t*>p
+    p = realloc(b.childmask, cap * sizeof(uint8_t))
+    if p == NULL:
+        return -1
+    b.childmask = <uint8_t*>p
+    b.capacity = cap
+    return 0
+
+
+cdef inline int64_t _lower_bound(const uint64_t* keys, int64_t lo, int64_t hi, uint64_t value) noexcept nogil:
+    """First index in [lo, hi) with keys[index] >= value."""
+    cdef int64_t mid
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if keys[mid] < value:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+cdef int _build_cells(const uint64_t* pkey, int64_t n, int dim, int64_t leaf_size,
+                      CellBuffer* b) noexcept nogil:
+    """Depth-first construction of the cells over sorted keys; returns 0 or -1 (no memory)."""
+    cdef int bits = bits_per_axis(dim)
+    cdef int nchild = 1 << dim
+    # Pending cells: at most (2**d - 1) siblings per level plus one.
+    cdef uint64_t stack_key[1100]
+    cdef int64_t stack_start[1100]
+    cdef int64_t stack_end[1100]
+    cdef int64_t bounds[9]
+    cdef int top = 0, level, o, shift
+    cdef uint64_t key, ck
+    cdef int64_t s, e, c
+    cdef uint8_t mask
+    stack_key[0] = 1
+    stack_start[0] = 0
+    stack_end[0] = n
+    top = 1
+    while top > 0:
+        top -= 1
+        key = stack_key[top]
+        s = stack_start[top]
+        e = stack_end[top]
+        if b.n == b.capacity:
+            if _buffer_grow(b) != 0:
+                return -1
+        c = b.n
+        b.n += 1
+        b.key[c] = key
+        b.start[c] = s
+        b.count[c] = e - s
+        b.childmask[c] = 0
+        level = key_level(key, dim)
+        if e - s <= leaf_size or level >= bits:
+            continue
+        shift = dim * (bits - level - 1)
+        for o in range(nchild):
+            ck = ((key << dim) | <uint64_t>o) << shift
+            bounds[o] = _lower_bound(pkey, s, e, ck)
+        bounds[nchild] = e
+        mask = 0
+        for o in range(nchild):
+            if bounds[o + 1] > bounds[o]:
+                mask |= <uint8_t>(1 << o)
+        b.childmask[c] = mask
+        # push in reverse so octant 0 is processed first (pre-order, key order)
+        for o in range(nchild - 1, -1, -1):
+            if bounds[o + 1] > bounds[o]:
+                stack_key[top] = (key << dim) | <uint64_t>o
+                stack_start[top] = bounds[o]
+                stack_end[top] = bounds[o + 1]
+                top += 1
+    return 0
+
+
+cdef void _fill_table(HashSlot* table, uint64_t mask, int dim, int bits, const uint64_t* cell_key,
+                      int64_t ncells) noexcept nogil:
+    cdef int64_t c
+    cdef uint64_t slot
+    for c in range(ncells):
+        slot = hash_slot(cell_key[c], dim, bits)
+        while table[slot].key != 0:
+            slot = (slot + 1) & mask
+        table[slot].key = cell_key[c]
+        table[slot].cell = c
+
+
+cdef void _bounding_boxes(TreeData* t) noexcept nogil:
+    """Tight bounding boxes: leaves from their particles, parents from their children.
+
+    Cells are in pre-order, so a reverse sweep meets every child before its parent.
+    """
+    cdef int64_t c, p, i
+    cdef int a
+    for c in range(3 * t.n_cells):
+        t.cell_lo[c] = 1e300
+        t.cell_hi[c] = -1e300
+    for c in range(t.n_cells - 1, -1, -1):
+        if t.cell_childmask[c] == 0:
+            for i in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
+                for a in range(3):
+                    if t.pos[3 * i + a] < t.cell_lo[3 * c + a]:
+                        t.cell_lo[3 * c + a] = t.pos[3 * i + a]
+                    if t.pos[3 * i + a] > t.cell_hi[3 * c + a]:
+                        t.cell_hi[3 * c + a] = t.pos[3 * i + a]
+        if c > 0:
+            p = find_cell(t, t.cell_key[c] >> t.dim)
+            for a in range(3):
+                if t.cell_lo[3 * c + a] < t.cell_lo[3 * p + a]:
+                    t.cell_lo[3 * p + a] = t.cell_lo[3 * c + a]
+                if t.cell_hi[3 * c + a] > t.cell_hi[3 * p + a]:
+                    t.cell_hi[3 * p + a] = t.cell_hi[3 * c + a]
+
+
+cdef void _moments(TreeData* t) noexcept nogil:
+    """Mass, centre of mass, traceless quadrupole, bmax, B3, B4 and the centre offset of every cell.
+
+    Quadrupole Q_ab = sum m (3 d_a d_b - d^2 delta_ab), d = x - com; a parent
+    collects its children's moments with the parallel-axis shift.  bmax, B3 and
+    B4 are exact sums over each cell's particle range (N log N in all).
+    """
+    cdef int64_t c, p, i, n = t.n_cells
+    cdef int a, level
+    cdef double m, d[3], d2, r, r3, s[3], s2, side
+    cdef double* Q
+    cdef uint64_t coords[3]
+    for c in range(n):
+        t.cell_mass[c] = 0.0
+        for a in range(3):
+            t.cell_com[3 * c + a] = 0.0
+        for a in range(6):
+            t.cell_quad[6 * c + a] = 0.0
+    # pass 1: mass and mass-weighted position, pushed from child to parent
+    for c in range(n - 1, -1, -1):
+        if t.cell_childmask[c] == 0:
+            for i in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
+                m = t.mass[i]
+                t.cell_mass[c] += m
+                for a in range(3):
+                    t.cell_com[3 * c + a] += m * t.pos[3 * i + a]
+        if c > 0:
+            p = find_cell(t, t.cell_key[c] >> t.dim)
+            t.cell_mass[p] += t.cell_mass[c]
+            for a in range(3):
+                t.cell_com[3 * p + a] += t.cell_com[3 * c + a]
+    for c in range(n):
+        if t.cell_mass[c] > 0.0:
+            for a in range(3):
+                t.cell_com[3 * c + a] /= t.cell_mass[c]
+        else:  # massless cell: centre of its bounding box
+            for a in range(3):
+                t.cell_com[3 * c + a] = 0.5 * (t.cell_lo[3 * c + a] + t.cell_hi[3 * c + a])
+    # pass 2: quadrupole about each centre of mass
+    for c in range(n - 1, -1, -1):
+        Q = &t.cell_quad[6 * c]
+        if t.cell_childmask[c] == 0:
+            for i in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
+                m = t.mass[i]
+                for a in range(3):
+                    d[a] = t.pos[3 * i + a] - t.cell_com[3 * c + a]
+                d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+                Q[0] += m * (3.0 * d[0] * d[0] - d2)
+                Q[1] += m * 3.0 * d[0] * d[1]
+                Q[2] += m * 3.0 * d[0] * d[2]
+                Q[3] += m * (3.0 * d[1] * d[1] - d2)
+                Q[4] += m * 3.0 * d[1] * d[2]
+                Q[5] += m * (3.0 * d[2] * d[2] - d2)
+        if c > 0:
+            p = find_cell(t, t.cell_key[c] >> t.dim)
+            m = t.cell_mass[c]
+            for a in range(3):
+                s[a] = t.cell_com[3 * c + a] - t.cell_com[3 * p + a]
+            s2 = s[0] * s[0] + s[1] * s[1] + s[2] * s[2]
+            t.cell_quad[6 * p + 0] += Q[0] + m * (3.0 * s[0] * s[0] - s2)
+            t.cell_quad[6 * p + 1] += Q[1] + m * 3.0 * s[0] * s[1]
+            t.cell_quad[6 * p + 2] += Q[2] + m * 3.0 * s[0] * s[2]
+            t.cell_quad[6 * p + 3] += Q[3] + m * (3.0 * s[1] * s[1] - s2)
+            t.cell_quad[6 * p + 4] += Q[4] + m * 3.0 * s[1] * s[2]
+            t.cell_quad[6 * p + 5] += Q[5] + m * (3.0 * s[2] * s[2] - s2)
+    # pass 3: bmax, B3, B4 (exact, over each cell's particle range) and the offset of
+    # the centre of mass from the geometric centre (Barnes 1994 opening criterion)
+    for c in range(n):
+        t.cell_bmax[c] = 0.0
+        t.cell_b3[c] = 0.0
+        t.cell_b4[c] = 0.0
+        for i in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
+            d2 = 0.0
+            for a in range(3):
+                r = t.pos[3 * i + a] - t.cell_com[3 * c + a]
+                d2 += r * r
+            r = sqrt(d2)
+            if r > t.cell_bmax[c]:
+                t.cell_bmax[c] = r
+            r3 = r * d2
+            t.cell_b3[c] += t.mass[i] * r3
+            t.cell_b4[c] += t.mass[i] * r3 * r
+        level = key_level(t.cell_key[c], t.dim)
+        key_coords(t.cell_key[c], t.dim, coords)
+        d2 = 0.0
+        for a in range(t.dim):
+            side = t.root_size[a] / <double>(1ULL << level) if level < 63 else t.root_size[a] * 0.5 ** level
+            r = t.root_lo[a] + (coords[a] + 0.5) * side - t.cell_com[3 * c + a]
+            d2 += r * r
+        t.cell_delta[c] = sqrt(d2)
+
+
+cdef double* _dptr(object arr):
+    return <double*>cnp.PyArray_DATA(arr)
+
+
+cdef class HashedOctTree:
+    """The hashed oct-tree over particles (low level; use `treesph.Tree`).
+
+    Parameters
+    ----------
+    pos3 : (N, 3) float64, input order, unused axes zero
+    mass : (N,) float64
+    dim : 1, 2 or 3
+    root_lo, root_size : (3,) lower corner and edge lengths of the root cell
+    box : (3,) period of each axis, 0 for an open axis
+    leaf_size : most particles in a leaf (above the deepest key level)
+    """
+
+    def __init__(self, pos3, mass, int dim, root_lo, root_size, box, Py_ssize_t leaf_size):
+        cdef Py_ssize_t n = pos3.shape[0]
+        cdef int a
+        self.dim = dim
+        self.leaf_size = leaf_size
+        keys = positions_to_keys(pos3, root_lo, root_size, dim)
+        order = np.argsort(keys, kind="stable")
+        self.order = order
+        inverse = np.empty_like(order)
+        inverse[order] = np.arange(n, dtype=order.dtype)
+        self.inverse_order = inverse
+        self.keys = np.ascontiguousarray(keys[order])
+        self.pos = np.ascontiguousarray(pos3[order])
+        self.mass = np.ascontiguousarray(np.asarray(mass, dtype=np.float64)[order])
+
+        t = &self.data
+        t.dim = dim
+        t.n_particles = n
+        t.periodic = 0
+        t.root_side = 0.0
+        for a in range(3):
+            t.box[a] = float(box[a])
+            if t.box[a] > 0.0:
+                t.periodic = 1
+            t.root_lo[a] = float(root_lo[a])
+            t.root_size[a] = float(root_size[a])
+            if a < dim and t.root_size[a] > t.root_side:
+                t.root_side = t.root_size[a]
+        t.pos = _dptr(self.pos)
+        t.mass = _dptr(self.mass)
+        t.pkey = <uint64_t*>cnp.PyArray_DATA(self.keys)
+
+        cdef CellBuffer b
+        b.n = 0
+        b.capacity = 0
+        b.key = NULL
+        b.start = NULL
+        b.count = NULL
+        b.childmask = NULL
+        cdef int status
+        cdef int64_t ls = leaf_size
+        with nogil:
+            status = _build_cells(t.pkey, n, dim, ls, &b)
+        try:
+            if status != 0:
+                raise MemoryError("tree build: out of memory")
+            nc = b.n
+            self.cell_key = np.asarray(<uint64_t[:nc]>b.key).copy()
+            self.cell_start = np.asarray(<int64_t[:nc]>b.start).copy()
+            self.cell_count = np.asarray(<int64_t[:nc]>b.count).copy()
+            self.cell_childmask = np.asarray(<uint8_t[:nc]>b.childmask).copy()
+        finally:
+            free(b.key)
+            free(b.start)
+            free(b.count)
+            free(b.childmask)
+        t.n_cells = nc
+        t.cell_key = <uint64_t*>cnp.PyArray_DATA(self.cell_key)
+        t.cell_start = <int64_t*>cnp.PyArray_DATA(self.cell_start)
+        t.cell_count = <int64_t*>cnp.PyArray_DATA(self.cell_count)
+        t.cell_childmask = <uint8_t*>cnp.PyArray_DATA(self.cell_childmask)
+
+        # load factor <= 1/2 in slots and in blocks of 2**d slots (one block per parent)
+        n_parents = int(np.count_nonzero(self.cell_childmask))
+        need = max(2 * nc, 2 * (1 << dim) * n_parents, 2 * (1 << dim))
+        bits = dim + 1
+        while (1 << bits) < need:
+            bits += 1
+        size = 1 << bits
+        self.table = np.zeros(size, dtype=HASH_DTYPE)
+        t.table = <HashSlot*>cnp.PyArray_DATA(self.table)
+        t.table_mask = size - 1
+        t.table_bits = bits
+        self.cell_lo = np.empty((nc, 3))
+        self.cell_hi = np.empty((nc, 3))
+        t.cell_lo = _dptr(self.cell_lo)
+        t.cell_hi = _dptr(self.cell_hi)
+        with nogil:
+            _fill_table(t.table, t.table_mask, dim, t.table_bits, t.cell_key, t.n_cells)
+            _bounding_boxes(t)
+        t.cell_mass = NULL
+        t.cell_com = NULL
+        t.cell_quad = NULL
+        t.cell_bmax = NULL
+        t.cell_b3 = NULL
+        t.cell_b4 = NULL
+        t.cell_delta = NULL
+        self.moment_builds = 0
+
+    cdef TreeData* ptr(self):
+        return &self.data
+
+    @property
+    def n_cells(self):
+        return self.data.n_cells
+
+    @property
+    def has_moments(self):
+        return self.data.cell_mass != NULL
+
+    @property
+    def root(self):
+        """(lower corner, edge lengths, periods) of the root cell, each (3,)."""
+        t = &self.data
+        return (np.array([t.root_lo[a] for a in range(3)]),
+                np.array([t.root_size[a] for a in range(3)]),
+                np.array([t.box[a] for a in range(3)]))
+
+    def build_moments(self):
+        """Compute the multipole moments once (gravity calls this; SPH never does)."""
+        if self.data.cell_mass != NULL:
+            return
+        nc = self.data.n_cells
+        self.cell_mass = np.empty(nc)
+        self.cell_com = np.empty((nc, 3))
+        self.cell_quad = np.empty((nc, 6))
+        self.cell_bmax = np.empty(nc)
+        self.cell_b3 = np.empty(nc)
+        self.cell_b4 = np.empty(nc)
+        self.cell_delta = np.empty(nc)
+        t = &self.data
+        t.cell_mass = _dptr(self.cell_mass)
+        t.cell_com = _dptr(self.cell_com)
+        t.cell_quad = _dptr(self.cell_quad)
+        t.cell_bmax = _dptr(self.cell_bmax)
+        t.cell_b3 = _dptr(self.cell_b3)
+        t.cell_b4 = _dptr(self.cell_b4)
+        t.cell_delta = _dptr(self.cell_delta)
+        with nogil:
+            _moments(t)
+        self.moment_builds += 1
+
+    def find(self, keys):
+        """Cell index of each key (-1 where no such cell): the hash-table lookup."""
+        cdef uint64_t[::1] k = np.ascontiguousarray(keys, dtype=np.uint64).ravel()
+        out = np.empty(k.shape[0], dtype=np.int64)
+        cdef int64_t[::1] o = out
+        cdef Py_ssize_t i
+        with nogil:
+            for i in range(k.shape[0]):
+                o[i] = find_cell(&self.data, k[i])
+        return out
+
+    def leaves(self):
+        """Indices of the leaf cells, in key order."""
+        return np.flatnonzero(self.cell_childmask == 0)
+
+    def groups(self, Py_ssize_t group_size):
+        """Particle groups sharing one interaction list: (start, count, lo, hi), key order.
+
+        A group is a cell with at most `group_size` particles, or a run of
+        consecutive sibling cells (contiguous in key order) whose particles add up
+        to at most `group_size`: merging small siblings keeps groups near the
+        target size, so one walk serves more particles.  lo/hi (ngroups, 3) is the
+        group's tight bounding box.
+        """
+        cdef int64_t nc = self.data.n_cells
+        start = np.empty(nc, dtype=np.int64)
+        count = np.empty(nc, dtype=np.int64)
+        lo = np.empty((nc, 3))
+        hi = np.empty((nc, 3))
+        cdef GroupOut g
+        g.n = 0
+        g.start = <int64_t*>cnp.PyArray_DATA(start)
+        g.count = <int64_t*>cnp.PyArray_DATA(count)
+        g.lo = <double*>cnp.PyArray_DATA(lo)
+        g.hi = <double*>cnp.PyArray_DATA(hi)
+        with nogil:
+            _groups(&self.data, group_size, 0, &g)
+        ng = g.n
+        return start[:ng].copy(), count[:ng].copy(), lo[:ng].copy(), hi[:ng].copy()
+
+    def memory_bytes(self):
+        """Bytes held by the tree's arrays (particles in key order, cells, hash table, moments)."""
+        total = 0
+        for arr in (self.order, self.inverse_order, self.pos, self.mass, self.keys, self.cell_key,
+                    self.cell_start, self.cell_count, self.cell_childmask, self.cell_lo, self.cell_hi,
+                    self.table, self.cell_mass, self.cell_com, self.cell_quad, self.cell_bmax,
+                    self.cell_b3, self.cell_b4, self.cell_delta):
+            if arr is not None:
+                total += arr.nbytes
+        return total
+
+
+cdef struct GroupOut:
+    int64_t n
+    int64_t* start
+    int64_t* count
+    double* lo
+    double* hi
+
+
+cdef void _group_open(const TreeData* t, GroupOut* g, int64_t c) noexcept nogil:
+    cdef int a
+    cdef int64_t k = g.n
+    g.start[k] = t.cell_start[c]
+    g.count[k] = t.cell_count[c]
+    for a in range(3):
+        g.lo[3 * k + a] = t.cell_lo[3 * c + a]
+        g.hi[3 * k + a] = t.cell_hi[3 * c + a]
+    g.n += 1
+
+
+cdef void _group_extend(const TreeData* t, GroupOut* g, int64_t c) noexcept nogil:
+    cdef int a
+    cdef int64_t k = g.n - 1
+    g.count[k] += t.cell_count[c]
+    for a in range(3):
+        if t.cell_lo[3 * c + a] < g.lo[3 * k + a]:
+            g.lo[3 * k + a] = t.cell_lo[3 * c + a]
+        if t.cell_hi[3 * c + a] > g.hi[3 * k + a]:
+            g.hi[3 * k + a] = t.cell_hi[3 * c + a]
+
+
+cdef void _groups(const TreeData* t, int64_t group_size, int64_t c, GroupOut* g) noexcept nogil:
+    # Recursion depth is at most the number of key levels (63 in 1D).
+    cdef int o, nchild = 1 << t.dim
+    cdef int64_t child
+    cdef bint run_open = False
+    if t.cell_count[c] <= group_size or t.cell_childmask[c] == 0:
+        _group_open(t, g, c)
+        return
+    for o in range(nchild):
+        if not (t.cell_childmask[c] & (1 << o)):
+            continue
+        child = child_cell(t, c, o)
+        if t.cell_count[child] <= group_size:
+            if run_open and g.count[g.n - 1] + t.cell_count[child] <= group_size:
+                _group_extend(t, g, child)
+            else:
+                _group_open(t, g, child)
+                run_open = True
+        else:
+            run_open = False
+            _groups(t, group_size, child, g)

@@ -1,0 +1,494 @@
+"""Neighbour search on the hashed oct-tree, cell against cell.
+
+One traversal descends the tree carrying a list of the cells that can hold
+neighbours of the current cell A (the list of A's parent, filtered against A
+and opened where its cells are as large as A).  At the group level (the
+largest cells, or runs of small sibling cells, with at most `group_size`
+particles) the list is opened down to leaves; their particles are copied into
+contiguous candidate arrays, and every particle of the group tests them.  Upper
+levels are thus visited once for all groups, not once per group.
+
+Distances use the minimum image on periodic axes.  Candidates are moved to the
+image nearest the group's centre, which is the minimum image of every pair as
+long as the group is narrower than L - 2 r_max on each periodic axis (no pair
+can then be closer through another image); wider groups (only with a handful
+of particles per period) test the minimum image pair by pair.  The result is
+exact: the same set as brute force.
+
+Modes: gather, |r_ij| < radius_i; symmetric, |r_ij| < max(radius_i, radius_j).
+"""
+import numpy as np
+cimport numpy as cnp
+from libc.stdint cimport int64_t, int32_t
+from libc.stdlib cimport realloc, free
+
+from treesph.tree.hot cimport HashedOctTree, TreeData, child_cell, find_cell, box_gap2, min_image
+from treesph.tree.keys cimport key_level
+
+cnp.import_array()
+
+cdef extern from "select.h" nogil:
+    int64_t treesph_count_within(const double* cx, const double* cy, const double* cz, const int64_t* cidx,
+                                 int64_t n, double x, double y, double z, double r2, int64_t self)
+    int64_t treesph_select_within(const double* cx, const double* cy, const double* cz, const int64_t* cidx,
+                                  int64_t n, double x, double y, double z, double r2, int64_t self,
+                                  int64_t* out)
+
+
+cdef void _cell_radius_max(const TreeData* t, const double* radius, double* cell_rmax) noexcept nogil:
+    cdef int64_t c, i, p
+    for c in range(t.n_cells):
+        cell_rmax[c] = 0.0
+    for c in range(t.n_cells - 1, -1, -1):
+        if t.cell_childmask[c] == 0:
+            for i in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
+                if radius[i] > cell_rmax[c]:
+                    cell_rmax[c] = radius[i]
+        if c > 0:
+            p = find_cell(t, t.cell_key[c] >> t.dim)
+            if cell_rmax[c] > cell_rmax[p]:
+                cell_rmax[p] = cell_rmax[c]
+
+
+cdef struct IndexBuffer:
+    int64_t n
+    int64_t cap
+    int64_t* data
+
+
+cdef inline int _reserve_index(IndexBuffer* b, int64_t need) noexcept nogil:
+    cdef int64_t cap
+    cdef void* p
+    if need <= b.cap:
+        return 0
+    cap = 2 * b.cap + need + 1024
+    p = realloc(b.data, cap * sizeof(int64_t))
+    if p == NULL:
+        return -1
+    b.data = <int64_t*>p
+    b.cap = cap
+    return 0
+
+
+cdef struct Candidates:
+    # particles of the candidate leaves, contiguous, moved to the image nearest
+    # the group's centre on periodic axes
+    int64_t n
+    int64_t cap
+    double* x
+    double* y
+    double* z
+    double* r
+    int64_t* index
+
+
+cdef int _reserve_candidates(Candidates* c, int64_t need) noexcept nogil:
+    cdef int64_t cap
+    cdef void* p
+    if need <= c.cap:
+        return 0
+    cap = 2 * need + 256
+    p = realloc(c.x, cap * sizeof(double))
+    if p == NULL:
+        return -1
+    c.x = <double*>p
+    p = realloc(c.y, cap * sizeof(double))
+    if p == NULL:
+        return -1
+    c.y = <double*>p
+    p = realloc(c.z, cap * sizeof(double))
+    if p == NULL:
+        return -1
+    c.z = <double*>p
+    p = realloc(c.r, cap * sizeof(double))
+    if p == NULL:
+        return -1
+    c.r = <double*>p
+    p = realloc(c.index, cap * sizeof(int64_t))
+    if p == NULL:
+        return -1
+    c.index = <int64_t*>p
+    c.cap = cap
+    return 0
+
+
+cdef struct GroupLists:
+    # The groups of one search, in key order, each with its tight box and the
+    # leaves that can hold its particles' neighbours.
+    int64_t n
+    int64_t cap
+    int64_t* start
+    int64_t* count
+    double* box          # (n, 6): lo xyz, hi xyz
+    int64_t* leaf_end    # group g's leaves are leaves.data[leaf_end[g-1]:leaf_end[g]]
+    IndexBuffer leaves
+
+
+cdef int _reserve_groups(GroupLists* g, int64_t need) noexcept nogil:
+    cdef int64_t cap
+    cdef void* p
+    if need <= g.cap:
+        return 0
+    cap = 2 * g.cap + need + 256
+    p = realloc(g.start, cap * sizeof(int64_t))
+    if p == NULL:
+        return -1
+    g.start = <int64_t*>p
+    p = realloc(g.count, cap * sizeof(int64_t))
+    if p == NULL:
+        return -1
+    g.count = <int64_t*>p
+    p = realloc(g.leaf_end, cap * sizeof(int64_t))
+    if p == NULL:
+        return -1
+    g.leaf_end = <int64_t*>p
+    p = realloc(g.box, 6 * cap * sizeof(double))
+    if p == NULL:
+        return -1
+    g.box = <double*>p
+    g.cap = cap
+    return 0
+
+
+cdef void _free_groups(GroupLists* g) noexcept nogil:
+    free(g.start)
+    free(g.count)
+    free(g.leaf_end)
+    free(g.box)
+    free(g.leaves.data)
+
+
+cdef struct Search:
+    const TreeData* t
+    const double* radius
+    const double* cell_rmax
+    bint symmetric
+    int64_t group_size
+    double rmax_all
+    IndexBuffer lists      # stack of per-level cell lists
+    Candidates cand
+    GroupLists groups      # every group with its candidate leaves (pass 0 builds it)
+    IndexBuffer scratch    # hits of the current particle
+    int filling            # 0: count the neighbours of each particle; 1: write them
+    int64_t* counts        # (N,) key order, pass 0
+    const int64_t* row_offset  # (N+1,) offsets of the output rows, pass 1
+    const int64_t* perm    # key order -> output numbering (NULL: key order)
+    int32_t* index         # output, pass 1
+    int64_t tests
+
+
+cdef inline bint _near(const Search* s, const double* alo, const double* ahi, double reach_a,
+                       int64_t b) noexcept nogil:
+    cdef double reach = reach_a
+    if s.symmetric and s.cell_rmax[b] > reach:
+        reach = s.cell_rmax[b]
+    return box_gap2(s.t, alo, ahi, &s.t.cell_lo[3 * b], &s.t.cell_hi[3 * b]) < reach * reach
+
+
+cdef int _refine(Search* s, const double* alo, const double* ahi, double reach_a, int level_a,
+                 int64_t begin, int64_t end, IndexBuffer* into) noexcept nogil:
+    """Append to `into` the cells of lists[begin:end] near box A, opened until each is a
+    leaf or deeper than level_a (level_a = 64: down to leaves)."""
+    cdef const TreeData* t = s.t
+    cdef int64_t k, b, q, child
+    cdef int o, nchild = 1 << t.dim
+    q = into.n
+    for k in range(begin, end):
+        b = s.lists.data[k]
+        if _near(s, alo, ahi, reach_a, b):
+            if _reserve_index(into, into.n + 1) != 0:
+                return -1
+            into.data[into.n] = b
+            into.n += 1
+    while q < into.n:
+        b = into.data[q]
+        if t.cell_childmask[b] == 0 or key_level(t.cell_key[b], t.dim) > level_a:
+            q += 1
+            continue
+        into.n -= 1
+        into.data[q] = into.data[into.n]
+        if _reserve_index(into, into.n + nchild) != 0:
+            return -1
+        for o in range(nchild):
+            if t.cell_childmask[b] & (1 << o):
+                child = child_cell(t, b, o)
+                if _near(s, alo, ahi, reach_a, child):
+                    into.data[into.n] = child
+                    into.n += 1
+    return 0
+
+
+cdef inline int64_t _test_shifted(int64_t i, double xi, double yi, double zi, double ri, bint symmetric,
+                                  const Candidates* cand, int64_t* out, bint count_only) noexcept nogil:
+    """Candidates (already at their nearest image) within reach of particle i."""
+    cdef int64_t k, j, nout = 0
+    cdef const double* cx = cand.x
+    cdef const double* cy = cand.y
+    cdef const double* cz = cand.z
+    cdef const double* cr = cand.r
+    cdef const int64_t* cidx = cand.index
+    cdef double dx, dy, dz, d2, rij2, ri2 = ri * ri
+    if not symmetric:
+        if count_only:
+            return treesph_count_within(cx, cy, cz, cidx, cand.n, xi, yi, zi, ri2, i)
+        return treesph_select_within(cx, cy, cz, cidx, cand.n, xi, yi, zi, ri2, i, out)
+    for k in range(cand.n):
+        dx = cx[k] - xi
+        dy = cy[k] - yi
+        dz = cz[k] - zi
+        d2 = dx * dx + dy * dy + dz * dz
+        rij2 = cr[k] * cr[k] if cr[k] > ri else ri2
+        j = cidx[k]
+        out[nout] = j  # branch-free append: always write, advance on a hit
+        nout += (d2 < rij2) & (j != i)
+    return nout
+
+
+cdef inline int64_t _test_min_image(int64_t i, double xi, double yi, double zi, double ri, bint symmetric,
+                                    const Candidates* cand, const double* period, int64_t* out,
+                                    int64_t nout) noexcept nogil:
+    cdef int64_t k, j
+    cdef double dx, dy, dz, d2, rij2, ri2 = ri * ri
+    for k in range(cand.n):
+        dx = min_image(cand.x[k] - xi, period[0])
+        dy = min_image(cand.y[k] - yi, period[1])
+        dz = min_image(cand.z[k] - zi, period[2])
+        d2 = dx * dx + dy * dy + dz * dz
+        rij2 = ri2
+        if symmetric and cand.r[k] > ri:
+            rij2 = cand.r[k] * cand.r[k]
+        j = cand.index[k]
+        out[nout] = j
+        nout += (d2 < rij2) & (j != i)
+    return nout
+
+
+cdef int _record_group(Search* s, int64_t gstart, int64_t gcount, const double* glo, const double* ghi,
+                       int64_t begin, int64_t end) noexcept nogil:
+    """Store a group and the leaves (opened from lists[begin:end]) that can hold its neighbours."""
+    cdef GroupLists* g = &s.groups
+    cdef int64_t i, k
+    cdef int a
+    cdef double rg = 0.0
+    for i in range(gstart, gstart + gcount):
+        if s.radius[i] > rg:
+            rg = s.radius[i]
+    if _reserve_groups(g, g.n + 1) != 0:
+        return -1
+    if _refine(s, glo, ghi, rg, 64, begin, end, &g.leaves) != 0:
+        return -1
+    k = g.n
+    g.start[k] = gstart
+    g.count[k] = gcount
+    for a in range(3):
+        g.box[6 * k + a] = glo[a]
+        g.box[6 * k + 3 + a] = ghi[a]
+    g.leaf_end[k] = g.leaves.n
+    g.n += 1
+    return 0
+
+
+cdef int _test_group(Search* s, int64_t gi) noexcept nogil:
+    """Count (pass 0) or write (pass 1) the neighbours of every particle of group gi."""
+    cdef const TreeData* t = s.t
+    cdef const GroupLists* g = &s.groups
+    cdef int64_t i, li, leaf, j, k, dst
+    cdef int64_t first = g.leaf_end[gi - 1] if gi > 0 else 0
+    cdef int a
+    cdef double centre[3]
+    cdef const double* gbox = &g.box[6 * gi]
+    cdef bint shifted = True
+    k = 0
+    for li in range(first, g.leaf_end[gi]):
+        k += t.cell_count[g.leaves.data[li]]
+    if _reserve_candidates(&s.cand, k) != 0 or _reserve_index(&s.scratch, k + 8) != 0:
+        return -1
+    for a in range(3):
+        centre[a] = 0.5 * (gbox[a] + gbox[3 + a])
+        if t.box[a] > 0.0 and gbox[3 + a] - gbox[a] > t.box[a] - 2.0 * s.rmax_all:
+            shifted = False
+    k = 0
+    for li in range(first, g.leaf_end[gi]):
+        leaf = g.leaves.data[li]
+        for j in range(t.cell_start[leaf], t.cell_start[leaf] + t.cell_count[leaf]):
+            s.cand.x[k] = t.pos[3 * j]
+            s.cand.y[k] = t.pos[3 * j + 1]
+            s.cand.z[k] = t.pos[3 * j + 2]
+            if shifted and t.periodic:
+                s.cand.x[k] = centre[0] + min_image(s.cand.x[k] - centre[0], t.box[0])
+                s.cand.y[k] = centre[1] + min_image(s.cand.y[k] - centre[1], t.box[1])
+                s.cand.z[k] = centre[2] + min_image(s.cand.z[k] - centre[2], t.box[2])
+            s.cand.r[k] = s.radius[j]
+            s.cand.index[k] = j
+            k += 1
+    s.cand.n = k
+    for i in range(g.start[gi], g.start[gi] + g.count[gi]):
+        s.tests += s.cand.n
+        if shifted:
+            k = _test_shifted(i, t.pos[3 * i], t.pos[3 * i + 1], t.pos[3 * i + 2], s.radius[i],
+                              s.symmetric, &s.cand, s.scratch.data, not s.filling)
+        else:
+            k = _test_min_image(i, t.pos[3 * i], t.pos[3 * i + 1], t.pos[3 * i + 2], s.radius[i],
+                                s.symmetric, &s.cand, t.box, s.scratch.data, 0)
+        if not s.filling:
+            s.counts[i] = k
+        elif s.perm != NULL:
+            dst = s.row_offset[s.perm[i]]
+            for li in range(k):
+                s.index[dst + li] = <int32_t>s.perm[s.scratch.data[li]]
+        else:
+            dst = s.row_offset[i]
+            for li in range(k):
+                s.index[dst + li] = <int32_t>s.scratch.data[li]
+    return 0
+
+
+cdef int _descend(Search* s, int64_t cell, int64_t begin, int64_t end) noexcept nogil:
+    """Neighbours of every particle in `cell`, given the cells lists[begin:end] that may hold them."""
+    cdef const TreeData* t = s.t
+    cdef int o, a, nchild = 1 << t.dim
+    cdef int64_t child, mine, mine_end, run_start = -1, run_count = 0
+    cdef double run_lo[3]
+    cdef double run_hi[3]
+    if t.cell_count[cell] <= s.group_size or t.cell_childmask[cell] == 0:
+        return _record_group(s, t.cell_start[cell], t.cell_count[cell], &t.cell_lo[3 * cell],
+                             &t.cell_hi[3 * cell], begin, end)
+    mine = s.lists.n
+    if _refine(s, &t.cell_lo[3 * cell], &t.cell_hi[3 * cell], s.cell_rmax[cell],
+               key_level(t.cell_key[cell], t.dim), begin, end, &s.lists) != 0:
+        return -1
+    mine_end = s.lists.n
+    # small children in runs of consecutive siblings form groups; large ones recurse
+    for o in range(nchild + 1):
+        child = -1
+        if o < nchild and t.cell_childmask[cell] & (1 << o):
+            child = child_cell(t, cell, o)
+        if o < nchild and child < 0:
+            continue
+        if child >= 0 and t.cell_count[child] <= s.group_size and (
+                run_start < 0 or run_count + t.cell_count[child] <= s.group_size):
+            if run_start < 0:
+                run_start = t.cell_start[child]
+                run_count = 0
+                for a in range(3):
+                    run_lo[a] = t.cell_lo[3 * child + a]
+                    run_hi[a] = t.cell_hi[3 * child + a]
+            run_count += t.cell_count[child]
+            for a in range(3):
+                if t.cell_lo[3 * child + a] < run_lo[a]:
+                    run_lo[a] = t.cell_lo[3 * child + a]
+                if t.cell_hi[3 * child + a] > run_hi[a]:
+                    run_hi[a] = t.cell_hi[3 * child + a]
+            continue
+        if run_start >= 0:
+            if _record_group(s, run_start, run_count, run_lo, run_hi, mine, mine_end) != 0:
+                return -1
+            run_start = -1
+        if child < 0:
+            continue
+        if t.cell_count[child] <= s.group_size:
+            # a small child that did not fit the run just closed opens a new run
+            run_start = t.cell_start[child]
+            run_count = t.cell_count[child]
+            for a in range(3):
+                run_lo[a] = t.cell_lo[3 * child + a]
+                run_hi[a] = t.cell_hi[3 * child + a]
+        else:
+            if _descend(s, child, mine, mine_end) != 0:
+                return -1
+    s.lists.n = mine
+    return 0
+
+
+def neighbor_search(HashedOctTree tree, radius, bint symmetric, Py_ssize_t group_size, bint input_order):
+    """Neighbour lists as CSR: offsets (N+1,) int64, index (nnz,) int32, candidate tests.
+
+    radius: (N,) in key order.  input_order: rows and indices in the caller's
+    numbering (tree.order maps key order to it); otherwise in key order.  The
+    descent records each group's candidate leaves once; a counting pass then
+    sizes the rows and a second pass writes straight into the final arrays.
+    """
+    cdef const TreeData* t = tree.ptr()
+    cdef int64_t n = t.n_particles
+    if n >= 2**31 - 1:
+        raise ValueError(f"{n} particles: neighbour indices are int32, at most 2**31 - 2 particles per tree")
+    cdef double[::1] r = np.ascontiguousarray(radius, dtype=np.float64)
+    counts = np.zeros(n, dtype=np.int64)
+    cdef int64_t[::1] cv = counts
+    cell_rmax = np.empty(t.n_cells)
+    cdef double[::1] crm = cell_rmax
+    cdef int64_t[::1] perm = np.ascontiguousarray(tree.order, dtype=np.int64)
+    cdef Search s
+    s.t = t
+    s.radius = &r[0]
+    s.cell_rmax = &crm[0]
+    s.symmetric = symmetric
+    s.group_size = group_size
+    s.counts = &cv[0]
+    s.tests = 0
+    s.filling = 0
+    s.perm = NULL
+    s.row_offset = NULL
+    s.index = NULL
+    s.lists.n = s.lists.cap = 0
+    s.lists.data = NULL
+    s.groups.n = s.groups.cap = 0
+    s.groups.start = s.groups.count = s.groups.leaf_end = NULL
+    s.groups.box = NULL
+    s.groups.leaves.n = s.groups.leaves.cap = 0
+    s.groups.leaves.data = NULL
+    s.scratch.n = s.scratch.cap = 0
+    s.scratch.data = NULL
+    s.cand.n = s.cand.cap = 0
+    s.cand.x = s.cand.y = s.cand.z = s.cand.r = NULL
+    s.cand.index = NULL
+    cdef int status = 0
+    cdef int64_t gi
+    cdef int64_t[::1] off
+    cdef int32_t[::1] idx
+    try:
+        with nogil:
+            _cell_radius_max(t, &r[0], &crm[0])
+            s.rmax_all = crm[0]
+            if _reserve_index(&s.lists, 1) != 0:
+                status = -1
+            else:
+                s.lists.data[0] = 0
+                s.lists.n = 1
+                status = _descend(&s, 0, 0, 1)
+            if status == 0:
+                for gi in range(s.groups.n):
+                    if _test_group(&s, gi) != 0:
+                        status = -1
+                        break
+        if status != 0:
+            raise MemoryError("neighbour search: out of memory")
+        offsets = np.zeros(n + 1, dtype=np.int64)
+        if input_order:
+            np.cumsum(counts[tree.inverse_order], out=offsets[1:])
+        else:
+            np.cumsum(counts, out=offsets[1:])
+        index = np.empty(int(offsets[n]), dtype=np.int32)
+        off = offsets
+        idx = index
+        s.filling = 1
+        s.row_offset = &off[0]
+        s.index = &idx[0] if idx.shape[0] > 0 else NULL
+        s.perm = &perm[0] if input_order else NULL
+        with nogil:
+            for gi in range(s.groups.n):
+                if _test_group(&s, gi) != 0:
+                    status = -1
+                    break
+        if status != 0:
+            raise MemoryError("neighbour search: out of memory")
+    finally:
+        free(s.lists.data)
+        _free_groups(&s.groups)
+        free(s.scratch.data)
+        free(s.cand.x)
+        free(s.cand.y)
+        free(s.cand.z)
+        free(s.cand.r)
+        free(s.cand.index)
+    return offsets, index, int(s.tests) // 2
