@@ -86,10 +86,10 @@ def time_at_error(points, target):
     times = np.array([p[1] for p in pts])
     if target < errs.min() or target > errs.max():
         return None
-    # the cheapest time achieving at most `target`, from the lower envelope
+    # lower envelope: the cheapest time among runs at least as accurate as each error
     order = np.argsort(errs)
     le, lt = np.log(errs[order]), np.log(times[order])
-    lt = np.minimum.accumulate(lt[::-1])[::-1]
+    lt = np.minimum.accumulate(lt)
     return float(np.exp(np.interp(np.log(target), le, lt)))
 
 
@@ -231,8 +231,8 @@ def main():
     parser.add_argument("--out", default="analysis/out")
     args = parser.parse_args()
     args.thetas = [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 1.0]
-    args.tolerances = [3e-2, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4]
-    args.rebound_thetas = [0.25, 0.35, 0.5, 0.7, 1.0]
+    args.tolerances = [1e-1, 3e-2, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4]
+    args.rebound_thetas = [0.2, 0.25, 0.35, 0.5, 0.7, 1.0]
     args.peer_thetas = [0.3, 0.4, 0.5, 0.7, 1.0]
     sizes = [int(1e4)] if args.quick else [int(s) for s in args.sizes]
     os.makedirs(args.out, exist_ok=True)

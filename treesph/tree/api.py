@@ -10,13 +10,18 @@ from treesph import validate
 from treesph.tree.hot import HashedOctTree
 from treesph.tree.neighbors import neighbor_search
 
-#: Most particles in a leaf.  Measured on a 1e5 Plummer sphere (analysis/bench_tree.py
-#: --tune): gravity time is flat within ~10% for 8-16; 8 is the fastest there.
-DEFAULT_LEAF_SIZE = 8
+# Defaults tuned by measurement (one core, this project's benchmark machine):
+# gravity on a 1e5 Plummer sphere (SW tolerance 1e-2 and 1e-3, BH theta = 0.6)
+# for leaf sizes 8/12/16 x group sizes 32/48/64/96, and neighbours of 1e6
+# uniform periodic points (~50 each) for leaf sizes 8/12/16 x groups 16-48.
+# Leaf 12 was within noise of the best everywhere and needs 20 bytes per
+# particle less than leaf 8 (fewer cells).
+#: Most particles in a leaf.
+DEFAULT_LEAF_SIZE = 12
 #: Most particles sharing one interaction list in the gravity walk.
-DEFAULT_GRAVITY_GROUP = 32
+DEFAULT_GRAVITY_GROUP = 64
 #: Most particles sharing one candidate list in the neighbour search.
-DEFAULT_NEIGHBOR_GROUP = 16
+DEFAULT_NEIGHBOR_GROUP = 32
 
 #: GADGET's spline softening: kernel support h = 2.8 eps for Plummer-equivalent eps.
 SPLINE_SUPPORT_PER_EPS = 2.8
@@ -176,11 +181,15 @@ class Tree:
                     ref = np.zeros((self.n, 3))
                     ref[:, :self.dim] = ra[self._hot.order]
         acc_s, pot_s, work_s, (npp, npc) = tree_gravity(self._hot, support, G, theta, criterion, tol, ref, group_size)
-        inv = self._hot.inverse_order
-        acc = acc_s[inv, :self.dim]
-        pot = pot_s[inv]
-        self.stats = {"particle_particle": npp, "particle_cell": npc, "work": work_s[inv]}
-        return np.ascontiguousarray(acc), pot
+        order = self._hot.order
+        acc = np.empty((self.n, self.dim))
+        acc[order] = acc_s[:, :self.dim]
+        pot = np.empty(self.n)
+        pot[order] = pot_s
+        work = np.empty(self.n)
+        work[order] = work_s
+        self.stats = {"particle_particle": npp, "particle_cell": npc, "work": work}
+        return acc, pot
 
     # -- neighbours ----------------------------------------------------------------
     def neighbors(self, radius, mode="gather", *, group_size=None):

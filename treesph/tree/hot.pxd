@@ -110,7 +110,6 @@ cdef class HashedOctTree:
     cdef readonly int dim
     cdef readonly Py_ssize_t leaf_size
     cdef readonly object order          # sorted position -> input index
-    cdef readonly object inverse_order  # input index -> sorted position
     cdef readonly object pos            # (n, 3) key order
     cdef readonly object mass
     cdef readonly object keys

@@ -282,9 +282,6 @@ cdef class HashedOctTree:
         keys = positions_to_keys(pos3, root_lo, root_size, dim)
         order = np.argsort(keys, kind="stable")
         self.order = order
-        inverse = np.empty_like(order)
-        inverse[order] = np.arange(n, dtype=order.dtype)
-        self.inverse_order = inverse
         self.keys = np.ascontiguousarray(keys[order])
         self.pos = np.ascontiguousarray(pos3[order])
         self.mass = np.ascontiguousarray(np.asarray(mass, dtype=np.float64)[order])
@@ -336,9 +333,10 @@ cdef class HashedOctTree:
         t.cell_count = <int64_t*>cnp.PyArray_DATA(self.cell_count)
         t.cell_childmask = <uint8_t*>cnp.PyArray_DATA(self.cell_childmask)
 
-        # load factor <= 1/2 in slots and in blocks of 2**d slots (one block per parent)
+        # every parent claims one block of 2**d slots for its children: keep the
+        # block load and the slot load below ~0.8 (sizes are rounded up to 2**k)
         n_parents = int(np.count_nonzero(self.cell_childmask))
-        need = max(2 * nc, 2 * (1 << dim) * n_parents, 2 * (1 << dim))
+        need = max(int(1.25 * nc), int(1.25 * (1 << dim) * n_parents), 2 * (1 << dim))
         bits = dim + 1
         while (1 << bits) < need:
             bits += 1
@@ -449,7 +447,7 @@ cdef class HashedOctTree:
     def memory_bytes(self):
         """Bytes held by the tree's arrays (particles in key order, cells, hash table, moments)."""
         total = 0
-        for arr in (self.order, self.inverse_order, self.pos, self.mass, self.keys, self.cell_key,
+        for arr in (self.order, self.pos, self.mass, self.keys, self.cell_key,
                     self.cell_start, self.cell_count, self.cell_childmask, self.cell_lo, self.cell_hi,
                     self.table, self.cell_mass, self.cell_com, self.cell_quad, self.cell_bmax,
                     self.cell_b3, self.cell_b4, self.cell_delta):

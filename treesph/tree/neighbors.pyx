@@ -465,7 +465,9 @@ def neighbor_search(HashedOctTree tree, radius, bint symmetric, Py_ssize_t group
             raise MemoryError("neighbour search: out of memory")
         offsets = np.zeros(n + 1, dtype=np.int64)
         if input_order:
-            np.cumsum(counts[tree.inverse_order], out=offsets[1:])
+            in_input_order = np.empty_like(counts)
+            in_input_order[tree.order] = counts
+            np.cumsum(in_input_order, out=offsets[1:])
         else:
             np.cumsum(counts, out=offsets[1:])
         index = np.empty(int(offsets[n]), dtype=np.int32)
