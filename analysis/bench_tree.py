@@ -165,8 +165,11 @@ def bench_gravity(n, args, results):
                 t_peer = time_at_error([(p["time_s"], p["p99"]) for p in row[peer]], target)
                 ratio = t_peer / t_mine if (t_peer and t_mine) else None
                 row["ratios"][f"{peer}@{target:g}"] = ratio
-                text = f"{ratio:.1f}x" if ratio else "not reached by the sweep"
-                print(f"at p99 error {target:g}: treesph is {text} faster than {peer}")
+                if ratio:
+                    print(f"at p99 error {target:g}: treesph is {ratio:.1f}x faster than {peer}")
+                else:
+                    who = "treesph's" if t_mine is None else f"{peer}'s"
+                    print(f"at p99 error {target:g}: {who} sweep does not reach this error; no ratio")
     results["gravity"].append(row)
     return row
 
