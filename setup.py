@@ -19,6 +19,8 @@ MODULES = [
     "treesph.tree.neighbors",
     "treesph.gravity.walk",
     "treesph.gravity.direct",
+    "treesph.hydro.sph",
+    "treesph.integrate.timesteps",
 ]
 
 compile_args = ["-O3", "-fno-math-errno", "-fno-trapping-math", "-fno-signed-zeros", "-fassociative-math"]

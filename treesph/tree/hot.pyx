@@ -272,15 +272,18 @@ cdef class HashedOctTree:
     root_lo, root_size : (3,) lower corner and edge lengths of the root cell
     box : (3,) period of each axis, 0 for an open axis
     leaf_size : most particles in a leaf (above the deepest key level)
+    tiebreak : (N,) integers ordering particles with equal keys (optional)
     """
 
-    def __init__(self, pos3, mass, int dim, root_lo, root_size, box, Py_ssize_t leaf_size):
+    def __init__(self, pos3, mass, int dim, root_lo, root_size, box, Py_ssize_t leaf_size, tiebreak=None):
         cdef Py_ssize_t n = pos3.shape[0]
         cdef int a
         self.dim = dim
         self.leaf_size = leaf_size
         keys = positions_to_keys(pos3, root_lo, root_size, dim)
-        order = np.argsort(keys, kind="stable")
+        # particles sharing a full-depth key keep a deterministic order: by
+        # `tiebreak` (particle IDs in a simulation) when given, else by input position
+        order = np.argsort(keys, kind="stable") if tiebreak is None else np.lexsort((tiebreak, keys))
         self.order = order
         self.keys = np.ascontiguousarray(keys[order])
         self.pos = np.ascontiguousarray(pos3[order])

@@ -19,7 +19,7 @@ Modes: gather, |r_ij| < radius_i; symmetric, |r_ij| < max(radius_i, radius_j).
 """
 import numpy as np
 cimport numpy as cnp
-from libc.stdint cimport int64_t, int32_t
+from libc.stdint cimport int64_t, int32_t, uint8_t
 from libc.stdlib cimport realloc, free
 
 from treesph.tree.hot cimport HashedOctTree, TreeData, child_cell, find_cell, box_gap2, min_image
@@ -33,21 +33,33 @@ cdef extern from "select.h" nogil:
     int64_t treesph_select_within(const double* cx, const double* cy, const double* cz, const int64_t* cidx,
                                   int64_t n, double x, double y, double z, double r2, int64_t self,
                                   int64_t* out)
+    int64_t treesph_count_within_sym(const double* cx, const double* cy, const double* cz, const double* cr,
+                                     const int64_t* cidx, int64_t n, double x, double y, double z, double r,
+                                     int64_t self)
+    int64_t treesph_select_within_sym(const double* cx, const double* cy, const double* cz, const double* cr,
+                                      const int64_t* cidx, int64_t n, double x, double y, double z, double r,
+                                      int64_t self, int64_t* out)
 
 
-cdef void _cell_radius_max(const TreeData* t, const double* radius, double* cell_rmax) noexcept nogil:
+cdef void _cell_radius_max(const TreeData* t, const double* radius, const uint8_t* active,
+                           double* cell_rmax, int64_t* cell_active) noexcept nogil:
+    """Largest radius and number of active particles in each cell (children before parents)."""
     cdef int64_t c, i, p
     for c in range(t.n_cells):
         cell_rmax[c] = 0.0
+        cell_active[c] = 0
     for c in range(t.n_cells - 1, -1, -1):
         if t.cell_childmask[c] == 0:
             for i in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
                 if radius[i] > cell_rmax[c]:
                     cell_rmax[c] = radius[i]
+                if active == NULL or active[i]:
+                    cell_active[c] += 1
         if c > 0:
             p = find_cell(t, t.cell_key[c] >> t.dim)
             if cell_rmax[c] > cell_rmax[p]:
                 cell_rmax[p] = cell_rmax[c]
+            cell_active[p] += cell_active[c]
 
 
 cdef struct IndexBuffer:
@@ -162,6 +174,8 @@ cdef struct Search:
     const TreeData* t
     const double* radius
     const double* cell_rmax
+    const uint8_t* active      # NULL: every particle wants its neighbours
+    const int64_t* cell_active
     bint symmetric
     int64_t group_size
     double rmax_all
@@ -221,27 +235,19 @@ cdef int _refine(Search* s, const double* alo, const double* ahi, double reach_a
 cdef inline int64_t _test_shifted(int64_t i, double xi, double yi, double zi, double ri, bint symmetric,
                                   const Candidates* cand, int64_t* out, bint count_only) noexcept nogil:
     """Candidates (already at their nearest image) within reach of particle i."""
-    cdef int64_t k, j, nout = 0
     cdef const double* cx = cand.x
     cdef const double* cy = cand.y
     cdef const double* cz = cand.z
     cdef const double* cr = cand.r
     cdef const int64_t* cidx = cand.index
-    cdef double dx, dy, dz, d2, rij2, ri2 = ri * ri
+    cdef double ri2 = ri * ri
     if not symmetric:
         if count_only:
             return treesph_count_within(cx, cy, cz, cidx, cand.n, xi, yi, zi, ri2, i)
         return treesph_select_within(cx, cy, cz, cidx, cand.n, xi, yi, zi, ri2, i, out)
-    for k in range(cand.n):
-        dx = cx[k] - xi
-        dy = cy[k] - yi
-        dz = cz[k] - zi
-        d2 = dx * dx + dy * dy + dz * dz
-        rij2 = cr[k] * cr[k] if cr[k] > ri else ri2
-        j = cidx[k]
-        out[nout] = j  # branch-free append: always write, advance on a hit
-        nout += (d2 < rij2) & (j != i)
-    return nout
+    if count_only:
+        return treesph_count_within_sym(cx, cy, cz, cr, cidx, cand.n, xi, yi, zi, ri, i)
+    return treesph_select_within_sym(cx, cy, cz, cr, cidx, cand.n, xi, yi, zi, ri, i, out)
 
 
 cdef inline int64_t _test_min_image(int64_t i, double xi, double yi, double zi, double ri, bint symmetric,
@@ -270,9 +276,14 @@ cdef int _record_group(Search* s, int64_t gstart, int64_t gcount, const double* 
     cdef int64_t i, k
     cdef int a
     cdef double rg = 0.0
+    cdef bint any_active = False
     for i in range(gstart, gstart + gcount):
-        if s.radius[i] > rg:
-            rg = s.radius[i]
+        if s.active == NULL or s.active[i]:
+            any_active = True
+            if s.radius[i] > rg:
+                rg = s.radius[i]
+    if not any_active:
+        return 0
     if _reserve_groups(g, g.n + 1) != 0:
         return -1
     if _refine(s, glo, ghi, rg, 64, begin, end, &g.leaves) != 0:
@@ -323,6 +334,8 @@ cdef int _test_group(Search* s, int64_t gi) noexcept nogil:
             k += 1
     s.cand.n = k
     for i in range(g.start[gi], g.start[gi] + g.count[gi]):
+        if s.active != NULL and not s.active[i]:
+            continue
         s.tests += s.cand.n
         if shifted:
             k = _test_shifted(i, t.pos[3 * i], t.pos[3 * i + 1], t.pos[3 * i + 2], s.radius[i],
@@ -350,6 +363,8 @@ cdef int _descend(Search* s, int64_t cell, int64_t begin, int64_t end) noexcept 
     cdef int64_t child, mine, mine_end, run_start = -1, run_count = 0
     cdef double run_lo[3]
     cdef double run_hi[3]
+    if s.cell_active[cell] == 0:
+        return 0
     if t.cell_count[cell] <= s.group_size or t.cell_childmask[cell] == 0:
         return _record_group(s, t.cell_start[cell], t.cell_count[cell], &t.cell_lo[3 * cell],
                              &t.cell_hi[3 * cell], begin, end)
@@ -400,10 +415,13 @@ cdef int _descend(Search* s, int64_t cell, int64_t begin, int64_t end) noexcept 
     return 0
 
 
-def neighbor_search(HashedOctTree tree, radius, bint symmetric, Py_ssize_t group_size, bint input_order):
+def neighbor_search(HashedOctTree tree, radius, bint symmetric, Py_ssize_t group_size, bint input_order,
+                    active=None):
     """Neighbour lists as CSR: offsets (N+1,) int64, index (nnz,) int32, candidate tests.
 
-    radius: (N,) in key order.  input_order: rows and indices in the caller's
+    radius: (N,) in key order.  active: optional (N,) uint8 mask in key order;
+    rows of inactive particles are then left empty (their neighbours are not
+    searched, though they may appear as neighbours).  input_order: rows and indices in the caller's
     numbering (tree.order maps key order to it); otherwise in key order.  The
     descent records each group's candidate leaves once; a counting pass then
     sizes the rows and a second pass writes straight into the final arrays.
@@ -417,11 +435,20 @@ def neighbor_search(HashedOctTree tree, radius, bint symmetric, Py_ssize_t group
     cdef int64_t[::1] cv = counts
     cell_rmax = np.empty(t.n_cells)
     cdef double[::1] crm = cell_rmax
+    cell_active = np.empty(t.n_cells, dtype=np.int64)
+    cdef int64_t[::1] cav = cell_active
+    cdef const uint8_t[::1] act
+    if active is not None:
+        act = np.ascontiguousarray(active, dtype=np.uint8)
+        if act.shape[0] != n:
+            raise ValueError(f"active mask must have {n} entries, got {act.shape[0]}")
     cdef int64_t[::1] perm = np.ascontiguousarray(tree.order, dtype=np.int64)
     cdef Search s
     s.t = t
     s.radius = &r[0]
     s.cell_rmax = &crm[0]
+    s.cell_active = &cav[0]
+    s.active = &act[0] if active is not None else NULL
     s.symmetric = symmetric
     s.group_size = group_size
     s.counts = &cv[0]
@@ -448,7 +475,7 @@ def neighbor_search(HashedOctTree tree, radius, bint symmetric, Py_ssize_t group
     cdef int32_t[::1] idx
     try:
         with nogil:
-            _cell_radius_max(t, &r[0], &crm[0])
+            _cell_radius_max(t, &r[0], s.active, &crm[0], &cav[0])
             s.rmax_all = crm[0]
             if _reserve_index(&s.lists, 1) != 0:
                 status = -1

@@ -1,0 +1,5 @@
+import sys
+
+from treesph.cli import main
+
+sys.exit(main())

@@ -1,0 +1,76 @@
+"""The `treesph` command: run | info.
+
+    treesph run SCENE.toml [--out DIR] [--set section.key=value ...] [--restart SNAPSHOT]
+    treesph info SNAPSHOT
+"""
+import argparse
+import sys
+
+import numpy as np
+
+
+def _run(args):
+    from treesph.config import SceneError
+    from treesph.simulation import RunError, Simulation
+
+    sets = list(args.set or [])
+    if args.out:
+        sets.append(f"run.output_dir={args.out!r}")
+    try:
+        if args.restart:
+            sim = Simulation.from_snapshot(args.restart, sets=sets)
+        else:
+            sim = Simulation.from_scene(args.scene, sets=sets)
+    except (SceneError, ValueError, FileNotFoundError, OSError) as exc:
+        print(f"treesph: error: {exc}", file=sys.stderr)
+        return 2
+    p = sim.particles
+    print(f"treesph run {sim.scene['scene']['name']}: {p.n} particles, {sim.dim}D, "
+          f"hydro {sim.scene['physics']['hydro']}, gravity {sim.scene['physics']['gravity']}, "
+          f"end time {sim.end_ticks * sim.tick:g}, outputs every {sim.out_interval:g} to {sim.output_dir}/",
+          flush=True)
+    try:
+        sim.run()
+    except RunError as exc:
+        print(f"treesph: run stopped: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _info(args):
+    from treesph.io.snapshot import Snapshot
+
+    try:
+        snap = Snapshot(args.snapshot)
+    except (OSError, KeyError) as exc:
+        print(f"treesph: error: cannot read {args.snapshot!r} as a treesph snapshot: {exc}", file=sys.stderr)
+        return 2
+    print(f"{args.snapshot}: scene {snap.scene['scene']['name']!r}, {snap.dim}D, {snap.n} gas particles")
+    for key in ("Time", "Time_GYR", "Redshift", "BoxSize", "BoxLengths", "NumFilesPerSnapshot", "NumPart_Total"):
+        if key in snap.header:
+            print(f"  Header/{key} = {snap.header[key]}")
+    for key, value in snap.unit_values.items():
+        print(f"  Parameters/{key} = {value:g}")
+    print(f"  {'field':<22} {'shape':<14} {'min':>12} {'max':>12} {'mean':>12}")
+    for name, values in sorted(snap.raw.items()):
+        v = np.asarray(values, dtype=np.float64)
+        print(f"  {name:<22} {str(values.shape):<14} {v.min():12.5g} {v.max():12.5g} {v.mean():12.5g}")
+    return 0
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="treesph", description="parallel hashed oct-tree SPH")
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run a scene file")
+    run.add_argument("scene", nargs="?", help="scene file (runs/*.toml)")
+    run.add_argument("--out", help="output directory (overrides run.output_dir)")
+    run.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a scene value")
+    run.add_argument("--restart", metavar="SNAPSHOT", help="continue from a snapshot of an earlier run")
+    info = sub.add_parser("info", help="print a snapshot's header and field summary")
+    info.add_argument("snapshot")
+    args = parser.parse_args(argv)
+    if args.command == "run":
+        if not args.scene and not args.restart:
+            parser.error("run needs a SCENE file or --restart SNAPSHOT")
+        return _run(args)
+    return _info(args)

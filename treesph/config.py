@@ -1,0 +1,254 @@
+"""Scene files: TOML, validated against a schema before anything runs.
+
+A scene file names the dimension, the initial conditions, the physics it
+switches on, numerics, run time and output cadence.  Unknown keys, wrong types
+and impossible values raise `SceneError` naming the file, the key, the value
+and what is allowed.  Defaults fill in what a file leaves out; the complete
+validated scene is stored in every snapshot.
+
+Overrides: ``--set section.key=value`` on the command line (value in TOML
+syntax, bare words taken as strings), or ``Simulation.from_scene(path,
+hydro={"kernel": "m6"})`` from Python.
+"""
+import copy
+import math
+import pathlib
+import tomllib
+
+REQUIRED = object()
+
+
+class SceneError(ValueError):
+    """A scene file or override that cannot run, with what is wrong and what is allowed."""
+
+
+class Field:
+    def __init__(self, kind, default=REQUIRED, *, allowed=None, minimum=None, above=None, maximum=None,
+                 doc=""):
+        self.kind = kind          # "int", "float", "str", "bool", "table", "list"
+        self.default = default
+        self.allowed = allowed
+        self.minimum = minimum
+        self.above = above
+        self.maximum = maximum
+        self.doc = doc
+
+    def check(self, value, where):
+        kind = self.kind
+        if kind == "float":
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise SceneError(f"{where} = {value!r} must be a number")
+            value = float(value)
+            if not math.isfinite(value):
+                raise SceneError(f"{where} = {value!r} must be finite")
+        elif kind == "int":
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise SceneError(f"{where} = {value!r} must be an integer")
+        elif kind == "str":
+            if not isinstance(value, str):
+                raise SceneError(f"{where} = {value!r} must be a string")
+        elif kind == "bool":
+            if not isinstance(value, bool):
+                raise SceneError(f"{where} = {value!r} must be true or false")
+        elif kind == "list":
+            if not isinstance(value, list):
+                raise SceneError(f"{where} = {value!r} must be a list")
+        if self.allowed is not None and value not in self.allowed:
+            raise SceneError(f"{where} = {value!r} is not allowed; choose one of "
+                             f"{', '.join(repr(a) for a in self.allowed)}")
+        if self.minimum is not None and value < self.minimum:
+            raise SceneError(f"{where} = {value!r} must be >= {self.minimum}")
+        if self.above is not None and value <= self.above:
+            raise SceneError(f"{where} = {value!r} must be > {self.above}")
+        if self.maximum is not None and value > self.maximum:
+            raise SceneError(f"{where} = {value!r} must be <= {self.maximum}")
+        return value
+
+
+KERNELS = ["m4", "m6", "wendland_c2", "wendland_c4", "wendland_c6"]
+#: eta giving Phantom's neighbour numbers in 3D (58, 113, 74, 113, 137)
+DEFAULT_ETA = {"m4": 1.2, "m6": 1.0, "wendland_c2": 1.3, "wendland_c4": 1.5, "wendland_c6": 1.6}
+
+SCHEMA = {
+    "scene": {
+        "name": Field("str", "", doc="label for outputs; default: the file name"),
+        "dimension": Field("int", allowed=[1, 2, 3]),
+        "initial_conditions": Field("str", doc="the scene generator (treesph/scenes)"),
+        "description": Field("str", ""),
+    },
+    "initial_conditions": None,   # validated by the scene generator's own schema
+    "physics": {
+        "hydro": Field("str", "sph", allowed=["sph", "none"]),
+        "gravity": Field("str", "none", allowed=["none", "tree", "direct"]),
+        "boundary": Field("str", "open", allowed=["open", "periodic"],
+                          doc="periodic: the box of the initial conditions is periodic on every axis"),
+    },
+    "hydro": {
+        "kernel": Field("str", "m4", allowed=KERNELS),
+        "eta": Field("float", 0.0, minimum=0.0, doc="h = eta (m/rho)^(1/d); 0 = the kernel's default"),
+        "symmetrisation": Field("str", "variational", allowed=["variational", "standard", "owen"]),
+        "eos": Field("str", "ideal", allowed=["ideal", "isothermal", "polytropic", "stiffened"]),
+        "gamma": Field("float", 5.0 / 3.0, above=1.0),
+        "sound_speed": Field("float", 1.0, above=0.0, doc="isothermal EOS"),
+        "polytropic_constant": Field("float", 1.0, above=0.0, doc="polytropic EOS: P = K rho^gamma"),
+        "p_inf": Field("float", 0.0, minimum=0.0, doc="stiffened gas: P = (gamma-1) rho u - gamma p_inf"),
+        "h_tolerance": Field("float", 1e-4, above=0.0, maximum=0.1),
+        "h_max_iterations": Field("int", 50, minimum=5),
+        "list_margin": Field("float", 0.1, above=0.0, maximum=1.0,
+                             doc="neighbour lists reach (1 + margin) R h, so h may grow in the iteration"),
+    },
+    "viscosity": {
+        "alpha": Field("float", 1.0, minimum=0.0, doc="constant alpha, or the initial alpha of a switch"),
+        "switch": Field("str", "none", allowed=["none", "balsara", "morris_monaghan"]),
+        "balsara": Field("bool", False, doc="multiply by the Balsara (1995) factor (any switch)"),
+        "alpha_min": Field("float", 0.1, minimum=0.0),
+        "alpha_max": Field("float", 2.0, above=0.0),
+        "decay": Field("float", 0.1, above=0.0, doc="Morris & Monaghan: tau = h / (decay * c)"),
+    },
+    "conductivity": {
+        "alpha": Field("float", 0.0, minimum=0.0, doc="Price (2008) artificial conductivity; 0 = off"),
+    },
+    "gravity": {
+        "criterion": Field("str", "sw", allowed=["bh", "sw"]),
+        "theta": Field("float", 0.5, minimum=0.0),
+        "tolerance": Field("float", 3e-3, above=0.0),
+        "softening": Field("float", 0.0, minimum=0.0, doc="Plummer-equivalent eps"),
+        "G": Field("float", 1.0, above=0.0),
+    },
+    "integrator": {
+        "timestep": Field("str", "individual", allowed=["individual", "global"]),
+        "courant": Field("float", 0.3, above=0.0, maximum=1.0),
+        "acceleration_factor": Field("float", 0.25, above=0.0),
+        "max_timestep": Field("float", 0.0, minimum=0.0, doc="0 = the output interval"),
+        "max_bins": Field("int", 40, minimum=1, maximum=50),
+        "limiter": Field("bool", True, doc="Saitoh & Makino (2009): neighbours' steps differ by <= 4x"),
+    },
+    "run": {
+        "end_time": Field("float", above=0.0),
+        "output_interval": Field("float", 0.0, minimum=0.0, doc="0 = end_time / 10"),
+        "output_dir": Field("str", "", doc="default: out/<name>"),
+        "progress_interval": Field("float", 5.0, above=0.0, doc="seconds between progress lines"),
+    },
+    "units": {
+        "length_in_cm": Field("float", 1.0, above=0.0),
+        "mass_in_g": Field("float", 1.0, above=0.0),
+        "velocity_in_cm_per_s": Field("float", 1.0, above=0.0),
+    },
+}
+
+
+def validate_table(raw, schema, where):
+    """Fill defaults into `raw` (a dict) according to `schema`; SceneError on anything wrong."""
+    if not isinstance(raw, dict):
+        raise SceneError(f"{where} must be a table, got {raw!r}")
+    unknown = sorted(set(raw) - set(schema))
+    if unknown:
+        raise SceneError(f"{where}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(schema))}")
+    out = {}
+    for key, field in schema.items():
+        label = f"{where}.{key}" if where else key
+        if key in raw:
+            if isinstance(field, dict):
+                out[key] = validate_table(raw[key], field, label)
+            else:
+                out[key] = field.check(raw[key], label)
+        elif isinstance(field, dict):
+            out[key] = validate_table({}, field, label)
+        elif field.default is REQUIRED:
+            raise SceneError(f"{label} is required ({field.doc or field.kind})")
+        else:
+            out[key] = copy.deepcopy(field.default)
+    return out
+
+
+def parse_set(expression):
+    """'section.key=value' -> (['section', 'key'], value); value in TOML syntax or a bare string."""
+    if "=" not in expression:
+        raise SceneError(f"--set {expression!r}: expected section.key=value")
+    path, text = expression.split("=", 1)
+    keys = [k.strip() for k in path.strip().split(".")]
+    if len(keys) < 2 or not all(keys):
+        raise SceneError(f"--set {expression!r}: the key must be section.key")
+    try:
+        value = tomllib.loads(f"v = {text.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = text.strip()
+    return keys, value
+
+
+def apply_override(raw, keys, value):
+    table = raw
+    for k in keys[:-1]:
+        table = table.setdefault(k, {})
+        if not isinstance(table, dict):
+            raise SceneError(f"override {'.'.join(keys)}: {k!r} is not a table")
+    table[keys[-1]] = value
+
+
+def load_scene(path, sets=(), overrides=None):
+    """Read, override and validate a scene file; returns the complete scene (a dict)."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise SceneError(f"scene file {str(path)!r} does not exist")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{path}: not valid TOML: {exc}") from exc
+    for expression in sets:
+        keys, value = parse_set(expression)
+        apply_override(raw, keys, value)
+    for section, values in (overrides or {}).items():
+        if not isinstance(values, dict):
+            raise SceneError(f"override {section}={values!r}: give a dict of keys, e.g. {section}={{'key': value}}")
+        for key, value in values.items():
+            apply_override(raw, [section, key], value)
+    return validate_scene(raw, str(path), default_name=path.stem)
+
+
+def validate_scene(raw, source="scene", default_name="scene"):
+    from treesph.scenes import GENERATORS
+
+    raw = copy.deepcopy(raw)
+    ics = raw.pop("initial_conditions", {})
+    schema = {k: v for k, v in SCHEMA.items() if v is not None}
+    try:
+        scene = validate_table(raw, schema, "")
+    except SceneError as exc:
+        raise SceneError(f"{source}: {exc}") from None
+    name = scene["scene"]["initial_conditions"]
+    if name not in GENERATORS:
+        raise SceneError(f"{source}: scene.initial_conditions = {name!r} is not allowed; choose one of "
+                         f"{', '.join(repr(g) for g in sorted(GENERATORS))}")
+    generator = GENERATORS[name]
+    try:
+        scene["initial_conditions"] = validate_table(ics, generator.PARAMETERS, "initial_conditions")
+        generator.check(scene)
+        _cross_checks(scene)
+    except SceneError as exc:
+        raise SceneError(f"{source}: {exc}") from None
+    if not scene["scene"]["name"]:
+        scene["scene"]["name"] = default_name
+    if scene["hydro"]["eta"] == 0.0:
+        scene["hydro"]["eta"] = DEFAULT_ETA[scene["hydro"]["kernel"]]
+    run = scene["run"]
+    if run["output_interval"] == 0.0:
+        run["output_interval"] = run["end_time"] / 10.0
+    if run["output_interval"] > run["end_time"]:
+        raise SceneError(f"{source}: run.output_interval = {run['output_interval']} exceeds run.end_time = "
+                         f"{run['end_time']}")
+    if not run["output_dir"]:
+        run["output_dir"] = str(pathlib.Path("out") / scene["scene"]["name"])
+    return scene
+
+
+def _cross_checks(scene):
+    phys = scene["physics"]
+    if phys["hydro"] == "none" and phys["gravity"] == "none":
+        raise SceneError("physics.hydro = 'none' and physics.gravity = 'none': nothing to integrate")
+    if phys["boundary"] == "periodic" and phys["gravity"] != "none":
+        raise SceneError(f"physics.gravity = {phys['gravity']!r} with physics.boundary = 'periodic': periodic "
+                         "gravity (Ewald/TreePM) is not available yet; allowed with periodic: 'none'")
+    visc = scene["viscosity"]
+    if visc["alpha_min"] > visc["alpha_max"]:
+        raise SceneError(f"viscosity.alpha_min = {visc['alpha_min']} exceeds viscosity.alpha_max = "
+                         f"{visc['alpha_max']}")

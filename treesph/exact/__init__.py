@@ -1,0 +1,1 @@
+"""Exact solutions the scenes are measured against, and the error norms."""

@@ -1,0 +1,116 @@
+# SPH smoothing kernels W(r, h) = sigma_d / h^d f(q), q = r / h, compact support
+# q < R (Price 2012 convention; h = eta (m / rho)^(1/d)).
+#
+#   m4          cubic spline (Monaghan & Lattanzio 1985), R = 2
+#   m6          quintic spline (Schoenberg 1946; Morris 1996), R = 3
+#   wendland_c2, wendland_c4, wendland_c6   Wendland (1995) functions in the
+#               form of Dehnen & Aly (2012, table 1), R = 2; their polynomials
+#               differ between 1D and 2D/3D
+#
+# Normalisations sigma_d are exact; tests integrate them numerically.
+
+cdef enum KernelKind:
+    KERNEL_M4 = 0
+    KERNEL_M6 = 1
+    KERNEL_C2 = 2
+    KERNEL_C4 = 3
+    KERNEL_C6 = 4
+
+cdef inline double kernel_support(int kind) noexcept nogil:
+    if kind == KERNEL_M6:
+        return 3.0
+    return 2.0
+
+cdef inline double kernel_norm(int kind, int dim) noexcept nogil:
+    cdef double pi = 3.141592653589793
+    if kind == KERNEL_M4:
+        if dim == 1:
+            return 2.0 / 3.0
+        if dim == 2:
+            return 10.0 / (7.0 * pi)
+        return 1.0 / pi
+    if kind == KERNEL_M6:
+        if dim == 1:
+            return 1.0 / 120.0
+        if dim == 2:
+            return 7.0 / (478.0 * pi)
+        return 1.0 / (120.0 * pi)
+    # Wendland, written for support H = 2h: sigma_h = sigma_H / 2^d
+    if kind == KERNEL_C2:
+        if dim == 1:
+            return 5.0 / 8.0
+        if dim == 2:
+            return 7.0 / (4.0 * pi)
+        return 21.0 / (16.0 * pi)
+    if kind == KERNEL_C4:
+        if dim == 1:
+            return 3.0 / 4.0
+        if dim == 2:
+            return 9.0 / (4.0 * pi)
+        return 495.0 / (256.0 * pi)
+    if dim == 1:
+        return 55.0 / 64.0
+    if dim == 2:
+        return 39.0 / (14.0 * pi)
+    return 1365.0 / (512.0 * pi)
+
+cdef inline void kernel_f(int kind, int dim, double q, double* f, double* df) noexcept nogil:
+    """Dimensionless kernel f(q) and its derivative df/dq (zero outside the support)."""
+    cdef double a, b, c, r, s, s2, s3, s4, s5, s6, s7
+    f[0] = 0.0
+    df[0] = 0.0
+    if kind == KERNEL_M4:
+        if q < 1.0:
+            f[0] = 1.0 - 1.5 * q * q + 0.75 * q * q * q
+            df[0] = -3.0 * q + 2.25 * q * q
+        elif q < 2.0:
+            a = 2.0 - q
+            f[0] = 0.25 * a * a * a
+            df[0] = -0.75 * a * a
+        return
+    if kind == KERNEL_M6:
+        if q >= 3.0:
+            return
+        a = 3.0 - q
+        f[0] = a * a * a * a * a
+        df[0] = -5.0 * a * a * a * a
+        if q < 2.0:
+            b = 2.0 - q
+            f[0] -= 6.0 * b * b * b * b * b
+            df[0] += 30.0 * b * b * b * b
+            if q < 1.0:
+                c = 1.0 - q
+                f[0] += 15.0 * c * c * c * c * c
+                df[0] -= 75.0 * c * c * c * c
+        return
+    if q >= 2.0:
+        return
+    r = 0.5 * q
+    s = 1.0 - r
+    s2 = s * s
+    s3 = s2 * s
+    s4 = s2 * s2
+    s5 = s4 * s
+    s6 = s3 * s3
+    s7 = s6 * s
+    # derivatives are d/dr, halved for d/dq
+    if dim == 1:
+        if kind == KERNEL_C2:
+            f[0] = s3 * (1.0 + 3.0 * r)
+            df[0] = 0.5 * (-12.0 * r * s2)
+        elif kind == KERNEL_C4:
+            f[0] = s5 * (1.0 + 5.0 * r + 8.0 * r * r)
+            df[0] = 0.5 * (-14.0 * r * s4 * (1.0 + 4.0 * r))
+        else:
+            f[0] = s7 * (1.0 + 7.0 * r + 19.0 * r * r + 21.0 * r * r * r)
+            df[0] = 0.5 * (-6.0 * r * s6 * (3.0 + 18.0 * r + 35.0 * r * r))
+    else:
+        if kind == KERNEL_C2:
+            f[0] = s4 * (1.0 + 4.0 * r)
+            df[0] = 0.5 * (-20.0 * r * s3)
+        elif kind == KERNEL_C4:
+            f[0] = s6 * (1.0 + 6.0 * r + 35.0 / 3.0 * r * r)
+            df[0] = 0.5 * (-56.0 / 3.0 * r * s5 * (1.0 + 5.0 * r))
+        else:
+            f[0] = s7 * s * (1.0 + 8.0 * r + 25.0 * r * r + 32.0 * r * r * r)
+            df[0] = 0.5 * (-22.0 * r * s7 * (1.0 + 7.0 * r + 16.0 * r * r))

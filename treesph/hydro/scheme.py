@@ -1,0 +1,103 @@
+"""The SPH scheme as the integrator sees it.
+
+A hydro scheme provides `compute(particles, tree, active)` (density with the
+smoothing-length iteration, then accelerations, du/dt and signal velocities of
+the active particles) and `timestep(particles, active)` (Courant condition).
+ASPH and tensor SPH provide the same two methods; parallelism and time
+integration live elsewhere (the SWIFT layout).
+"""
+import numpy as np
+
+from treesph.errors import RunError
+
+from treesph.hydro import sph
+from treesph.hydro.eos import make_eos
+from treesph.tree.api import DEFAULT_NEIGHBOR_GROUP
+from treesph.tree.neighbors import neighbor_search
+
+
+class SPHScheme:
+    name = "sph"
+
+    def __init__(self, scene, box3):
+        hydro = scene["hydro"]
+        self.dim = scene["scene"]["dimension"]
+        self.kernel = hydro["kernel"]
+        self.eta = hydro["eta"]
+        self.support = sph.support_factor(self.kernel)
+        self.tolerance = hydro["h_tolerance"]
+        self.max_iterations = hydro["h_max_iterations"]
+        self.margin = hydro["list_margin"]
+        self.symmetrisation = hydro["symmetrisation"]
+        self.eos = make_eos(hydro)
+        visc = scene["viscosity"]
+        self.switch = visc["switch"]
+        self.use_balsara = visc["balsara"] or visc["switch"] == "balsara"
+        self.alpha0 = visc["alpha"]
+        self.alpha_min = visc["alpha_min"]
+        self.alpha_max = visc["alpha_max"]
+        self.decay = visc["decay"]
+        self.alpha_u = scene["conductivity"]["alpha"]
+        self.courant = scene["integrator"]["courant"]
+        self.box3 = np.ascontiguousarray(box3, dtype=np.float64)
+        #: neighbour lists of the last compute (key order), for the time-step limiter
+        self.offsets = None
+        self.index = None
+        self.list_rebuilds = 0
+
+    def initialise(self, p):
+        p.alpha[:] = self.alpha0 if self.switch != "morris_monaghan" else max(self.alpha0, self.alpha_min)
+        self.update_eos(p)
+
+    def update_eos(self, p, mask=slice(None)):
+        p.pressure[mask] = self.eos.pressure(p.rho[mask], p.u[mask])
+        p.sound_speed[mask] = self.eos.sound_speed(p.rho[mask], p.u[mask])
+
+    def compute(self, p, tree, active):
+        """Density, pressure and forces of the active particles (arrays in key order)."""
+        act = active.view(np.uint8) if active.dtype == bool else active.astype(np.uint8)
+        list_radius = self.support * p.h * (1.0 + self.margin)
+        converged = np.zeros(p.n, dtype=np.uint8)
+        for attempt in range(20):
+            offsets, index, _ = neighbor_search(tree, list_radius, True, DEFAULT_NEIGHBOR_GROUP, False, act)
+            need = sph.density(p.pos, p.vel, p.mass, p.h, act, offsets, index, list_radius, self.box3, self.dim,
+                               self.kernel, self.eta, self.tolerance, self.max_iterations, p.rho, p.omega,
+                               p.div_v, p.curl_v, p.neighbours, converged)
+            if need == 0:
+                break
+            # h outgrew the lists of some particles (or needs more iterations): longer
+            # lists for those, then iterate them again from where they stopped
+            self.list_rebuilds += 1
+            grow = act.astype(bool) & (converged == 0)
+            list_radius[grow] = np.maximum(list_radius[grow], self.support * p.h[grow] * (1.0 + self.margin))
+        else:
+            bad = np.flatnonzero(act.astype(bool) & (converged == 0))
+            raise RunError(f"the smoothing-length iteration did not converge for {bad.size} particle(s), "
+                               f"e.g. ID {int(p.ids[bad[0]])} (h = {p.h[bad[0]]:.4g})")
+        self.offsets, self.index = offsets, index
+        mask = active
+        self.update_eos(p, mask)
+        if self.use_balsara:
+            curl = np.linalg.norm(p.curl_v[mask], axis=1)
+            div = np.abs(p.div_v[mask])
+            p.balsara[mask] = div / (div + curl + 1e-4 * p.sound_speed[mask] / p.h[mask])
+        sph.forces(p.pos, p.vel, p.mass, p.h, p.rho, p.omega, p.pressure, p.sound_speed, p.u, p.alpha,
+                   p.balsara, act, offsets, index, self.box3, self.dim, self.kernel, self.symmetrisation,
+                   self.alpha_u, p.acc, p.du_dt, p.v_signal)
+        if not self.eos.evolves_energy:
+            p.du_dt[mask] = 0.0
+
+    def update_alpha(self, p, active, dt):
+        """Morris & Monaghan (1997): d alpha/dt = max(-div v, 0) - (alpha - alpha_min) / tau,
+        tau = h / (decay c), over the step just completed, clipped to [alpha_min, alpha_max]."""
+        if self.switch != "morris_monaghan":
+            return
+        a = p.alpha[active]
+        tau = p.h[active] / (self.decay * np.maximum(p.sound_speed[active], 1e-300))
+        source = np.maximum(-p.div_v[active], 0.0)
+        a = a + (source - (a - self.alpha_min) / tau) * dt
+        p.alpha[active] = np.clip(a, self.alpha_min, self.alpha_max)
+
+    def timestep(self, p, active):
+        """Courant condition dt = C h / v_signal for the active particles."""
+        return self.courant * p.h[active] / np.maximum(p.v_signal[active], 1e-300)

@@ -1,0 +1,290 @@
+"""SPH pair loops: density with adaptive smoothing length, and the force pass.
+
+Both run over the tree's neighbour lists (CSR, key order, int32 indices) for
+the active particles only; every array is in key order, positions padded to
+three components.  Formulas follow Price (2012, J. Comput. Phys. 231, 759),
+"Smoothed particle hydrodynamics and magnetohydrodynamics":
+
+density      rho_i = sum_j m_j W(r_ij, h_i),  h_i = eta (m_i / rho_i)^(1/d)   (eqs. 10, 13)
+grad-h       Omega_i = 1 - dh/drho sum_j m_j dW_ij/dh_i                        (eq. 27)
+momentum     dv_i/dt = -sum_j m_j [P_i/(Omega_i rho_i^2) grad W_ij(h_i)
+                                   + P_j/(Omega_j rho_j^2) grad W_ij(h_j)]   (eq. 35)
+energy       du_i/dt = P_i/(Omega_i rho_i^2) sum_j m_j v_ij . grad W_ij(h_i)   (eq. 36)
+
+Other symmetrisations (as Owen's and Swegle's codes allowed, seed proceedings):
+"standard" (P_i/rho_i^2 + P_j/rho_j^2) and "owen" (P_i + P_j)/(rho_i rho_j),
+both with the mean kernel gradient; energy equations chosen so total energy is
+conserved pair by pair.
+
+Artificial viscosity (Monaghan 1997, signal velocity form) for approaching
+pairs, w_ij = v_ij . r_ij / |r_ij| < 0:
+    v_sig = (c_i + c_j)/2 - 2 w_ij      (beta = 2 alpha)
+    Pi_ij = -alpha_ij v_sig w_ij / rho_ij,  alpha_ij = (alpha_i + alpha_j)/2 * (f_i + f_j)/2
+with f the Balsara (1995) factor (1 when the switch is off).  Artificial
+conductivity (Price 2008): du_i/dt += sum_j m_j alpha_u v_u (u_i - u_j) F_ij / rho_ij,
+v_u = sqrt(|P_i - P_j| / rho_ij), F_ij = mean of dW/dr.
+"""
+import numpy as np
+cimport numpy as cnp
+from libc.stdint cimport int64_t, int32_t, uint8_t
+from libc.math cimport sqrt, fabs
+
+from treesph.hydro.kernels cimport kernel_f, kernel_norm, kernel_support
+
+cnp.import_array()
+
+KERNELS = {"m4": 0, "m6": 1, "wendland_c2": 2, "wendland_c4": 3, "wendland_c6": 4}
+SYMMETRISATIONS = {"variational": 0, "standard": 1, "owen": 2}
+
+
+def support_factor(str kernel):
+    """Support radius in units of h."""
+    return kernel_support(KERNELS[kernel])
+
+
+def evaluate_kernel(str kernel, int dim, q, double h=1.0):
+    """W(q h, h) and dW/dr for an array of q (tests, plots)."""
+    cdef int kind = KERNELS[kernel]
+    cdef double[::1] qq = np.ascontiguousarray(q, dtype=np.float64).ravel()
+    w = np.empty(qq.shape[0])
+    dw = np.empty(qq.shape[0])
+    cdef double[::1] wv = w
+    cdef double[::1] dwv = dw
+    cdef double f, df, norm = kernel_norm(kind, dim) / h ** dim
+    cdef Py_ssize_t k
+    for k in range(qq.shape[0]):
+        kernel_f(kind, dim, qq[k], &f, &df)
+        wv[k] = norm * f
+        dwv[k] = norm * df / h
+    return w, dw
+
+
+cdef inline double _min_image(double dx, double L) noexcept nogil:
+    if L > 0.0:
+        if dx > 0.5 * L:
+            dx -= L
+        elif dx < -0.5 * L:
+            dx += L
+    return dx
+
+
+cdef inline double _pow_int(double x, int d) noexcept nogil:
+    if d == 1:
+        return x
+    if d == 2:
+        return x * x
+    return x * x * x
+
+
+def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1] mass,
+            double[::1] h, const uint8_t[::1] active, const int64_t[::1] offsets, const int32_t[::1] index,
+            const double[::1] list_radius, const double[::1] box, int dim, str kernel, double eta,
+            double tolerance, int max_iterations,
+            double[::1] rho, double[::1] omega, double[::1] div_v, double[:, ::1] curl_v,
+            double[::1] neighbours, uint8_t[::1] converged):
+    """Solve h_i = eta (m_i/rho_i)^(1/d) with rho_i by summation, for active, unconverged i.
+
+    Newton-Raphson on f(h) = rho_sum(h) - m (eta/h)^d, with bisection inside
+    the bracket whenever a Newton step leaves it.  A particle whose support
+    R h outgrows its neighbour list (`list_radius`) stops with converged = 0
+    and is handed back for a longer list; converged = 1 when |dh|/h < tolerance.
+    Then rho, Omega, div v, curl v and the neighbour count at the final h.
+    Returns the number of particles that need a longer list.
+    """
+    cdef int kind = KERNELS[kernel]
+    cdef double R = kernel_support(kind)
+    cdef double sigma = kernel_norm(kind, dim)
+    cdef Py_ssize_t n = pos.shape[0], i
+    cdef int64_t k, j
+    cdef int it
+    cdef double hi, lo, hh, Hs, H2, rs, drs, rh, F, dF, hnew, dx, dy, dz, r2, r, q, f, df, w, dwdh
+    cdef double inv_h, inv_hd, norm_d, fac, dvx, dvy, dvz, gx, gy, gz, dv, cx, cy, cz, count
+    cdef double Lx = box[0], Ly = box[1], Lz = box[2]
+    cdef double grow = 2.0 ** (1.0 / dim)
+    cdef int64_t need_longer = 0
+    cdef bint done
+    with nogil:
+        for i in range(n):
+            if not active[i] or converged[i]:
+                continue
+            hh = h[i]
+            lo = 0.0
+            hi = 1e300
+            done = False
+            for it in range(max_iterations):
+                Hs = R * hh
+                if Hs > list_radius[i]:
+                    break
+                # every sum at this h; if the Newton step from it is below the
+                # tolerance, h and these sums are kept together (Price 2012, sec. 2.3)
+                H2 = Hs * Hs
+                inv_h = 1.0 / hh
+                inv_hd = _pow_int(inv_h, dim)
+                kernel_f(kind, dim, 0.0, &f, &df)
+                rs = mass[i] * sigma * inv_hd * f
+                drs = -mass[i] * sigma * inv_hd * inv_h * dim * f
+                dv = 0.0
+                cx = 0.0
+                cy = 0.0
+                cz = 0.0
+                count = 0.0
+                for k in range(offsets[i], offsets[i + 1]):
+                    j = index[k]
+                    dx = _min_image(pos[i, 0] - pos[j, 0], Lx)
+                    dy = _min_image(pos[i, 1] - pos[j, 1], Ly)
+                    dz = _min_image(pos[i, 2] - pos[j, 2], Lz)
+                    r2 = dx * dx + dy * dy + dz * dz
+                    if r2 >= H2:
+                        continue
+                    count += 1.0
+                    r = sqrt(r2)
+                    q = r * inv_h
+                    kernel_f(kind, dim, q, &f, &df)
+                    rs += mass[j] * sigma * inv_hd * f
+                    # dW/dh = -(sigma / h^(d+1)) (d f + q df/dq)
+                    drs -= mass[j] * sigma * inv_hd * inv_h * (dim * f + q * df)
+                    if r > 0.0:
+                        # grad_i W = (x_ij / r) dW/dr, dW/dr = sigma df / h^(d+1)
+                        fac = mass[j] * sigma * inv_hd * inv_h * df / r
+                        gx = fac * dx
+                        gy = fac * dy
+                        gz = fac * dz
+                        dvx = vel[i, 0] - vel[j, 0]
+                        dvy = vel[i, 1] - vel[j, 1]
+                        dvz = vel[i, 2] - vel[j, 2]
+                        dv += dvx * gx + dvy * gy + dvz * gz
+                        cx += dvy * gz - dvz * gy
+                        cy += dvz * gx - dvx * gz
+                        cz += dvx * gy - dvy * gx
+                rh = mass[i] * _pow_int(eta * inv_h, dim)
+                F = rs - rh
+                dF = drs + dim * rh * inv_h
+                if F < 0.0:
+                    lo = hh
+                else:
+                    hi = hh
+                hnew = hh - F / dF if dF > 0.0 else -1.0
+                if not (hnew > lo and hnew < hi):
+                    hnew = hh * grow if hi >= 1e300 else 0.5 * (lo + hi)
+                if fabs(hnew - hh) < tolerance * hh:
+                    done = True
+                    break
+                hh = hnew
+            h[i] = hh
+            if not done:
+                converged[i] = 0
+                need_longer += 1
+                continue
+            converged[i] = 1
+            rho[i] = rs
+            omega[i] = 1.0 + hh / (dim * rs) * drs
+            # div v = -1/(Omega rho) sum m_j v_ij . grad_i W_ij(h_i)  (Price 2012, eq. 47)
+            div_v[i] = -dv / (omega[i] * rs)
+            curl_v[i, 0] = -cx / (omega[i] * rs)
+            curl_v[i, 1] = -cy / (omega[i] * rs)
+            curl_v[i, 2] = -cz / (omega[i] * rs)
+            neighbours[i] = count
+    return need_longer
+
+
+def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1] mass,
+           const double[::1] h, const double[::1] rho, const double[::1] omega, const double[::1] pressure,
+           const double[::1] sound_speed, const double[::1] u, const double[::1] alpha,
+           const double[::1] balsara, const uint8_t[::1] active, const int64_t[::1] offsets,
+           const int32_t[::1] index, const double[::1] box, int dim, str kernel, str symmetrisation,
+           double alpha_u, double[:, ::1] acc, double[::1] du_dt, double[::1] v_signal):
+    """Hydrodynamic accelerations, du/dt and the largest signal velocity of each active particle.
+
+    Pairs with |r_ij| < max(R h_i, R h_j) contribute; the neighbour lists must
+    hold them (symmetric search).  acc, du_dt, v_signal are overwritten for
+    active particles only.
+    """
+    cdef int kind = KERNELS[kernel]
+    cdef int form = SYMMETRISATIONS[symmetrisation]
+    cdef double R = kernel_support(kind)
+    cdef double sigma = kernel_norm(kind, dim)
+    cdef Py_ssize_t n = pos.shape[0], i
+    cdef int64_t k, j
+    cdef double Lx = box[0], Ly = box[1], Lz = box[2]
+    cdef double Hi, Hj, dx, dy, dz, r2, r, inv_r, q, f, df, dWi, dWj, dWbar, ex, ey, ez
+    cdef double vx, vy, vz, w, pi_term, pj_term, fpair, de, ax, ay, az, du, vsig_max, vs
+    cdef double rho_bar, visc, alpha_ij, vsig_u, hmax, inv_hi, inv_hj, Hmax
+    with nogil:
+        for i in range(n):
+            if not active[i]:
+                continue
+            Hi = R * h[i]
+            inv_hi = 1.0 / h[i]
+            ax = 0.0
+            ay = 0.0
+            az = 0.0
+            du = 0.0
+            vsig_max = 0.0
+            pi_term = pressure[i] / (omega[i] * rho[i] * rho[i])
+            for k in range(offsets[i], offsets[i + 1]):
+                j = index[k]
+                if j == i:
+                    continue
+                Hj = R * h[j]
+                dx = _min_image(pos[i, 0] - pos[j, 0], Lx)
+                dy = _min_image(pos[i, 1] - pos[j, 1], Ly)
+                dz = _min_image(pos[i, 2] - pos[j, 2], Lz)
+                r2 = dx * dx + dy * dy + dz * dz
+                Hmax = Hi if Hi > Hj else Hj
+                if r2 >= Hmax * Hmax or r2 == 0.0:
+                    continue
+                r = sqrt(r2)
+                inv_r = 1.0 / r
+                ex = dx * inv_r
+                ey = dy * inv_r
+                ez = dz * inv_r
+                dWi = 0.0
+                if r < Hi:
+                    kernel_f(kind, dim, r * inv_hi, &f, &df)
+                    dWi = sigma * _pow_int(inv_hi, dim) * inv_hi * df
+                dWj = 0.0
+                if r < Hj:
+                    inv_hj = 1.0 / h[j]
+                    kernel_f(kind, dim, r * inv_hj, &f, &df)
+                    dWj = sigma * _pow_int(inv_hj, dim) * inv_hj * df
+                dWbar = 0.5 * (dWi + dWj)
+                vx = vel[i, 0] - vel[j, 0]
+                vy = vel[i, 1] - vel[j, 1]
+                vz = vel[i, 2] - vel[j, 2]
+                w = vx * ex + vy * ey + vz * ez
+                # pressure: fpair multiplies e_ij (acc += -m_j fpair e), de adds to du/dt
+                if form == 0:
+                    pj_term = pressure[j] / (omega[j] * rho[j] * rho[j])
+                    fpair = pi_term * dWi + pj_term * dWj
+                    de = pi_term * w * dWi
+                elif form == 1:
+                    pj_term = pressure[i] / (rho[i] * rho[i]) + pressure[j] / (rho[j] * rho[j])
+                    fpair = pj_term * dWbar
+                    de = 0.5 * pj_term * w * dWbar
+                else:
+                    pj_term = (pressure[i] + pressure[j]) / (rho[i] * rho[j])
+                    fpair = pj_term * dWbar
+                    de = 0.5 * pj_term * w * dWbar
+                vs = sound_speed[i] + sound_speed[j] - 3.0 * (w if w < 0.0 else 0.0)
+                if vs > vsig_max:
+                    vsig_max = vs
+                rho_bar = 0.5 * (rho[i] + rho[j])
+                if w < 0.0:
+                    alpha_ij = 0.25 * (alpha[i] + alpha[j]) * (balsara[i] + balsara[j])
+                    visc = -alpha_ij * (0.5 * (sound_speed[i] + sound_speed[j]) - 2.0 * w) * w / rho_bar
+                    fpair += visc * dWbar
+                    de += 0.5 * visc * w * dWbar
+                if alpha_u > 0.0:
+                    vsig_u = sqrt(fabs(pressure[i] - pressure[j]) / rho_bar)
+                    de += alpha_u * vsig_u * (u[i] - u[j]) * dWbar / rho_bar
+                ax -= mass[j] * fpair * ex
+                ay -= mass[j] * fpair * ey
+                az -= mass[j] * fpair * ez
+                du += mass[j] * de
+            acc[i, 0] = ax
+            acc[i, 1] = ay
+            acc[i, 2] = az
+            du_dt[i] = du
+            if vsig_max == 0.0:
+                vsig_max = 2.0 * sound_speed[i]
+            v_signal[i] = vsig_max

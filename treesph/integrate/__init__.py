@@ -1,0 +1,1 @@
+"""Time integration: kick-drift-kick leapfrog with hierarchical block time steps."""

@@ -1,0 +1,13 @@
+"""Initial conditions: one module per scene generator, each with
+
+* ``PARAMETERS``: the schema of its ``[initial_conditions]`` table,
+* ``check(scene)``: cross-checks against the rest of the scene (SceneError),
+* ``build(scene)``: (ParticleSet, periods (d,) with inf on open axes, info dict).
+"""
+from treesph.scenes import noh, sedov, shocktube
+
+GENERATORS = {
+    "shocktube": shocktube,
+    "sedov": sedov,
+    "noh": noh,
+}

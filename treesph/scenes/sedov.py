@@ -1,0 +1,54 @@
+"""Sedov-Taylor point explosion in 2D or 3D (1D allowed: a planar blast).
+
+A cell-centred cubic lattice of `n_per_axis`^d particles fills the periodic
+box [0, box_length)^d at uniform density with a tiny ambient pressure; the
+blast energy is deposited as internal energy in the particles around the box
+centre, weighted by the M4 kernel of the lattice's smoothing length (a
+standard smooth start; the total is exactly `energy`).
+"""
+import numpy as np
+
+from treesph.config import Field, SceneError
+from treesph.scenes.lattice import cubic, gas
+
+PARAMETERS = {
+    "n_per_axis": Field("int", 32, minimum=8),
+    "box_length": Field("float", 1.0, above=0.0),
+    "density": Field("float", 1.0, above=0.0),
+    "ambient_pressure": Field("float", 1e-6, above=0.0),
+    "energy": Field("float", 1.0, above=0.0),
+    "injection_smoothing": Field("float", 1.0, above=0.0,
+                                 doc="energy spread over the M4 kernel of this many lattice smoothing lengths"),
+}
+
+
+def check(scene):
+    if scene["physics"]["boundary"] != "periodic":
+        raise SceneError("initial_conditions = 'sedov' needs physics.boundary = 'periodic'")
+    if scene["hydro"]["eos"] != "ideal":
+        raise SceneError(f"initial_conditions = 'sedov' needs hydro.eos = 'ideal', got {scene['hydro']['eos']!r}")
+
+
+def _m4(q):
+    w = np.where(q < 1.0, 1.0 - 1.5 * q ** 2 + 0.75 * q ** 3, 0.25 * np.clip(2.0 - q, 0.0, None) ** 3)
+    return np.where(q < 2.0, w, 0.0)
+
+
+def build(scene):
+    ic = scene["initial_conditions"]
+    dim = scene["scene"]["dimension"]
+    gamma = scene["hydro"]["gamma"]
+    n, L = ic["n_per_axis"], ic["box_length"]
+    dx = L / n
+    pos = cubic([n] * dim, [dx] * dim, [0.0] * dim)
+    mass = ic["density"] * dx ** dim
+    u_ambient = ic["ambient_pressure"] / ((gamma - 1.0) * ic["density"])
+    centre = np.full(dim, 0.5 * L)
+    r = np.linalg.norm(pos - centre, axis=1)
+    h0 = scene["hydro"]["eta"] * dx * ic["injection_smoothing"]
+    weight = _m4(r / h0)
+    u = u_ambient + ic["energy"] * weight / (mass * weight.sum())
+    particles = gas(pos, mass, ic["density"], u, dim, scene["hydro"]["eta"])
+    info = {"centre": centre, "energy": ic["energy"], "density": ic["density"], "gamma": gamma,
+            "injected_particles": int(np.count_nonzero(weight))}
+    return particles, np.full(dim, L), info

@@ -1,0 +1,77 @@
+"""Riemann problems (Sod and Toro's tests) in 1, 2 and 3D along x.
+
+The box is periodic on every axis, [0, x_length) along x with the left state
+in the first half and the right state in the second: the two interfaces at
+x = x_length / 2 and at x = 0 (= x_length) launch mirror-image wave fans, and
+the middle of the box stays clean until the fastest wave from the far
+interface arrives (for Sod with x_length = 2: beyond t = 0.4).  Equal masses on
+both sides: each side is a lattice whose spacing along x makes its density
+exact, with the same number of particles across y and z on both sides as
+far as the density ratio allows (2 x 2 more on the left for Sod in 3D, where
+the spacing ratio 8^(1/3) = 2 is an integer).
+"""
+import numpy as np
+
+from treesph.config import Field, SceneError
+from treesph.scenes.lattice import cubic, gas
+
+PARAMETERS = {
+    "left_density": Field("float", 1.0, above=0.0),
+    "left_pressure": Field("float", 1.0, above=0.0),
+    "left_velocity": Field("float", 0.0),
+    "right_density": Field("float", 0.125, above=0.0),
+    "right_pressure": Field("float", 0.1, above=0.0),
+    "right_velocity": Field("float", 0.0),
+    "x_length": Field("float", 2.0, above=0.0),
+    "n_left": Field("int", 200, minimum=4, doc="left-state particles along x"),
+    "transverse_left": Field("int", 8, minimum=1, doc="left-state particles across y and z (2D/3D)"),
+}
+
+
+def check(scene):
+    if scene["physics"]["boundary"] != "periodic":
+        raise SceneError("initial_conditions = 'shocktube' needs physics.boundary = 'periodic' "
+                         f"(got {scene['physics']['boundary']!r}): the tube is a periodic box with two interfaces")
+    if scene["hydro"]["eos"] not in ("ideal",):
+        raise SceneError(f"initial_conditions = 'shocktube' needs hydro.eos = 'ideal', got {scene['hydro']['eos']!r}")
+
+
+def build(scene):
+    ic = scene["initial_conditions"]
+    dim = scene["scene"]["dimension"]
+    gamma = scene["hydro"]["gamma"]
+    half = 0.5 * ic["x_length"]
+    dxl = half / ic["n_left"]
+    n_across_l = ic["transverse_left"] if dim > 1 else 1
+    width = n_across_l * dxl                     # y and z extent
+    mass = ic["left_density"] * dxl ** dim
+    # right side: transverse count as close as possible to the ideal spacing, then
+    # the spacing along x that makes the density exact with equal masses
+    ratio = (ic["left_density"] / ic["right_density"]) ** (1.0 / dim)
+    n_across_r = max(1, int(round(n_across_l / ratio))) if dim > 1 else 1
+    dyr = width / n_across_r
+    dxr = mass / (ic["right_density"] * dyr ** (dim - 1))
+    n_right = int(round(half / dxr))
+    if n_right < 2:
+        raise SceneError(f"initial_conditions.n_left = {ic['n_left']} leaves fewer than 2 right-state particles "
+                         "along x; use more particles")
+    dxr = half / n_right
+    mass_r = ic["right_density"] * dxr * dyr ** (dim - 1)
+    left = cubic([ic["n_left"]] + [n_across_l] * (dim - 1), [dxl] + [dxl] * (dim - 1), [0.0] * dim)
+    right = cubic([n_right] + [n_across_r] * (dim - 1), [dxr] + [dyr] * (dim - 1), [half] + [0.0] * (dim - 1))
+    pos = np.vstack([left, right])
+    nl = len(left)
+    is_left = np.arange(len(pos)) < nl
+    density = np.where(is_left, ic["left_density"], ic["right_density"])
+    pressure = np.where(is_left, ic["left_pressure"], ic["right_pressure"])
+    vx = np.where(is_left, ic["left_velocity"], ic["right_velocity"])
+    velocity = np.zeros((len(pos), dim))
+    velocity[:, 0] = vx
+    masses = np.where(is_left, mass, mass_r)
+    u = pressure / ((gamma - 1.0) * density)
+    particles = gas(pos, masses, density, u, dim, scene["hydro"]["eta"], velocity)
+    periods = np.array([ic["x_length"]] + [width] * (dim - 1))
+    info = {"interface": half, "left": (ic["left_density"], ic["left_velocity"], ic["left_pressure"]),
+            "right": (ic["right_density"], ic["right_velocity"], ic["right_pressure"]), "gamma": gamma,
+            "mass_ratio_right_left": mass_r / mass}
+    return particles, periods, info
