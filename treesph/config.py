@@ -236,6 +236,10 @@ def validate_scene(raw, source="scene", default_name="scene"):
     if run["output_interval"] > run["end_time"]:
         raise SceneError(f"{source}: run.output_interval = {run['output_interval']} exceeds run.end_time = "
                          f"{run['end_time']}")
+    n_out = round(run["end_time"] / run["output_interval"])
+    if abs(n_out * run["output_interval"] - run["end_time"]) > 1e-9 * run["end_time"]:
+        raise SceneError(f"{source}: run.end_time = {run['end_time']} must be a whole number of "
+                         f"run.output_interval = {run['output_interval']} (outputs fall on synchronisation points)")
     if not run["output_dir"]:
         run["output_dir"] = str(pathlib.Path("out") / scene["scene"]["name"])
     return scene

@@ -56,10 +56,7 @@ class Simulation:
         run = scene["run"]
         self.max_bins = integ["max_bins"]
         self.out_interval = run["output_interval"]
-        self.n_outputs = int(round(run["end_time"] / self.out_interval))
-        if abs(self.n_outputs * self.out_interval - run["end_time"]) > 1e-9 * run["end_time"]:
-            raise ValueError(f"run.end_time = {run['end_time']} must be a whole number of "
-                             f"run.output_interval = {self.out_interval}")
+        self.n_outputs = int(round(run["end_time"] / self.out_interval))  # whole: checked in config
         # dt_max: the output interval halved until it is below integrator.max_timestep
         k = 0
         if integ["max_timestep"] > 0.0:
@@ -77,6 +74,7 @@ class Simulation:
         self._restarted = restarted
         self._initialised = False
         self._tree = None
+        self._tree_step = -1
         self.timings = {"tree": 0.0, "hydro": 0.0, "gravity": 0.0, "integrate": 0.0, "output": 0.0}
         self.updates = 0
 
@@ -146,13 +144,25 @@ class Simulation:
         return np.left_shift(np.int64(1), (self.max_bins - bins.astype(np.int64)))
 
     # -- the physics of one force evaluation -----------------------------------------------
-    def _build_tree(self):
+    #: rebuild the tree (new keys, new order) when this fraction of particles is active,
+    #: or after this many steps; in between, refit the boxes and moments of the old one
+    REBUILD_ACTIVE_FRACTION = 0.05
+    REBUILD_AFTER_STEPS = 16
+
+    def _build_tree(self, active_fraction=1.0):
+        """The tree of this step and whether it was rebuilt (particles then reordered)."""
         t0 = wallclock.perf_counter()
         p = self.particles
         pos = p.pos[:, :self.dim]
         bad = ~np.isfinite(pos).all(axis=1)
         if bad.any():
             self._fail("position", bad)
+        if (self._tree is not None and active_fraction < self.REBUILD_ACTIVE_FRACTION
+                and self.step_number - self._tree_step < self.REBUILD_AFTER_STEPS):
+            self._tree.refit(p.pos)
+            self.timings["tree"] += wallclock.perf_counter() - t0
+            return self._tree, False
+        self._tree_step = self.step_number
         lo, size = _root_box(pos, self.periods)
         tree = HashedOctTree(p.pos, p.mass, self.dim, lo, size, self.box3, DEFAULT_LEAF_SIZE, tiebreak=p.ids)
         order = tree.order
@@ -160,13 +170,17 @@ class Simulation:
             p.reorder(order)
         self._tree = tree
         self.timings["tree"] += wallclock.perf_counter() - t0
-        return tree
+        return tree, True
 
     def _compute(self, active):
         """Density, forces and gravity of the active particles; every particle's state is current."""
         p = self.particles
-        tree = self._build_tree()
-        active = active[tree.order] if active is not None else np.ones(p.n, dtype=bool)
+        fraction = 1.0 if active is None else active.mean()
+        tree, rebuilt = self._build_tree(fraction)
+        if active is None:
+            active = np.ones(p.n, dtype=bool)
+        elif rebuilt:
+            active = active[tree.order]  # the particles were put in the new key order
         p.acc[active] = 0.0
         if self.hydro is not None:
             t0 = wallclock.perf_counter()
@@ -206,10 +220,14 @@ class Simulation:
         p.potential[active] = pot[active]
 
     def _check_finite(self, active):
+        """Stop on the first non-finite quantity, in the order a NaN spreads (a particle's own
+        state first, then what its neighbours computed from it), so the origin is named."""
         p = self.particles
-        for name in ("acc", "du_dt", "rho", "h", "pressure"):
+        for name in ("u", "vel", "rho", "h", "pressure", "acc", "du_dt"):
             values = getattr(p, name)
-            bad = ~np.isfinite(values.reshape(p.n, -1)).all(axis=1) & active
+            bad = ~np.isfinite(values.reshape(p.n, -1)).all(axis=1)
+            if name not in ("u", "vel"):
+                bad &= active
             if bad.any():
                 self._fail(name, bad)
 
@@ -393,6 +411,9 @@ class Simulation:
     def _output(self):
         t0 = wallclock.perf_counter()
         p = self.particles
+        # every particle is at a step boundary: record the steps about to open
+        p.t_begin[:] = self.time_ticks
+        p.t_end[:] = self.time_ticks + self.dt_ticks(p.bin)
         path = self.output_dir / f"snapshot_{self.output_number:04d}.hdf5"
         units = self.scene["units"]
         state = {"time_ticks": self.time_ticks, "tick": self.tick, "output_number": self.output_number,

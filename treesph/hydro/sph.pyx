@@ -180,9 +180,11 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
             omega[i] = 1.0 + hh / (dim * rs) * drs
             # div v = -1/(Omega rho) sum m_j v_ij . grad_i W_ij(h_i)  (Price 2012, eq. 47)
             div_v[i] = -dv / (omega[i] * rs)
-            curl_v[i, 0] = -cx / (omega[i] * rs)
-            curl_v[i, 1] = -cy / (omega[i] * rs)
-            curl_v[i, 2] = -cz / (omega[i] * rs)
+            # curl v = +1/(Omega rho) sum m_j v_ij x grad_i W_ij(h_i): the antisymmetric
+            # part of the same gradient estimate, d_a v_b = -1/(Omega rho) sum m_j v_ij,b d_a W
+            curl_v[i, 0] = cx / (omega[i] * rs)
+            curl_v[i, 1] = cy / (omega[i] * rs)
+            curl_v[i, 2] = cz / (omega[i] * rs)
             neighbours[i] = count
     return need_longer
 

@@ -125,6 +125,8 @@ def write_snapshot(path, particles, *, time, scene, units, support, periods, sta
         params.attrs["UnitLength_in_cm"] = float(length)
         params.attrs["UnitMass_in_g"] = float(mass)
         params.attrs["UnitVelocity_in_cm_per_s"] = float(velocity)
+        # pynbody reads the time of a run with a Parameters group from there
+        params.attrs["Time_GYR"] = header.attrs["Time_GYR"]
     os.replace(tmp, path)
 
 

@@ -367,6 +367,27 @@ cdef class HashedOctTree:
     cdef TreeData* ptr(self):
         return &self.data
 
+    def refit(self, pos3):
+        """Move the particles (key order kept) and recompute the cells' boxes and moments.
+
+        The cell structure stays as built: particles that drifted out of their
+        geometric cell leave their keys stale, but every walk reads only what
+        is recomputed here from the actual positions (bounding boxes; moments,
+        bmax, B3, B4), so results stay exact; only efficiency decays, and a
+        simulation rebuilds every few steps.
+        """
+        cdef double[:, ::1] src = np.ascontiguousarray(pos3, dtype=np.float64)
+        cdef double[:, ::1] dst = self.pos
+        if src.shape[0] != dst.shape[0] or src.shape[1] != 3:
+            raise ValueError(f"refit needs positions of shape ({dst.shape[0]}, 3), got {tuple(pos3.shape)}")
+        dst[...] = src
+        with nogil:
+            _bounding_boxes(&self.data)
+        if self.data.cell_mass != NULL:
+            with nogil:
+                _moments(&self.data)
+            self.moment_builds += 1
+
     @property
     def n_cells(self):
         return self.data.n_cells

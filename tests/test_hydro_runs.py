@@ -1,0 +1,120 @@
+"""Hydrodynamics against exact solutions, conservation, and the cost of switched-off physics."""
+import pathlib
+
+import numpy as np
+import pytest
+
+from treesph.exact import noh, riemann
+from treesph.exact.norms import norms
+from treesph.exact.sedov import SedovSolution
+from treesph.io import load
+from treesph.simulation import Simulation
+
+RUNS = pathlib.Path(__file__).resolve().parents[1] / "runs"
+
+
+def run(scene, tmp_path, **overrides):
+    overrides.setdefault("run", {})
+    overrides["run"] = {"output_dir": str(tmp_path), **overrides["run"]}
+    return Simulation.from_scene(RUNS / scene, quiet=True, **overrides).run()
+
+
+def sod_l1(sim):
+    p = sim.particles
+    x = p.pos[:, 0]
+    info = sim.info
+    rho, u, pr, e = riemann.shocktube_profile(x, sim.time, info["interface"], info["left"], info["right"],
+                                              info["gamma"], period=sim.periods[0])
+    window = np.abs(x - info["interface"]) < 0.5
+    return {name: norms(values[window], exact[window])["L1"]
+            for name, values, exact in (("rho", p.rho, rho), ("v", p.vel[:, 0], u),
+                                        ("P", p.pressure, pr), ("u", p.u, e))}
+
+
+@pytest.fixture(scope="module")
+def sod_runs(tmp_path_factory):
+    out = {}
+    for n in (100, 400):
+        out[n] = run("sod_1d.toml", tmp_path_factory.mktemp(f"sod{n}"), initial_conditions={"n_left": n})
+    return out
+
+
+def test_sod_1d_against_exact_riemann_solution(sod_runs):
+    errors = sod_l1(sod_runs[400])
+    # measured 0.0056 at 450 particles (Spheral's 1D reference quality, see README)
+    assert errors["rho"] < 0.01
+    assert errors["v"] < 0.02 and errors["P"] < 0.01
+
+
+def test_sod_1d_converges(sod_runs):
+    coarse, fine = sod_l1(sod_runs[100])["rho"], sod_l1(sod_runs[400])["rho"]
+    # SPH converges at first order or slower through discontinuities: 4x the particles, >= 2x smaller error
+    assert fine < coarse / 2.0, (coarse, fine)
+
+
+def test_sod_conserves_energy_and_momentum(sod_runs):
+    sim = sod_runs[400]
+    de, dp = sim.conservation()
+    assert abs(de) < 1e-4
+    p = sim.particles
+    assert np.linalg.norm(sim.total_momentum()) < 1e-13 * np.sum(p.mass * np.abs(p.vel[:, 0]))
+
+
+def smoothed_peak(r, rho, width):
+    """Radius of the maximum of the Gaussian-smoothed radial density profile."""
+    grid = np.linspace(r.min(), r.max(), 2000)
+    k = np.exp(-0.5 * ((grid[:, None] - r[None, :]) / width) ** 2)
+    return grid[np.argmax((k * rho).sum(1) / k.sum(1))]
+
+
+def test_sedov_3d_shock_radius_and_energy(tmp_path):
+    sim = run("sedov_3d.toml", tmp_path, initial_conditions={"n_per_axis": 40}, run={"output_interval": 0.05})
+    p = sim.particles
+    r = np.linalg.norm(p.pos - 0.5, axis=1)
+    shell = (r > 0.2) & (r < 0.45)
+    h = np.median(p.h[r > 0.4])
+    exact = SedovSolution(5.0 / 3.0, 3).shock_radius(1.0, 1.0, sim.time)
+    measured = smoothed_peak(r[shell], p.rho[shell], 0.5 * h)
+    assert abs(measured / exact - 1) < 0.03, (measured, exact)
+    # individual time steps (several bins, limiter, wake-ups) conserve total energy
+    assert len(np.unique(p.bin)) > 3
+    de, _ = sim.conservation()
+    assert abs(de) < 1e-3
+    # a pure hydro run never builds multipole moments
+    assert not sim._tree.has_moments and sim._tree.moment_builds == 0
+
+
+def test_noh_2d_post_shock_density(tmp_path):
+    sim = run("noh_2d.toml", tmp_path, initial_conditions={"n_across": 100})
+    p = sim.particles
+    r = np.linalg.norm(p.pos[:, :2], axis=1)
+    exact = noh.profile(0.14, sim.time, 5.0 / 3.0, 2)[0]
+    assert exact == pytest.approx(16.0)
+    post = (r > 0.1) & (r < 0.18)   # away from the wall-heated centre and the shock at R = 0.2
+    assert np.median(p.rho[post]) == pytest.approx(exact, rel=0.10)
+    pre = (r > 0.3) & (r < 0.6)
+    assert np.allclose(np.median(p.rho[pre] / noh.profile(r[pre], sim.time, 5.0 / 3.0, 2)[0]), 1.0, atol=0.05)
+
+
+def test_exact_solutions_reference_values():
+    # Toro's star state for Sod; Sedov xi0 (REFERENCE.md); Noh's jump
+    p, u = riemann.solve((1.0, 0.0, 1.0), (0.125, 0.0, 0.1), 1.4)
+    assert p == pytest.approx(0.30313, abs=1e-5) and u == pytest.approx(0.92745, abs=1e-5)
+    p, u = riemann.solve((1.0, 0.0, 1.0), (0.125, 0.0, 0.1), 5.0 / 3.0)
+    assert p == pytest.approx(0.29395, abs=1e-5) and u == pytest.approx(0.84119, abs=1e-5)
+    rho, _, _ = riemann.sample(np.array([-0.1, 0.5, 1.2]), (1.0, 0.0, 1.0), (0.125, 0.0, 0.1), 1.4)
+    assert rho[1] == pytest.approx(0.42632, abs=1e-5) and rho[2] == pytest.approx(0.26557, abs=1e-5)
+    assert SedovSolution(5.0 / 3.0, 3).xi0 == pytest.approx(1.15167, abs=2e-5)
+    assert SedovSolution(1.4, 3).xi0 == pytest.approx(1.03275, abs=5e-5)
+    assert SedovSolution(5.0 / 3.0, 3).shock_radius(1.0, 1.0, 0.05) == pytest.approx(0.3475, abs=1e-4)
+    assert noh.shock_radius(0.6, 5.0 / 3.0) == pytest.approx(0.2)
+    assert noh.profile(0.1, 0.6, 5.0 / 3.0, 3)[0] == pytest.approx(64.0)
+
+
+def test_snapshots_of_a_run_are_complete(tmp_path):
+    sim = run("sod_1d.toml", tmp_path, initial_conditions={"n_left": 100})
+    files = sorted(tmp_path.glob("snapshot_*.hdf5"))
+    assert [f.name for f in files] == [f"snapshot_{k:04d}.hdf5" for k in range(5)]
+    last = load(files[-1])
+    assert last.header["Time"] == pytest.approx(0.2)
+    assert not list(tmp_path.glob(".*.tmp"))

@@ -1,0 +1,86 @@
+"""Bad scene files and arguments: a clear error naming the key, the value and what is allowed."""
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from treesph.config import SceneError, load_scene, parse_set
+from treesph.simulation import Simulation
+
+GOOD = """
+[scene]
+dimension = 1
+initial_conditions = "shocktube"
+[physics]
+boundary = "periodic"
+[hydro]
+gamma = 1.4
+[run]
+end_time = 0.1
+"""
+
+
+def scene_file(tmp_path, text):
+    path = tmp_path / "scene.toml"
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def test_good_scene_fills_defaults(tmp_path):
+    scene = load_scene(scene_file(tmp_path, GOOD))
+    assert scene["hydro"]["kernel"] == "m4" and scene["hydro"]["eta"] == 1.2
+    assert scene["run"]["output_interval"] == pytest.approx(0.01)
+    assert scene["initial_conditions"]["n_left"] == 200
+
+
+@pytest.mark.parametrize("edit,message", [
+    (("[hydro]", "[hydro]\nkernal = 'm4'"), r"unknown key 'kernal'; allowed keys: .*kernel"),
+    (("[hydro]", "[hydro]\nkernel = 'm5'"), r"hydro.kernel = 'm5' is not allowed; choose one of 'm4', 'm6'"),
+    (("[hydro]", "[hydro]\neta = 'big'"), r"hydro.eta = 'big' must be a number"),
+    (("[hydro]", "[hydro]\ncourant = 0.3"), r"unknown key 'courant'"),
+    (("end_time = 0.1", "end_time = -1.0"), r"run.end_time = -1.0 must be > 0"),
+    (("end_time = 0.1", ""), r"run.end_time is required"),
+    (("dimension = 1", "dimension = 4"), r"scene.dimension = 4 is not allowed; choose one of 1, 2, 3"),
+    (("\"shocktube\"", "\"shock_tube\""), r"initial_conditions = 'shock_tube' is not allowed; choose one of .*'sedov'"),
+    (("boundary = \"periodic\"", "boundary = \"open\""), r"needs physics.boundary = 'periodic'"),
+    (("[physics]", "[physics]\ngravity = 'tree'"), r"periodic gravity .* not available"),
+    (("[scene]", "[initial_conditions]\nn_left = 2.5\n[scene]"), r"initial_conditions.n_left = 2.5 must be an integer"),
+    (("[scene]", "[viscosity]\nswitch = 'cullen'\n[scene]"), r"viscosity.switch = 'cullen' is not allowed"),
+])
+def test_bad_scene_names_key_value_and_allowed(tmp_path, edit, message):
+    old, new = edit
+    path = scene_file(tmp_path, GOOD.replace(old, new, 1))
+    with pytest.raises(SceneError, match=message):
+        load_scene(path)
+
+
+def test_not_toml_and_missing_file(tmp_path):
+    with pytest.raises(SceneError, match="not valid TOML"):
+        load_scene(scene_file(tmp_path, "[scene\ndimension = 1"))
+    with pytest.raises(SceneError, match="does not exist"):
+        load_scene(tmp_path / "nope.toml")
+
+
+def test_overrides(tmp_path):
+    path = scene_file(tmp_path, GOOD)
+    assert parse_set("hydro.kernel=m6") == (["hydro", "kernel"], "m6")
+    assert parse_set("run.end_time=0.5") == (["run", "end_time"], 0.5)
+    scene = load_scene(path, sets=["hydro.kernel=wendland_c4"], overrides={"run": {"end_time": 0.2}})
+    assert scene["hydro"]["kernel"] == "wendland_c4" and scene["hydro"]["eta"] == 1.5
+    assert scene["run"]["end_time"] == 0.2
+    with pytest.raises(SceneError, match="hydro.kernel = 'xyz' is not allowed"):
+        load_scene(path, sets=["hydro.kernel=xyz"])
+    with pytest.raises(SceneError, match="expected section.key=value"):
+        load_scene(path, sets=["kernel"])
+    with pytest.raises(SceneError, match="must be a whole number"):
+        Simulation.from_scene(path, quiet=True, run={"end_time": 0.1, "output_interval": 0.03})
+
+
+def test_cli_reports_scene_errors_before_running(tmp_path):
+    path = scene_file(tmp_path, GOOD.replace("[hydro]", "[hydro]\nkernel = 'm5'"))
+    res = subprocess.run([sys.executable, "-m", "treesph", "run", str(path), "--out", str(tmp_path / "out")],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2
+    assert "hydro.kernel = 'm5' is not allowed" in res.stderr
+    assert not (tmp_path / "out").exists()
