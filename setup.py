@@ -21,6 +21,7 @@ MODULES = [
     "treesph.gravity.direct",
     "treesph.hydro.sph",
     "treesph.integrate.timesteps",
+    "treesph.integrate.drift",
 ]
 
 compile_args = ["-O3", "-fno-math-errno", "-fno-trapping-math", "-fno-signed-zeros", "-fassociative-math"]

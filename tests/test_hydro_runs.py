@@ -4,7 +4,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from treesph.exact import noh, riemann
+from treesph.exact import exact_profiles, noh, riemann, simulated_profiles
 from treesph.exact.norms import norms
 from treesph.exact.sedov import SedovSolution
 from treesph.io import load
@@ -21,14 +21,11 @@ def run(scene, tmp_path, **overrides):
 
 def sod_l1(sim):
     p = sim.particles
-    x = p.pos[:, 0]
-    info = sim.info
-    rho, u, pr, e = riemann.shocktube_profile(x, sim.time, info["interface"], info["left"], info["right"],
-                                              info["gamma"], period=sim.periods[0])
-    window = np.abs(x - info["interface"]) < 0.5
-    return {name: norms(values[window], exact[window])["L1"]
-            for name, values, exact in (("rho", p.rho, rho), ("v", p.vel[:, 0], u),
-                                        ("P", p.pressure, pr), ("u", p.u, e))}
+    pos = p.pos[:, :1]
+    x, exact = exact_profiles(sim.scene, pos, sim.time)
+    mine = simulated_profiles(sim.scene, pos, p.vel[:, :1], p.rho, p.pressure, p.u)
+    window = np.abs(x - sim.info["interface"]) < 0.5
+    return {name: norms(mine[name][window], exact[name][window])["L1"] for name in exact}
 
 
 @pytest.fixture(scope="module")

@@ -27,6 +27,7 @@ from treesph import validate
 from treesph.config import load_scene, validate_scene
 from treesph.errors import RunError
 from treesph.hydro.scheme import SPHScheme
+from treesph.integrate.drift import drift_and_predict
 from treesph.integrate.timesteps import limit_bins
 from treesph.io.snapshot import GAS_FIELDS, Snapshot, write_snapshot
 from treesph.particles import ParticleSet
@@ -154,9 +155,8 @@ class Simulation:
         t0 = wallclock.perf_counter()
         p = self.particles
         pos = p.pos[:, :self.dim]
-        bad = ~np.isfinite(pos).all(axis=1)
-        if bad.any():
-            self._fail("position", bad)
+        if not np.isfinite(p.pos).all():
+            self._fail("position", ~np.isfinite(pos).all(axis=1))
         if (self._tree is not None and active_fraction < self.REBUILD_ACTIVE_FRACTION
                 and self.step_number - self._tree_step < self.REBUILD_AFTER_STEPS):
             self._tree.refit(p.pos)
@@ -225,9 +225,11 @@ class Simulation:
         p = self.particles
         for name in ("u", "vel", "rho", "h", "pressure", "acc", "du_dt"):
             values = getattr(p, name)
+            if np.isfinite(values).all():  # the common case, without a per-particle mask
+                continue
             bad = ~np.isfinite(values.reshape(p.n, -1)).all(axis=1)
             if name not in ("u", "vel"):
-                bad &= active
+                bad &= active  # inactive particles keep last step's values; they are checked when active
             if bad.any():
                 self._fail(name, bad)
 
@@ -270,14 +272,15 @@ class Simulation:
             limit_bins(active.view(np.uint8), new, self.hydro.offsets, self.hydro.index, 2, wake)
             self._wake(active, wake)
         # a step must start on a multiple of its length
+        mine = new[active].astype(np.int64)
         while True:
-            misaligned = active & (self.time_ticks % self.dt_ticks(new) != 0)
+            misaligned = self.time_ticks % np.left_shift(np.int64(1), self.max_bins - mine) != 0
             if not misaligned.any():
                 break
-            new[misaligned] += 1
-        if new[active].max(initial=0) > self.max_bins:
+            mine[misaligned] += 1
+        if mine.max(initial=0) > self.max_bins:
             raise RunError(f"step {self.step_number}: time bins exceed integrator.max_bins = {self.max_bins}")
-        p.bin[active] = new[active]
+        p.bin[active] = mine
 
     def _wake(self, active, wake):
         """End the steps of inactive particles early (Durier & Dalla Vecchia 2012).
@@ -347,24 +350,15 @@ class Simulation:
         t0 = wallclock.perf_counter()
         t_next = int(p.t_end.min())
         dt = (t_next - self.time_ticks) * self.tick
-        p.pos += p.vel_half * dt
-        for a in range(self.dim):
-            if np.isfinite(self.periods[a]):
-                p.pos[:, a] = np.mod(p.pos[:, a], self.periods[a])
         self.time_ticks = t_next
         self.step_number += 1
         active = p.t_end == t_next
-        # predictions at the new time: v and u of everyone, rho and h of the inactive
-        t_mid = 0.5 * (p.t_begin + p.t_end) * self.tick
-        lag = self.time - t_mid
-        p.vel[:] = p.vel_half + p.acc * lag[:, None]
-        p.u[:] = p.u_half + p.du_dt * lag
+        # drift everyone; predict v and u of everyone, rho and h of the inactive, at the new time
+        drift_and_predict(p.pos, p.vel, p.vel_half, p.acc, p.u, p.u_half, p.du_dt, p.rho, p.h, p.div_v,
+                          p.t_begin, p.t_end, active.view(np.uint8), t_next, self.tick, dt, self.box3, self.dim,
+                          self.hydro is not None)
         if self.hydro is not None:
-            inactive = ~active
-            growth = p.div_v[inactive] * dt
-            p.rho[inactive] *= np.exp(-growth)
-            p.h[inactive] *= np.exp(growth / self.dim)
-            self.hydro.update_eos(p)
+            self.hydro.update_eos(p, ~active)  # the active get theirs after the density pass
         self.timings["integrate"] += wallclock.perf_counter() - t0
         active = self._compute(active)
         t0 = wallclock.perf_counter()

@@ -6,6 +6,8 @@ the active particles) and `timestep(particles, active)` (Courant condition).
 ASPH and tensor SPH provide the same two methods; parallelism and time
 integration live elsewhere (the SWIFT layout).
 """
+import time
+
 import numpy as np
 
 from treesph.errors import RunError
@@ -44,6 +46,7 @@ class SPHScheme:
         self.offsets = None
         self.index = None
         self.list_rebuilds = 0
+        self.timings = {"neighbour search": 0.0, "density": 0.0, "forces": 0.0}
 
     def initialise(self, p):
         p.alpha[:] = self.alpha0 if self.switch != "morris_monaghan" else max(self.alpha0, self.alpha_min)
@@ -59,10 +62,14 @@ class SPHScheme:
         list_radius = self.support * p.h * (1.0 + self.margin)
         converged = np.zeros(p.n, dtype=np.uint8)
         for attempt in range(20):
+            t0 = time.perf_counter()
             offsets, index, _ = neighbor_search(tree, list_radius, True, DEFAULT_NEIGHBOR_GROUP, False, act)
+            t1 = time.perf_counter()
             need = sph.density(p.pos, p.vel, p.mass, p.h, act, offsets, index, list_radius, self.box3, self.dim,
                                self.kernel, self.eta, self.tolerance, self.max_iterations, p.rho, p.omega,
                                p.div_v, p.curl_v, p.neighbours, converged)
+            self.timings["neighbour search"] += t1 - t0
+            self.timings["density"] += time.perf_counter() - t1
             if need == 0:
                 break
             # h outgrew the lists of some particles (or needs more iterations): longer
@@ -81,9 +88,11 @@ class SPHScheme:
             curl = np.linalg.norm(p.curl_v[mask], axis=1)
             div = np.abs(p.div_v[mask])
             p.balsara[mask] = div / (div + curl + 1e-4 * p.sound_speed[mask] / p.h[mask])
+        t0 = time.perf_counter()
         sph.forces(p.pos, p.vel, p.mass, p.h, p.rho, p.omega, p.pressure, p.sound_speed, p.u, p.alpha,
                    p.balsara, act, offsets, index, self.box3, self.dim, self.kernel, self.symmetrisation,
                    self.alpha_u, p.acc, p.du_dt, p.v_signal)
+        self.timings["forces"] += time.perf_counter() - t0
         if not self.eos.evolves_energy:
             p.du_dt[mask] = 0.0
 

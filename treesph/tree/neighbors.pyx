@@ -183,7 +183,10 @@ cdef struct Search:
     Candidates cand
     GroupLists groups      # every group with its candidate leaves (pass 0 builds it)
     IndexBuffer scratch    # hits of the current particle
-    int filling            # 0: count the neighbours of each particle; 1: write them
+    int filling            # 0: count the neighbours of each particle; 1: write them; 2: append in key order
+    int32_t* direct        # filling 2: growable output, rows in key order
+    int64_t direct_n
+    int64_t direct_cap
     int64_t* counts        # (N,) key order, pass 0
     const int64_t* row_offset  # (N+1,) offsets of the output rows, pass 1
     const int64_t* perm    # key order -> output numbering (NULL: key order)
@@ -303,7 +306,8 @@ cdef int _test_group(Search* s, int64_t gi) noexcept nogil:
     """Count (pass 0) or write (pass 1) the neighbours of every particle of group gi."""
     cdef const TreeData* t = s.t
     cdef const GroupLists* g = &s.groups
-    cdef int64_t i, li, leaf, j, k, dst
+    cdef int64_t i, li, leaf, j, k, dst, cap
+    cdef void* p
     cdef int64_t first = g.leaf_end[gi - 1] if gi > 0 else 0
     cdef int a
     cdef double centre[3]
@@ -344,6 +348,18 @@ cdef int _test_group(Search* s, int64_t gi) noexcept nogil:
             k = _test_min_image(i, t.pos[3 * i], t.pos[3 * i + 1], t.pos[3 * i + 2], s.radius[i],
                                 s.symmetric, &s.cand, t.box, s.scratch.data, 0)
         if not s.filling:
+            s.counts[i] = k
+        elif s.filling == 2:
+            if s.direct_n + k > s.direct_cap:
+                cap = 2 * s.direct_cap + k + 4096
+                p = realloc(s.direct, cap * sizeof(int32_t))
+                if p == NULL:
+                    return -1
+                s.direct = <int32_t*>p
+                s.direct_cap = cap
+            for li in range(k):
+                s.direct[s.direct_n + li] = <int32_t>s.scratch.data[li]
+            s.direct_n += k
             s.counts[i] = k
         elif s.perm != NULL:
             dst = s.row_offset[s.perm[i]]
@@ -423,8 +439,10 @@ def neighbor_search(HashedOctTree tree, radius, bint symmetric, Py_ssize_t group
     rows of inactive particles are then left empty (their neighbours are not
     searched, though they may appear as neighbours).  input_order: rows and indices in the caller's
     numbering (tree.order maps key order to it); otherwise in key order.  The
-    descent records each group's candidate leaves once; a counting pass then
-    sizes the rows and a second pass writes straight into the final arrays.
+    descent records each group's candidate leaves once.  In key order one pass
+    appends the rows; in the caller's order a counting pass sizes the rows and
+    a second pass writes straight into the final arrays.  The candidate tests
+    returned count one pass.
     """
     cdef const TreeData* t = tree.ptr()
     cdef int64_t n = t.n_particles
@@ -466,6 +484,8 @@ def neighbor_search(HashedOctTree tree, radius, bint symmetric, Py_ssize_t group
     s.groups.leaves.data = NULL
     s.scratch.n = s.scratch.cap = 0
     s.scratch.data = NULL
+    s.direct = NULL
+    s.direct_n = s.direct_cap = 0
     s.cand.n = s.cand.cap = 0
     s.cand.x = s.cand.y = s.cand.z = s.cand.r = NULL
     s.cand.index = NULL
@@ -484,6 +504,9 @@ def neighbor_search(HashedOctTree tree, radius, bint symmetric, Py_ssize_t group
                 s.lists.n = 1
                 status = _descend(&s, 0, 0, 1)
             if status == 0:
+                # key order: one pass appends the rows as the groups come (they are in key
+                # order); the caller's order needs the counts first, then a second pass
+                s.filling = 0 if input_order else 2
                 for gi in range(s.groups.n):
                     if _test_group(&s, gi) != 0:
                         status = -1
@@ -491,19 +514,22 @@ def neighbor_search(HashedOctTree tree, radius, bint symmetric, Py_ssize_t group
         if status != 0:
             raise MemoryError("neighbour search: out of memory")
         offsets = np.zeros(n + 1, dtype=np.int64)
-        if input_order:
-            in_input_order = np.empty_like(counts)
-            in_input_order[tree.order] = counts
-            np.cumsum(in_input_order, out=offsets[1:])
-        else:
+        if not input_order:
             np.cumsum(counts, out=offsets[1:])
+            index = np.empty(s.direct_n, dtype=np.int32)
+            if s.direct_n:
+                index[:] = np.asarray(<int32_t[:s.direct_n]>s.direct)
+            return offsets, index, int(s.tests)
+        in_input_order = np.empty_like(counts)
+        in_input_order[tree.order] = counts
+        np.cumsum(in_input_order, out=offsets[1:])
         index = np.empty(int(offsets[n]), dtype=np.int32)
         off = offsets
         idx = index
         s.filling = 1
         s.row_offset = &off[0]
         s.index = &idx[0] if idx.shape[0] > 0 else NULL
-        s.perm = &perm[0] if input_order else NULL
+        s.perm = &perm[0]
         with nogil:
             for gi in range(s.groups.n):
                 if _test_group(&s, gi) != 0:
@@ -520,4 +546,5 @@ def neighbor_search(HashedOctTree tree, radius, bint symmetric, Py_ssize_t group
         free(s.cand.z)
         free(s.cand.r)
         free(s.cand.index)
-    return offsets, index, int(s.tests) // 2
+        free(s.direct)
+    return offsets, index, int(s.tests) // 2  # two passes over the same candidates
