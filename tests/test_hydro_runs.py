@@ -115,3 +115,75 @@ def test_snapshots_of_a_run_are_complete(tmp_path):
     last = load(files[-1])
     assert last.header["Time"] == pytest.approx(0.2)
     assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_time_step_limiter_holds_between_neighbours(tmp_path):
+    sim = run("sedov_3d.toml", tmp_path, initial_conditions={"n_per_axis": 16},
+              run={"end_time": 0.01, "output_interval": 0.01})
+    p = sim.particles
+    off, idx = sim.hydro.offsets, sim.hydro.index
+    rows = np.repeat(np.arange(p.n), np.diff(off))
+    # at the final synchronisation every particle was active: no neighbour's step is > 4x shorter
+    assert np.all(p.bin[rows] >= p.bin[idx] - 2)
+    assert p.bin.max() - p.bin.min() >= 3  # the blast does spread the bins
+
+
+@pytest.mark.parametrize("form", ["standard", "owen"])
+def test_other_symmetrisations_run_and_conserve(tmp_path, form):
+    sim = run("sod_1d.toml", tmp_path, initial_conditions={"n_left": 200}, hydro={"symmetrisation": form, "gamma": 1.4})
+    assert sod_l1(sim)["rho"] < 0.015
+    de, _ = sim.conservation()
+    assert abs(de) < 2e-4
+    p = sim.particles
+    assert np.linalg.norm(sim.total_momentum()) < 1e-13 * np.sum(p.mass * np.abs(p.vel[:, 0]))
+
+
+def test_global_time_step_mode_agrees(tmp_path):
+    ind = run("sod_1d.toml", tmp_path / "i", initial_conditions={"n_left": 200})
+    glob = run("sod_1d.toml", tmp_path / "g", initial_conditions={"n_left": 200}, integrator={"timestep": "global"})
+    assert len(np.unique(glob.particles.bin)) == 1
+    assert sod_l1(glob)["rho"] == pytest.approx(sod_l1(ind)["rho"], rel=0.1)
+
+
+def test_viscosity_switches(tmp_path):
+    sim = run("sod_1d.toml", tmp_path, initial_conditions={"n_left": 400},
+              viscosity={"switch": "morris_monaghan", "alpha": 1.0, "alpha_min": 0.1})
+    p = sim.particles
+    x = p.pos[:, 0] - 1.0
+    quiet = (x > -0.45) & (x < -0.3)           # untouched left state: alpha decays to alpha_min
+    assert np.all(np.abs(p.alpha[quiet] - 0.1) < 0.02)
+    shock = np.abs(x - 1.7522 * 0.2) < 0.02     # Sod's shock, x_s = 1.7522 t
+    assert p.alpha[shock].max() > 0.5
+    assert sod_l1(sim)["rho"] < 0.01
+
+
+def test_balsara_factor_separates_shear_from_compression():
+    from treesph.hydro.scheme import SPHScheme
+    from treesph.config import validate_scene
+    from treesph.particles import ParticleSet
+    from treesph.scenes.lattice import cubic
+    from treesph.tree.hot import HashedOctTree
+
+    scene = validate_scene({"scene": {"dimension": 2, "initial_conditions": "sedov"},
+                            "physics": {"boundary": "periodic"}, "viscosity": {"balsara": True},
+                            "run": {"end_time": 1.0}})
+    n = 32
+    pos = cubic([n, n], [1.0 / n] * 2, [0.0, 0.0])
+    for flow, expect in (("shear", 0.0), ("compression", 1.0)):
+        p = ParticleSet(n * n, 2)
+        p.pos[:, :2] = pos
+        if flow == "shear":
+            p.vel[:, 0] = np.sin(2 * np.pi * pos[:, 1])
+        else:
+            p.vel[:, 0] = np.sin(2 * np.pi * pos[:, 0])
+        p.mass[:] = 1.0 / n ** 2
+        p.u[:] = 1.0
+        p.h[:] = 1.2 / n
+        p.rho[:] = 1.0
+        scheme = SPHScheme(scene, np.array([1.0, 1.0, 0.0]))
+        scheme.initialise(p)
+        tree = HashedOctTree(p.pos, p.mass, 2, np.zeros(3), np.array([1.0, 1.0, 1.0]), np.array([1.0, 1.0, 0.0]), 12)
+        p.reorder(tree.order)
+        scheme.compute(p, tree, np.ones(p.n, dtype=bool))
+        moving = np.abs(np.cos(2 * np.pi * (p.pos[:, 1] if flow == "shear" else p.pos[:, 0]))) > 0.5
+        assert np.allclose(p.balsara[moving], expect, atol=0.05), flow

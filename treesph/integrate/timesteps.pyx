@@ -19,19 +19,24 @@ def limit_bins(const uint8_t[::1] active, int16_t[::1] bins, const int64_t[::1] 
     cdef int64_t k, j
     cdef int m, need
     cdef int64_t woken = 0
+    cdef bint changed = True
     with nogil:
         for i in range(n):
             wake[i] = -1
-        for i in range(n):
-            if not active[i]:
-                continue
-            m = bins[i]
-            for k in range(offsets[i], offsets[i + 1]):
-                j = index[k]
-                if bins[j] > m:
-                    m = bins[j]
-            if bins[i] < m - max_log2_ratio:
-                bins[i] = m - max_log2_ratio
+        # raising one bin may oblige its neighbours in turn: sweep to a fixed point
+        while changed:
+            changed = False
+            for i in range(n):
+                if not active[i]:
+                    continue
+                m = bins[i]
+                for k in range(offsets[i], offsets[i + 1]):
+                    j = index[k]
+                    if bins[j] > m:
+                        m = bins[j]
+                if bins[i] < m - max_log2_ratio:
+                    bins[i] = m - max_log2_ratio
+                    changed = True
         for i in range(n):
             if not active[i]:
                 continue
