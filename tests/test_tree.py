@@ -69,6 +69,7 @@ def test_tree_invariants_and_moments(dim, rng):
         assert np.allclose(hot.cell_quad[c], qref, rtol=1e-9, atol=1e-10 * np.abs(qref).max() + 1e-300)
         assert np.isclose(hot.cell_bmax[c], np.sqrt(r2.max()), rtol=1e-12)
         assert np.isclose(hot.cell_b3[c], (m * r2 ** 1.5).sum(), rtol=1e-12)
+        assert np.isclose(hot.cell_b4[c], (m * r2 ** 2).sum(), rtol=1e-12)
     # the masses of the leaves sum to the total
     assert np.isclose(hot.cell_mass[hot.leaves()].sum(), mass.sum(), rtol=1e-13)
 

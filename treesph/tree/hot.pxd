@@ -39,6 +39,9 @@ cdef struct TreeData:
     double* cell_b3      # sum m |x - com|^3   (Salmon & Warren 1994 error bound)
     double* cell_b4      # sum m |x - com|^4
     double* cell_delta   # distance from the centre of mass to the geometric centre
+    # optional per-cell flags of assembled (distributed) trees; NULL in a local tree
+    uint8_t* cell_given  # moments supplied from outside: the moment pass leaves them
+    uint8_t* cell_closed # children not present here: a walk must never open the cell
 
 cdef inline uint64_t hash_slot(uint64_t key, int dim, int table_bits) noexcept nogil:
     # Children of one cell share an aligned block of 2**d consecutive slots, so a
@@ -105,6 +108,10 @@ cdef inline double min_image(double dx, double L) noexcept nogil:
             dx += L
     return dx
 
+cdef void range_moments(const TreeData* t, int64_t start, int64_t end, const double* com,
+                        double* bmax, double* b3, double* b4) noexcept nogil
+cdef double centre_offset(const TreeData* t, uint64_t key, const double* com) noexcept nogil
+
 cdef class HashedOctTree:
     cdef TreeData data
     cdef readonly int dim
@@ -127,5 +134,7 @@ cdef class HashedOctTree:
     cdef readonly object cell_b3
     cdef readonly object cell_b4
     cdef readonly object cell_delta
+    cdef readonly object cell_given
+    cdef readonly object cell_closed
     cdef readonly int moment_builds
     cdef TreeData* ptr(self)

@@ -166,46 +166,56 @@ cdef void _bounding_boxes(TreeData* t) noexcept nogil:
 
 
 cdef void _moments(TreeData* t) noexcept nogil:
-    """Mass, centre of mass, traceless quadrupole, bmax, B3, B4 and the centre offset of every cell.
+    """Mass, centre of mass, traceless quadrupole, bmax, B3, B4 and centre offset of every cell.
 
-    Quadrupole Q_ab = sum m (3 d_a d_b - d^2 delta_ab), d = x - com; a parent
-    collects its children's moments with the parallel-axis shift.  bmax, B3 and
-    B4 are exact sums over each cell's particle range (N log N in all).
+    Mass, centre of mass and quadrupole: leaves from their particles, a parent
+    by pulling its children's in reverse octant order (parallel-axis shift for
+    Q_ab = sum m (3 d_a d_b - d^2 delta_ab), d = x - com), so they depend only on
+    the children, never on where particles live: a distributed tree that
+    assembles the same children gets the same bits.  bmax and the Salmon &
+    Warren (1994) moments B_n = sum m |x - com|^n are exact sums over each
+    cell's particle range in key order (a distributed tree continues the same
+    sums rank after rank).  Cells flagged `given` keep what they hold.
     """
-    cdef int64_t c, p, i, n = t.n_cells
-    cdef int a, level
-    cdef double m, d[3], d2, r, r3, s[3], s2, side
+    cdef int64_t c, ch, i, n = t.n_cells
+    cdef int a, o, level, nchild = 1 << t.dim
+    cdef double m, d[3], d2, r, r3, s[3], s2, side, mc
     cdef double* Q
     cdef uint64_t coords[3]
-    for c in range(n):
+    # pass A: mass and centre of mass
+    for c in range(n - 1, -1, -1):
+        if t.cell_given != NULL and t.cell_given[c]:
+            continue
         t.cell_mass[c] = 0.0
         for a in range(3):
             t.cell_com[3 * c + a] = 0.0
-        for a in range(6):
-            t.cell_quad[6 * c + a] = 0.0
-    # pass 1: mass and mass-weighted position, pushed from child to parent
-    for c in range(n - 1, -1, -1):
         if t.cell_childmask[c] == 0:
             for i in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
                 m = t.mass[i]
                 t.cell_mass[c] += m
                 for a in range(3):
                     t.cell_com[3 * c + a] += m * t.pos[3 * i + a]
-        if c > 0:
-            p = find_cell(t, t.cell_key[c] >> t.dim)
-            t.cell_mass[p] += t.cell_mass[c]
-            for a in range(3):
-                t.cell_com[3 * p + a] += t.cell_com[3 * c + a]
-    for c in range(n):
+        else:
+            for o in range(nchild - 1, -1, -1):
+                if t.cell_childmask[c] & (1 << o):
+                    ch = child_cell(t, c, o)
+                    mc = t.cell_mass[ch]
+                    t.cell_mass[c] += mc
+                    for a in range(3):
+                        t.cell_com[3 * c + a] += mc * t.cell_com[3 * ch + a]
         if t.cell_mass[c] > 0.0:
             for a in range(3):
                 t.cell_com[3 * c + a] /= t.cell_mass[c]
         else:  # massless cell: centre of its bounding box
             for a in range(3):
                 t.cell_com[3 * c + a] = 0.5 * (t.cell_lo[3 * c + a] + t.cell_hi[3 * c + a])
-    # pass 2: quadrupole about each centre of mass
+    # pass B: quadrupole about each centre of mass; bmax, B3, B4 over the particle range
     for c in range(n - 1, -1, -1):
+        if t.cell_given != NULL and t.cell_given[c]:
+            continue
         Q = &t.cell_quad[6 * c]
+        for a in range(6):
+            Q[a] = 0.0
         if t.cell_childmask[c] == 0:
             for i in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
                 m = t.mass[i]
@@ -218,43 +228,59 @@ cdef void _moments(TreeData* t) noexcept nogil:
                 Q[3] += m * (3.0 * d[1] * d[1] - d2)
                 Q[4] += m * 3.0 * d[1] * d[2]
                 Q[5] += m * (3.0 * d[2] * d[2] - d2)
-        if c > 0:
-            p = find_cell(t, t.cell_key[c] >> t.dim)
-            m = t.cell_mass[c]
-            for a in range(3):
-                s[a] = t.cell_com[3 * c + a] - t.cell_com[3 * p + a]
-            s2 = s[0] * s[0] + s[1] * s[1] + s[2] * s[2]
-            t.cell_quad[6 * p + 0] += Q[0] + m * (3.0 * s[0] * s[0] - s2)
-            t.cell_quad[6 * p + 1] += Q[1] + m * 3.0 * s[0] * s[1]
-            t.cell_quad[6 * p + 2] += Q[2] + m * 3.0 * s[0] * s[2]
-            t.cell_quad[6 * p + 3] += Q[3] + m * (3.0 * s[1] * s[1] - s2)
-            t.cell_quad[6 * p + 4] += Q[4] + m * 3.0 * s[1] * s[2]
-            t.cell_quad[6 * p + 5] += Q[5] + m * (3.0 * s[2] * s[2] - s2)
-    # pass 3: bmax, B3, B4 (exact, over each cell's particle range) and the offset of
-    # the centre of mass from the geometric centre (Barnes 1994 opening criterion)
-    for c in range(n):
+        else:
+            for o in range(nchild - 1, -1, -1):
+                if not (t.cell_childmask[c] & (1 << o)):
+                    continue
+                ch = child_cell(t, c, o)
+                mc = t.cell_mass[ch]
+                for a in range(3):
+                    s[a] = t.cell_com[3 * ch + a] - t.cell_com[3 * c + a]
+                s2 = s[0] * s[0] + s[1] * s[1] + s[2] * s[2]
+                Q[0] += t.cell_quad[6 * ch + 0] + mc * (3.0 * s[0] * s[0] - s2)
+                Q[1] += t.cell_quad[6 * ch + 1] + mc * 3.0 * s[0] * s[1]
+                Q[2] += t.cell_quad[6 * ch + 2] + mc * 3.0 * s[0] * s[2]
+                Q[3] += t.cell_quad[6 * ch + 3] + mc * (3.0 * s[1] * s[1] - s2)
+                Q[4] += t.cell_quad[6 * ch + 4] + mc * 3.0 * s[1] * s[2]
+                Q[5] += t.cell_quad[6 * ch + 5] + mc * (3.0 * s[2] * s[2] - s2)
         t.cell_bmax[c] = 0.0
         t.cell_b3[c] = 0.0
         t.cell_b4[c] = 0.0
-        for i in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
-            d2 = 0.0
-            for a in range(3):
-                r = t.pos[3 * i + a] - t.cell_com[3 * c + a]
-                d2 += r * r
-            r = sqrt(d2)
-            if r > t.cell_bmax[c]:
-                t.cell_bmax[c] = r
-            r3 = r * d2
-            t.cell_b3[c] += t.mass[i] * r3
-            t.cell_b4[c] += t.mass[i] * r3 * r
-        level = key_level(t.cell_key[c], t.dim)
-        key_coords(t.cell_key[c], t.dim, coords)
+        range_moments(t, t.cell_start[c], t.cell_start[c] + t.cell_count[c], &t.cell_com[3 * c],
+                      &t.cell_bmax[c], &t.cell_b3[c], &t.cell_b4[c])
+        t.cell_delta[c] = centre_offset(t, t.cell_key[c], &t.cell_com[3 * c])
+
+
+cdef void range_moments(const TreeData* t, int64_t start, int64_t end, const double* com,
+                        double* bmax, double* b3, double* b4) noexcept nogil:
+    """Continue bmax = max |x - com|, B3 and B4 over particles [start, end), in order."""
+    cdef int64_t i
+    cdef int a
+    cdef double d2, r, r3, dx
+    for i in range(start, end):
         d2 = 0.0
-        for a in range(t.dim):
-            side = t.root_size[a] / <double>(1ULL << level) if level < 63 else t.root_size[a] * 0.5 ** level
-            r = t.root_lo[a] + (coords[a] + 0.5) * side - t.cell_com[3 * c + a]
-            d2 += r * r
-        t.cell_delta[c] = sqrt(d2)
+        for a in range(3):
+            dx = t.pos[3 * i + a] - com[a]
+            d2 += dx * dx
+        r = sqrt(d2)
+        if r > bmax[0]:
+            bmax[0] = r
+        r3 = r * d2
+        b3[0] += t.mass[i] * r3
+        b4[0] += t.mass[i] * r3 * r
+
+
+cdef double centre_offset(const TreeData* t, uint64_t key, const double* com) noexcept nogil:
+    """Distance from a centre of mass to the geometric centre of the cell `key` (Barnes 1994)."""
+    cdef int level = key_level(key, t.dim), a
+    cdef uint64_t coords[3]
+    cdef double d2 = 0.0, side, r
+    key_coords(key, t.dim, coords)
+    for a in range(t.dim):
+        side = t.root_size[a] / <double>(1ULL << level)
+        r = t.root_lo[a] + (coords[a] + 0.5) * side - com[a]
+        d2 += r * r
+    return sqrt(d2)
 
 
 cdef double* _dptr(object arr):
@@ -362,6 +388,8 @@ cdef class HashedOctTree:
         t.cell_b3 = NULL
         t.cell_b4 = NULL
         t.cell_delta = NULL
+        t.cell_given = NULL
+        t.cell_closed = NULL
         self.moment_builds = 0
 
     cdef TreeData* ptr(self):
