@@ -83,15 +83,33 @@ cdef void _cell_support_max(const TreeData* t, const double* support, double* ce
                 cell_hmax[p] = cell_hmax[c]
 
 
+cdef inline bint _accept(const TreeData* t, int64_t c, const double* glo, const double* ghi, double hgroup,
+                         const double* cell_hmax, const double* rcrit2, int criterion, double tol_abs,
+                         double G) noexcept nogil:
+    """The opening criterion: may cell c act on the group in [glo, ghi] as a multipole?"""
+    cdef double r2 = point_box_gap2(t, &t.cell_com[3 * c], glo, ghi)
+    cdef double hsoft = hgroup if hgroup > cell_hmax[c] else cell_hmax[c]
+    cdef double reach = t.cell_bmax[c] + hsoft
+    cdef double r, ratio, bound
+    if not (r2 > reach * reach and t.cell_mass[c] > 0.0):
+        return False
+    if criterion == 0:
+        return r2 > rcrit2[c]
+    r = sqrt(r2)
+    ratio = t.cell_bmax[c] / r
+    bound = G / (r2 * (1.0 - ratio) * (1.0 - ratio)) * (
+        4.0 * t.cell_b3[c] / (r2 * r) - 3.0 * t.cell_b4[c] / (r2 * r2))
+    return bound <= tol_abs
+
+
 cdef int _walk_group(const TreeData* t, const double* glo, const double* ghi, double hgroup,
                      const double* support, const double* cell_hmax, const double* rcrit2,
                      int criterion, double tol_abs, double G,
-                     Columns* P, Columns* S, Columns* C) noexcept nogil:
+                     Columns* P, Columns* S, Columns* C, int64_t* closed_opened) noexcept nogil:
     cdef int64_t stack[1100]
     cdef int top = 1, o, nchild = 1 << t.dim
     cdef int64_t c, j, k
-    cdef double hsoft, r2, r, reach, ratio, bound, hj
-    cdef bint accept
+    cdef double r2, hj
     P.n = 0
     S.n = 0
     C.n = 0
@@ -99,20 +117,7 @@ cdef int _walk_group(const TreeData* t, const double* glo, const double* ghi, do
     while top > 0:
         top -= 1
         c = stack[top]
-        r2 = point_box_gap2(t, &t.cell_com[3 * c], glo, ghi)
-        hsoft = hgroup if hgroup > cell_hmax[c] else cell_hmax[c]
-        reach = t.cell_bmax[c] + hsoft
-        accept = False
-        if r2 > reach * reach and t.cell_mass[c] > 0.0:
-            if criterion == 0:
-                accept = r2 > rcrit2[c]
-            else:
-                r = sqrt(r2)
-                ratio = t.cell_bmax[c] / r
-                bound = G / (r2 * (1.0 - ratio) * (1.0 - ratio)) * (
-                    4.0 * t.cell_b3[c] / (r2 * r) - 3.0 * t.cell_b4[c] / (r2 * r2))
-                accept = bound <= tol_abs
-        if accept:
+        if _accept(t, c, glo, ghi, hgroup, cell_hmax, rcrit2, criterion, tol_abs, G):
             if _reserve(C, C.n + 1) != 0:
                 return -1
             k = C.n
@@ -123,6 +128,10 @@ cdef int _walk_group(const TreeData* t, const double* glo, const double* ghi, do
             for o in range(6):
                 C.data[(4 + o) * C.cap + k] = t.cell_quad[6 * c + o]
             C.n += 1
+        elif t.cell_closed != NULL and t.cell_closed[c]:
+            # a distributed tree lacks this cell's contents: its owner's LET said no group here
+            # would open it; count the breach (tests demand zero) rather than lose its mass silently
+            closed_opened[0] += 1
         elif t.cell_childmask[c] == 0:
             if _reserve(P, P.n + t.cell_count[c]) != 0 or _reserve(S, S.n + t.cell_count[c]) != 0:
                 return -1
@@ -151,6 +160,63 @@ cdef int _walk_group(const TreeData* t, const double* glo, const double* ghi, do
                     stack[top] = child_cell(t, c, o)
                     top += 1
     return 0
+
+
+cdef void _mark_group(const TreeData* t, const double* glo, const double* ghi, double hgroup,
+                      const double* cell_hmax, const double* rcrit2, int criterion, double tol_abs, double G,
+                      uint8_t* visited, uint8_t* opened) noexcept nogil:
+    """The walk of one group, recording which cells it visits and which it opens (no lists)."""
+    cdef int64_t stack[1100]
+    cdef int top = 1, o, nchild = 1 << t.dim
+    cdef int64_t c
+    stack[0] = 0
+    while top > 0:
+        top -= 1
+        c = stack[top]
+        visited[c] = 1
+        if _accept(t, c, glo, ghi, hgroup, cell_hmax, rcrit2, criterion, tol_abs, G):
+            continue
+        opened[c] = 1
+        if t.cell_childmask[c] == 0 or (t.cell_closed != NULL and t.cell_closed[c]):
+            continue
+        for o in range(nchild - 1, -1, -1):
+            if t.cell_childmask[c] & (1 << o):
+                stack[top] = child_cell(t, c, o)
+                top += 1
+
+
+def mark_walks(HashedOctTree tree, group_lo, group_hi, group_hsoft, group_tolerance, cell_hmax,
+               double G, double theta, str criterion):
+    """Cells visited and cells opened by the walks of the given groups (a locally
+    essential tree: what another rank's groups will need of this rank's cells)."""
+    cdef int crit = CRITERIA[criterion]
+    tree.build_moments()
+    cdef const TreeData* t = tree.ptr()
+    rcrit2 = _acceptance_radius2(tree, crit, theta)
+    cdef double[::1] rc2 = rcrit2
+    cdef double[::1] chm = np.ascontiguousarray(cell_hmax, dtype=np.float64)
+    cdef double[:, ::1] gl = np.ascontiguousarray(group_lo, dtype=np.float64).reshape(-1, 3)
+    cdef double[:, ::1] gh = np.ascontiguousarray(group_hi, dtype=np.float64).reshape(-1, 3)
+    cdef double[::1] hs = np.ascontiguousarray(group_hsoft, dtype=np.float64)
+    cdef double[::1] tol = np.ascontiguousarray(group_tolerance, dtype=np.float64)
+    visited = np.zeros(t.n_cells, dtype=np.uint8)
+    opened = np.zeros(t.n_cells, dtype=np.uint8)
+    cdef uint8_t[::1] vv = visited
+    cdef uint8_t[::1] ov = opened
+    cdef Py_ssize_t g
+    with nogil:
+        for g in range(gl.shape[0]):
+            _mark_group(t, &gl[g, 0], &gh[g, 0], hs[g], &chm[0], &rc2[0], crit, tol[g], G, &vv[0], &ov[0])
+    return visited, opened
+
+
+def _acceptance_radius2(HashedOctTree tree, int crit, double theta):
+    """Barnes-Hut: squared acceptance radius (l / theta + delta)^2 per cell, once per call."""
+    cdef const TreeData* t = tree.ptr()
+    if crit == 0 and theta > 0.0:
+        side = t.root_side * 0.5 ** cell_levels(tree.cell_key, t.dim)
+        return np.ascontiguousarray((side / theta + tree.cell_delta) ** 2)
+    return np.full(t.n_cells, np.inf)
 
 
 cdef extern from "kernels.h" nogil:
@@ -210,13 +276,18 @@ cdef void _evaluate_group(const TreeData* t, int64_t gstart, int64_t gcount, con
 
 
 def tree_gravity(HashedOctTree tree, support, double G, double theta, str criterion,
-                 double tolerance, reference_acc, Py_ssize_t group_size):
+                 double tolerance, reference_acc, Py_ssize_t group_size, groups=None, cell_hmax=None,
+                 group_tolerance=None):
     """Accelerations (N, 3), potentials (N,) and interactions per particle (N,), all in key order.
 
     support: (N,) spline softening support per particle in key order.
     reference_acc: (N, 3) in key order for the relative "sw" tolerance, or None
-    (then `tolerance` is absolute).  Also returns (particle-particle,
-    particle-cell) interaction totals.
+    (then `tolerance` is absolute).  groups: explicit (start, count, lo, hi)
+    (a distributed tree's groups; default: the tree's own), cell_hmax: each
+    cell's largest softening support (default: from the particles).  Only the
+    groups' particles get forces.  Also returns (particle-particle,
+    particle-cell) interaction totals and the number of closed cells a walk
+    wanted to open (0 unless a distributed tree is inconsistent).
     """
     if criterion not in CRITERIA:
         raise ValueError(f"criterion must be one of {sorted(CRITERIA)}, got {criterion!r}")
@@ -224,31 +295,33 @@ def tree_gravity(HashedOctTree tree, support, double G, double theta, str criter
     tree.build_moments()
     cdef const TreeData* t = tree.ptr()
     cdef int64_t n = t.n_particles
-    cdef double[::1] h = np.ascontiguousarray(support, dtype=np.float64)
-    gstart, gcount, glo, ghi = tree.groups(group_size)
-    cdef int64_t[::1] gs = gstart
-    cdef int64_t[::1] gc = gcount
-    cdef double[:, ::1] gl = glo
-    cdef double[:, ::1] gh = ghi
+    cdef double[::1] h = np.ascontiguousarray(support, dtype=np.float64) if n else np.zeros(1)
+    if groups is None:
+        gstart, gcount, glo, ghi = tree.groups(group_size)
+    else:
+        gstart, gcount, glo, ghi = groups
+    cdef int64_t[::1] gs = np.ascontiguousarray(gstart, dtype=np.int64)
+    cdef int64_t[::1] gc = np.ascontiguousarray(gcount, dtype=np.int64)
+    cdef double[:, ::1] gl = np.ascontiguousarray(glo, dtype=np.float64).reshape(-1, 3)
+    cdef double[:, ::1] gh = np.ascontiguousarray(ghi, dtype=np.float64).reshape(-1, 3)
     cdef int64_t ng = gs.shape[0]
     acc = np.zeros((n, 3))
     pot = np.zeros(n)
     work = np.zeros(n)
-    cell_hmax = np.empty(t.n_cells)
-    # Barnes-Hut: squared acceptance radius (l / theta + delta)^2 per cell, once per call
-    if crit == 0 and theta > 0.0:
-        side = t.root_side * 0.5 ** cell_levels(tree.cell_key, t.dim)
-        rcrit2 = (side / theta + tree.cell_delta) ** 2
-    else:
-        rcrit2 = np.full(t.n_cells, np.inf)
+    rcrit2 = _acceptance_radius2(tree, crit, theta)
     cdef double[::1] rc2 = rcrit2
-    cdef double[:, ::1] a = acc
-    cdef double[::1] ph = pot
-    cdef double[::1] wk = work
+    cdef double[:, ::1] a = acc if n else np.zeros((1, 3))
+    cdef double[::1] ph = pot if n else np.zeros(1)
+    cdef double[::1] wk = work if n else np.zeros(1)
+    cdef bint given_hmax = cell_hmax is not None
+    cell_hmax = np.empty(t.n_cells) if cell_hmax is None else np.ascontiguousarray(cell_hmax, dtype=np.float64)
     cdef double[::1] chm = cell_hmax
     cdef bint relative = reference_acc is not None
     cdef double[::1] amag = (np.sqrt(np.einsum("ij,ij->i", reference_acc, reference_acc))
                              if relative else np.zeros(1))
+    cdef bint per_group_tol = group_tolerance is not None
+    cdef double[::1] gtol = (np.ascontiguousarray(group_tolerance, dtype=np.float64) if per_group_tol
+                             else np.zeros(1))
     cdef Columns P, S, C
     P.ncol = 4
     S.ncol = 6
@@ -256,24 +329,20 @@ def tree_gravity(HashedOctTree tree, support, double G, double theta, str criter
     P.n = S.n = C.n = 0
     P.cap = S.cap = C.cap = 0
     P.data = S.data = C.data = NULL
-    cdef int64_t gi, i, npp = 0, npc = 0
-    cdef double tol_abs, amin, hgroup
+    cdef int64_t gi, i, npp = 0, npc = 0, closed_opened = 0
+    cdef double tol_abs, hgroup
     cdef int status = 0
     with nogil:
-        _cell_support_max(t, &h[0], &chm[0])
+        if not given_hmax:
+            _cell_support_max(t, &h[0], &chm[0])
         for gi in range(ng):
-            tol_abs = tolerance
-            hgroup = 0.0
-            amin = 1e300
-            for i in range(gs[gi], gs[gi] + gc[gi]):
-                if h[i] > hgroup:
-                    hgroup = h[i]
-                if relative and amag[i] < amin:
-                    amin = amag[i]
-            if relative:
-                tol_abs = tolerance * amin
+            hgroup = group_support_max(&h[0], gs[gi], gc[gi])
+            if per_group_tol:
+                tol_abs = gtol[gi]
+            else:
+                tol_abs = group_tolerance_abs(&amag[0], relative, tolerance, gs[gi], gc[gi])
             if _walk_group(t, &gl[gi, 0], &gh[gi, 0], hgroup, &h[0], &chm[0], &rc2[0], crit, tol_abs, G,
-                           &P, &S, &C) != 0:
+                           &P, &S, &C, &closed_opened) != 0:
                 status = -1
                 break
             _evaluate_group(t, gs[gi], gc[gi], &h[0], G, &P, &S, &C, &a[0, 0], &ph[0], &wk[0])
@@ -284,7 +353,59 @@ def tree_gravity(HashedOctTree tree, support, double G, double theta, str criter
     free(C.data)
     if status != 0:
         raise MemoryError("tree walk: out of memory for the interaction lists")
-    return acc, pot, work, (int(npp), int(npc))
+    return acc, pot, work, (int(npp), int(npc), int(closed_opened))
+
+
+cdef inline double group_support_max(const double* h, int64_t start, int64_t count) noexcept nogil:
+    cdef double hg = 0.0
+    cdef int64_t i
+    for i in range(start, start + count):
+        if h[i] > hg:
+            hg = h[i]
+    return hg
+
+
+cdef inline double group_tolerance_abs(const double* amag, bint relative, double tolerance,
+                                       int64_t start, int64_t count) noexcept nogil:
+    """Salmon-Warren tolerance of a group: absolute, or relative to its smallest |a|."""
+    cdef double amin = 1e300
+    cdef int64_t i
+    if not relative:
+        return tolerance
+    for i in range(start, start + count):
+        if amag[i] < amin:
+            amin = amag[i]
+    return tolerance * amin
+
+
+def group_parameters(support, reference_acc, double tolerance, gstart, gcount):
+    """(largest softening support, absolute tolerance) of each group, as the walk computes them."""
+    cdef double[::1] h = np.ascontiguousarray(support, dtype=np.float64)
+    cdef bint relative = reference_acc is not None
+    cdef double[::1] amag = (np.sqrt(np.einsum("ij,ij->i", reference_acc, reference_acc))
+                             if relative else np.zeros(1))
+    cdef int64_t[::1] gs = np.ascontiguousarray(gstart, dtype=np.int64)
+    cdef int64_t[::1] gc = np.ascontiguousarray(gcount, dtype=np.int64)
+    hs = np.zeros(gs.shape[0])
+    tol = np.zeros(gs.shape[0])
+    cdef double[::1] hv = hs
+    cdef double[::1] tv = tol
+    cdef Py_ssize_t g
+    for g in range(gs.shape[0]):
+        hv[g] = group_support_max(&h[0], gs[g], gc[g])
+        tv[g] = group_tolerance_abs(&amag[0], relative, tolerance, gs[g], gc[g])
+    return hs, tol
+
+
+def cell_support_max(HashedOctTree tree, support):
+    """Largest softening support in each cell of a local tree."""
+    cdef const TreeData* t = tree.ptr()
+    cdef double[::1] h = np.ascontiguousarray(support, dtype=np.float64)
+    out = np.empty(t.n_cells)
+    cdef double[::1] o = out
+    with nogil:
+        _cell_support_max(t, &h[0], &o[0])
+    return out
 
 
 def cell_levels(cell_key, int dim):

@@ -34,13 +34,18 @@ def _root_box(pos, periods):
     axes) slightly larger than the particles' extent, so no particle lies on
     the upper face.
     """
-    dim = pos.shape[1]
+    return root_box_from_extent(pos.min(axis=0), pos.max(axis=0), periods)
+
+
+def root_box_from_extent(pmin, pmax, periods):
+    """The root box from the particles' extent per axis (all ranks' extent in a parallel run)."""
+    dim = len(periods)
     lo = np.zeros(3)
     size = np.ones(3)
     open_axes = [a for a in range(dim) if not np.isfinite(periods[a])]
     if open_axes:
-        pmin = pos[:, open_axes].min(axis=0)
-        pmax = pos[:, open_axes].max(axis=0)
+        pmin = np.asarray(pmin, dtype=np.float64)[open_axes]
+        pmax = np.asarray(pmax, dtype=np.float64)[open_axes]
         extent = float((pmax - pmin).max())
         scale = max(float(np.abs(np.concatenate([pmin, pmax])).max()), extent)
         if extent <= 1e-12 * scale or extent == 0.0:
@@ -180,7 +185,7 @@ class Tree:
                         raise ValueError(f"reference_acceleration must have shape {(self.n, self.dim)}, got {ra.shape}")
                     ref = np.zeros((self.n, 3))
                     ref[:, :self.dim] = ra[self._hot.order]
-        acc_s, pot_s, work_s, (npp, npc) = tree_gravity(self._hot, support, G, theta, criterion, tol, ref, group_size)
+        acc_s, pot_s, work_s, (npp, npc, _) = tree_gravity(self._hot, support, G, theta, criterion, tol, ref, group_size)
         order = self._hot.order
         acc = np.empty((self.n, self.dim))
         acc[order] = acc_s[:, :self.dim]

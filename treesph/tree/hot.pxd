@@ -134,6 +134,7 @@ cdef class HashedOctTree:
     cdef readonly object cell_b3
     cdef readonly object cell_b4
     cdef readonly object cell_delta
+    cdef readonly object cell_hmax
     cdef readonly object cell_given
     cdef readonly object cell_closed
     cdef readonly int moment_builds

@@ -71,8 +71,19 @@ cdef inline int64_t _lower_bound(const uint64_t* keys, int64_t lo, int64_t hi, u
     return lo
 
 
+cdef inline bint _in_sorted(const uint64_t* keys, int64_t n, uint64_t key) noexcept nogil:
+    cdef int64_t lo = 0, hi = n, mid
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if keys[mid] < key:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo < n and keys[lo] == key
+
+
 cdef int _build_cells(const uint64_t* pkey, int64_t n, int dim, int64_t leaf_size,
-                      CellBuffer* b) noexcept nogil:
+                      const uint64_t* split_keys, int64_t n_split, CellBuffer* b) noexcept nogil:
     """Depth-first construction of the cells over sorted keys; returns 0 or -1 (no memory)."""
     cdef int bits = bits_per_axis(dim)
     cdef int nchild = 1 << dim
@@ -104,7 +115,9 @@ cdef int _build_cells(const uint64_t* pkey, int64_t n, int dim, int64_t leaf_siz
         b.count[c] = e - s
         b.childmask[c] = 0
         level = key_level(key, dim)
-        if e - s <= leaf_size or level >= bits:
+        # a distributed tree splits its global top cells whatever their local count,
+        # so the cells below them are the serial tree's
+        if level >= bits or (e - s <= leaf_size and not (n_split > 0 and _in_sorted(split_keys, n_split, key))):
             continue
         shift = dim * (bits - level - 1)
         for o in range(nchild):
@@ -283,6 +296,30 @@ cdef double centre_offset(const TreeData* t, uint64_t key, const double* com) no
     return sqrt(d2)
 
 
+cdef void _pull_boxes(TreeData* t, double* hmax) noexcept nogil:
+    """Boxes and largest softening of cells not `given`, from their children (reverse pre-order)."""
+    cdef int64_t c, ch
+    cdef int a, o, nchild = 1 << t.dim
+    for c in range(t.n_cells - 1, -1, -1):
+        if t.cell_given[c] or t.cell_childmask[c] == 0:
+            continue
+        for a in range(3):
+            t.cell_lo[3 * c + a] = 1e300
+            t.cell_hi[3 * c + a] = -1e300
+        hmax[c] = 0.0
+        for o in range(nchild):
+            if not (t.cell_childmask[c] & (1 << o)):
+                continue
+            ch = child_cell(t, c, o)
+            for a in range(3):
+                if t.cell_lo[3 * ch + a] < t.cell_lo[3 * c + a]:
+                    t.cell_lo[3 * c + a] = t.cell_lo[3 * ch + a]
+                if t.cell_hi[3 * ch + a] > t.cell_hi[3 * c + a]:
+                    t.cell_hi[3 * c + a] = t.cell_hi[3 * ch + a]
+            if hmax[ch] > hmax[c]:
+                hmax[c] = hmax[ch]
+
+
 cdef double* _dptr(object arr):
     return <double*>cnp.PyArray_DATA(arr)
 
@@ -299,9 +336,13 @@ cdef class HashedOctTree:
     box : (3,) period of each axis, 0 for an open axis
     leaf_size : most particles in a leaf (above the deepest key level)
     tiebreak : (N,) integers ordering particles with equal keys (optional)
+    split_keys : cell keys that must be split whatever their count (optional)
     """
 
-    def __init__(self, pos3, mass, int dim, root_lo, root_size, box, Py_ssize_t leaf_size, tiebreak=None):
+    def __init__(self, pos3, mass, int dim, root_lo, root_size, box, Py_ssize_t leaf_size, tiebreak=None,
+                 split_keys=None, _empty=False):
+        if _empty:  # HashedOctTree.assemble fills the object
+            return
         cdef Py_ssize_t n = pos3.shape[0]
         cdef int a
         self.dim = dim
@@ -341,8 +382,11 @@ cdef class HashedOctTree:
         b.childmask = NULL
         cdef int status
         cdef int64_t ls = leaf_size
+        split = np.zeros(1, dtype=np.uint64) if split_keys is None else np.unique(np.asarray(split_keys, dtype=np.uint64))
+        cdef uint64_t[::1] sk = split if split.size else np.zeros(1, dtype=np.uint64)
+        cdef int64_t n_split = 0 if split_keys is None else split.size
         with nogil:
-            status = _build_cells(t.pkey, n, dim, ls, &b)
+            status = _build_cells(t.pkey, n, dim, ls, &sk[0], n_split, &b)
         try:
             if status != 0:
                 raise MemoryError("tree build: out of memory")
@@ -394,6 +438,128 @@ cdef class HashedOctTree:
 
     cdef TreeData* ptr(self):
         return &self.data
+
+    @staticmethod
+    def assemble(int dim, root_lo, root_size, box, pos3, mass, cells, given, closed):
+        """A tree from explicit cells (a distributed tree's view on one rank).
+
+        cells: dict of arrays key, start, count, childmask, lo, hi and, for cells
+        flagged `given`, mass, com, quad, bmax, b3, b4, delta.  Cell 0 is the root
+        and a parent precedes its children.  `closed` cells have children
+        elsewhere that a walk must never need.  Moments of the other cells are
+        computed from their children or particles.
+        """
+        self = HashedOctTree(None, None, dim, None, None, None, 0, _empty=True)
+        n = len(mass)
+        nc = len(cells["key"])
+        self.dim = dim
+        self.leaf_size = 0
+        self.order = np.arange(n)
+        self.pos = np.ascontiguousarray(pos3, dtype=np.float64)
+        self.mass = np.ascontiguousarray(mass, dtype=np.float64)
+        self.keys = np.zeros(n, dtype=np.uint64)
+        t = &self.data
+        t.dim = dim
+        t.n_particles = n
+        t.periodic = 0
+        t.root_side = 0.0
+        for a in range(3):
+            t.box[a] = float(box[a])
+            if t.box[a] > 0.0:
+                t.periodic = 1
+            t.root_lo[a] = float(root_lo[a])
+            t.root_size[a] = float(root_size[a])
+            if a < dim and t.root_size[a] > t.root_side:
+                t.root_side = t.root_size[a]
+        t.pos = _dptr(self.pos) if n else NULL
+        t.mass = _dptr(self.mass) if n else NULL
+        t.pkey = <uint64_t*>cnp.PyArray_DATA(self.keys)
+        self.cell_key = np.ascontiguousarray(cells["key"], dtype=np.uint64)
+        self.cell_start = np.ascontiguousarray(cells["start"], dtype=np.int64)
+        self.cell_count = np.ascontiguousarray(cells["count"], dtype=np.int64)
+        self.cell_childmask = np.ascontiguousarray(cells["childmask"], dtype=np.uint8)
+        self.cell_lo = np.ascontiguousarray(cells["lo"], dtype=np.float64).reshape(nc, 3)
+        self.cell_hi = np.ascontiguousarray(cells["hi"], dtype=np.float64).reshape(nc, 3)
+        t.n_cells = nc
+        t.cell_key = <uint64_t*>cnp.PyArray_DATA(self.cell_key)
+        t.cell_start = <int64_t*>cnp.PyArray_DATA(self.cell_start)
+        t.cell_count = <int64_t*>cnp.PyArray_DATA(self.cell_count)
+        t.cell_childmask = <uint8_t*>cnp.PyArray_DATA(self.cell_childmask)
+        t.cell_lo = _dptr(self.cell_lo)
+        t.cell_hi = _dptr(self.cell_hi)
+        n_parents = int(np.count_nonzero(self.cell_childmask))
+        need = max(int(1.25 * nc), int(1.25 * (1 << dim) * n_parents), 2 * (1 << dim))
+        bits = dim + 1
+        while (1 << bits) < need:
+            bits += 1
+        self.table = np.zeros(1 << bits, dtype=HASH_DTYPE)
+        t.table = <HashSlot*>cnp.PyArray_DATA(self.table)
+        t.table_mask = (1 << bits) - 1
+        t.table_bits = bits
+        with nogil:
+            _fill_table(t.table, t.table_mask, dim, t.table_bits, t.cell_key, t.n_cells)
+        def field(name, shape):
+            arr = np.zeros(shape)
+            if name in cells:
+                arr[...] = np.asarray(cells[name]).reshape(shape)
+            return arr
+
+        self.cell_mass = field("mass", (nc,))
+        self.cell_com = field("com", (nc, 3))
+        self.cell_quad = field("quad", (nc, 6))
+        self.cell_bmax = field("bmax", (nc,))
+        self.cell_b3 = field("b3", (nc,))
+        self.cell_b4 = field("b4", (nc,))
+        self.cell_delta = field("delta", (nc,))
+        t.cell_mass = _dptr(self.cell_mass)
+        t.cell_com = _dptr(self.cell_com)
+        t.cell_quad = _dptr(self.cell_quad)
+        t.cell_bmax = _dptr(self.cell_bmax)
+        t.cell_b3 = _dptr(self.cell_b3)
+        t.cell_b4 = _dptr(self.cell_b4)
+        t.cell_delta = _dptr(self.cell_delta)
+        self.cell_given = np.ascontiguousarray(given, dtype=np.uint8)
+        self.cell_closed = np.ascontiguousarray(closed, dtype=np.uint8)
+        t.cell_given = <uint8_t*>cnp.PyArray_DATA(self.cell_given)
+        t.cell_closed = <uint8_t*>cnp.PyArray_DATA(self.cell_closed)
+        self.moment_builds = 0
+        self.cell_hmax = np.zeros(nc)
+        if "hmax" in cells:
+            self.cell_hmax[:] = cells["hmax"]
+        cdef double[::1] hm = self.cell_hmax
+        with nogil:
+            _pull_boxes(t, &hm[0])
+            _moments(t)
+        self.moment_builds = 1
+        return self
+
+    def partial_range_moments(self, starts, ends, coms, bmax, b3, b4):
+        """Continue bmax, B3, B4 (arrays, updated in place) of cells over particle ranges
+        [starts, ends) with centres of mass `coms` (m, 3): one rank's share of a
+        distributed cell, added in key order after the previous ranks' shares."""
+        self.build_moments()
+        cdef int64_t[::1] s = np.ascontiguousarray(starts, dtype=np.int64)
+        cdef int64_t[::1] e = np.ascontiguousarray(ends, dtype=np.int64)
+        cdef double[:, ::1] c = np.ascontiguousarray(coms, dtype=np.float64)
+        cdef double[::1] bm = bmax
+        cdef double[::1] v3 = b3
+        cdef double[::1] v4 = b4
+        cdef Py_ssize_t k
+        with nogil:
+            for k in range(s.shape[0]):
+                range_moments(&self.data, s[k], e[k], &c[k, 0], &bm[k], &v3[k], &v4[k])
+
+    def centre_offsets(self, keys, coms):
+        """Barnes (1994) centre offsets of cells `keys` with centres of mass `coms`."""
+        cdef uint64_t[::1] k = np.ascontiguousarray(keys, dtype=np.uint64)
+        cdef double[:, ::1] c = np.ascontiguousarray(coms, dtype=np.float64)
+        out = np.empty(k.shape[0])
+        cdef double[::1] o = out
+        cdef Py_ssize_t i
+        with nogil:
+            for i in range(k.shape[0]):
+                o[i] = centre_offset(&self.data, k[i], &c[i, 0])
+        return out
 
     def refit(self, pos3):
         """Move the particles (key order kept) and recompute the cells' boxes and moments.

@@ -22,7 +22,7 @@ cimport numpy as cnp
 from libc.stdint cimport int64_t, int32_t, uint8_t
 from libc.stdlib cimport realloc, free
 
-from treesph.tree.hot cimport HashedOctTree, TreeData, child_cell, find_cell, box_gap2, min_image
+from treesph.tree.hot cimport HashedOctTree, TreeData, child_cell, find_cell, box_gap2, min_image, point_box_gap2
 from treesph.tree.keys cimport key_level
 
 cnp.import_array()
@@ -548,3 +548,60 @@ def neighbor_search(HashedOctTree tree, radius, bint symmetric, Py_ssize_t group
         free(s.cand.index)
         free(s.direct)
     return offsets, index, int(s.tests) // 2  # two passes over the same candidates
+
+
+def particles_near_boxes(HashedOctTree tree, radius, box_lo, box_hi, box_reach, bint symmetric):
+    """Mask (key order) of the particles that can be neighbours of particles in any of the boxes.
+
+    Particle j qualifies for box b when its (minimum-image) distance to the box
+    is below box_reach[b] (gather), or below max(box_reach[b], radius_j)
+    (symmetric).  This is what a rank sends another as halo (ghost) particles:
+    the boxes are the other rank's groups with their largest search radius.
+    """
+    cdef const TreeData* t = tree.ptr()
+    cdef int64_t n = t.n_particles
+    mask = np.zeros(n, dtype=np.uint8)
+    if n == 0:
+        return mask
+    cdef double[::1] r = np.ascontiguousarray(radius, dtype=np.float64)
+    cdef double[:, ::1] lo = np.ascontiguousarray(box_lo, dtype=np.float64).reshape(-1, 3)
+    cdef double[:, ::1] hi = np.ascontiguousarray(box_hi, dtype=np.float64).reshape(-1, 3)
+    cdef double[::1] reach_b = np.ascontiguousarray(box_reach, dtype=np.float64)
+    cdef uint8_t[::1] m = mask
+    cell_rmax = np.empty(t.n_cells)
+    cell_active = np.empty(t.n_cells, dtype=np.int64)
+    cdef double[::1] crm = cell_rmax
+    cdef int64_t[::1] cav = cell_active
+    cdef int64_t stack[1100]
+    cdef int top, o, nchild = 1 << t.dim
+    cdef int64_t c, j
+    cdef Py_ssize_t b
+    cdef double reach
+    with nogil:
+        _cell_radius_max(t, &r[0], NULL, &crm[0], &cav[0])
+        for b in range(lo.shape[0]):
+            stack[0] = 0
+            top = 1
+            while top > 0:
+                top -= 1
+                c = stack[top]
+                reach = reach_b[b]
+                if symmetric and crm[c] > reach:
+                    reach = crm[c]
+                if box_gap2(t, &lo[b, 0], &hi[b, 0], &t.cell_lo[3 * c], &t.cell_hi[3 * c]) >= reach * reach:
+                    continue
+                if t.cell_childmask[c] == 0:
+                    for j in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
+                        if m[j]:
+                            continue
+                        reach = reach_b[b]
+                        if symmetric and r[j] > reach:
+                            reach = r[j]
+                        if point_box_gap2(t, &t.pos[3 * j], &lo[b, 0], &hi[b, 0]) < reach * reach:
+                            m[j] = 1
+                else:
+                    for o in range(nchild - 1, -1, -1):
+                        if t.cell_childmask[c] & (1 << o):
+                            stack[top] = child_cell(t, c, o)
+                            top += 1
+    return mask

@@ -1,0 +1,202 @@
+"""Domain decomposition along the Morton curve (Warren & Salmon 1993).
+
+Ranks own contiguous ranges of the sorted key space.  The global top of the
+tree -- every cell holding more than `group_size` particles over all ranks --
+is found level by level from per-rank key histograms (one Allreduce per
+level).  It fixes the groups exactly as a serial tree would form them (a cell
+with at most `group_size` particles, or a run of small sibling cells), and
+domain boundaries are always placed between groups: every group, and every
+cell below the top, then lives on one rank, so each rank's tree below the top
+is the serial tree's, cell for cell.  The split points balance the measured
+work of the last step (interactions, not particle counts); they are kept from
+step to step (snapped to the nearest group boundary) and recomputed when the
+imbalance exceeds the threshold.
+"""
+import numpy as np
+
+from treesph.parallel import mpi
+from treesph.tree.keys import max_level
+
+
+def cell_key_range(keys, dim):
+    """Full-depth key range [lo, hi] (inclusive) of cells `keys` (uint64 arrays)."""
+    keys = np.asarray(keys, dtype=np.uint64)
+    bits = max_level(dim)
+    shift = (dim * (bits - key_levels(keys, dim))).astype(np.uint64)
+    lo = keys << shift
+    hi = lo | ((np.uint64(1) << shift) - np.uint64(1))
+    return lo, hi
+
+
+def key_levels(keys, dim):
+    """Level of each cell key (exact: the position of the place-holder bit)."""
+    keys = np.asarray(keys, dtype=np.uint64)
+    level = np.zeros(keys.shape, dtype=np.int64)
+    k = keys.copy()
+    # binary search for the highest set bit
+    for step in (32, 16, 8, 4, 2, 1):
+        s = np.uint64(step)
+        big = (k >> s) > 0
+        level[big] += step
+        k[big] >>= s
+    return level // dim
+
+
+class TopTree:
+    """The global top of the tree: cells with more than `group_size` particles on all ranks.
+
+    top_keys (pre-order); for each top cell its 2**d child keys, global counts
+    and work; and the groups the serial tree would form, in key order.
+    """
+
+    def __init__(self, comm, keys, work, dim, group_size):
+        self.dim = dim
+        self.group_size = group_size
+        bits = max_level(dim)
+        nch = 1 << dim
+        self.n_total = int(comm.allreduce(len(keys)))
+        cum = np.concatenate([[0.0], np.cumsum(work)])
+        tops, child_keys, child_counts, child_work = [], [], [], []
+        frontier = np.array([1], dtype=np.uint64)
+        level = 0
+        if self.n_total <= group_size:
+            frontier = frontier[:0]
+        while frontier.size:
+            ck = (frontier[:, None] << np.uint64(dim)) | np.arange(nch, dtype=np.uint64)[None, :]
+            shift = np.uint64(dim * (bits - level - 1))
+            lo = ck.ravel() << shift
+            hi = lo | ((np.uint64(1) << shift) - np.uint64(1))
+            i0 = np.searchsorted(keys, lo, side="left")
+            i1 = np.searchsorted(keys, hi, side="right")
+            counts = mpi.allreduce(comm, (i1 - i0).astype(np.int64))
+            wsum = mpi.allreduce(comm, cum[i1] - cum[i0])
+            tops.append(frontier)
+            child_keys.append(ck)
+            child_counts.append(counts.reshape(-1, nch))
+            child_work.append(wsum.reshape(-1, nch))
+            split = (counts > group_size) & (level + 1 < bits)
+            frontier = ck.ravel()[split]
+            level += 1
+        if tops:
+            top = np.concatenate(tops)
+            ck = np.concatenate(child_keys)
+            cc = np.concatenate(child_counts)
+            cw = np.concatenate(child_work)
+        else:
+            top = np.zeros(0, dtype=np.uint64)
+            ck = np.zeros((0, nch), dtype=np.uint64)
+            cc = np.zeros((0, nch), dtype=np.int64)
+            cw = np.zeros((0, nch))
+        # pre-order: by the first full-depth key of each cell, parents before children
+        lo, _ = cell_key_range(top, dim) if top.size else (top, top)
+        order = np.lexsort((key_levels(top, dim), lo)) if top.size else np.zeros(0, dtype=np.int64)
+        self.top_keys = top[order]
+        self.child_keys = ck[order]
+        self.child_counts = cc[order]
+        self.child_work = cw[order]
+        self._groups()
+
+    def _groups(self):
+        """The serial tree's groups (tree.hot.groups), from the global counts."""
+        dim, gs = self.dim, self.group_size
+        nch = 1 << dim
+        index = {int(k): i for i, k in enumerate(self.top_keys)}
+        first, last, count, work = [], [], [], []
+        if self.top_keys.size == 0:
+            # everything is one group: the root
+            first, last, count, work = [1], [1], [self.n_total], [0.0]
+        else:
+            def visit(i):
+                run = False
+                for o in range(nch):
+                    c = int(self.child_counts[i, o])
+                    if c == 0:
+                        continue
+                    key = int(self.child_keys[i, o])
+                    if key in index:
+                        run = False
+                        visit(index[key])
+                    elif run and count[-1] + c <= gs:
+                        last[-1] = key
+                        count[-1] += c
+                        work[-1] += float(self.child_work[i, o])
+                    else:
+                        first.append(key)
+                        last.append(key)
+                        count.append(c)
+                        work.append(float(self.child_work[i, o]))
+                        run = True
+
+            visit(0)
+        self.group_first = np.array(first, dtype=np.uint64)
+        self.group_last = np.array(last, dtype=np.uint64)
+        self.group_count = np.array(count, dtype=np.int64)
+        self.group_work = np.array(work, dtype=np.float64)
+        lo, _ = cell_key_range(self.group_first, dim)
+        _, hi = cell_key_range(self.group_last, dim)
+        self.group_lo_key = lo
+        self.group_hi_key = hi
+
+    @property
+    def below_top(self):
+        """Keys, counts and work of the non-empty children of top cells that are not top cells."""
+        if self.top_keys.size == 0:
+            return np.array([1], dtype=np.uint64), np.array([self.n_total]), np.zeros(1)
+        ck = self.child_keys.ravel()
+        cc = self.child_counts.ravel()
+        cw = self.child_work.ravel()
+        keep = (cc > 0) & ~np.isin(ck, self.top_keys)
+        return ck[keep], cc[keep], cw[keep]
+
+
+class Domains:
+    """Which rank owns which key range; split keys kept between steps, rebalanced on demand."""
+
+    def __init__(self, size, threshold=0.1):
+        self.size = size
+        self.threshold = threshold
+        self.split_keys = None      # (size - 1,) first full-depth key of ranks 1..size-1
+        self.imbalance = 0.0
+        self.rebalances = 0
+
+    def assign(self, top, rebalance=False):
+        """Split points on group boundaries; returns the group index where each rank starts."""
+        ng = top.group_count.size
+        if self.size == 1 or ng == 0:
+            self.split_keys = np.zeros(0, dtype=np.uint64)
+            return np.array([0] * self.size + [ng])
+        work = np.maximum(top.group_work, 1e-300)
+        if self.split_keys is not None and not rebalance:
+            starts = self._snap(top)
+            self.imbalance = self._imbalance(work, starts)
+            if self.imbalance <= self.threshold:
+                return starts
+        starts = self._balanced(work)
+        self.rebalances += 1
+        self.split_keys = top.group_lo_key[starts[1:-1]]
+        self.imbalance = self._imbalance(work, starts)
+        return starts
+
+    def _balanced(self, work):
+        cum = np.cumsum(work)
+        targets = cum[-1] * np.arange(1, self.size) / self.size
+        inner = np.searchsorted(cum, targets, side="left") + 1
+        inner = np.clip(inner, 1, len(work))
+        return np.concatenate([[0], np.maximum.accumulate(inner), [len(work)]])
+
+    def _snap(self, top):
+        inner = np.searchsorted(top.group_lo_key, self.split_keys, side="left")
+        inner = np.clip(inner, 0, top.group_count.size)
+        return np.concatenate([[0], np.maximum.accumulate(inner), [top.group_count.size]])
+
+    def _imbalance(self, work, starts):
+        per_rank = np.add.reduceat(np.concatenate([work, [0.0]]), np.minimum(starts[:-1], len(work)))
+        per_rank[starts[:-1] == starts[1:]] = 0.0
+        mean = work.sum() / self.size
+        return float(per_rank.max() / mean - 1.0) if mean > 0 else 0.0
+
+    def owner(self, keys):
+        """Rank owning each full-depth key."""
+        if self.size == 1 or self.split_keys is None or self.split_keys.size == 0:
+            return np.zeros(len(keys), dtype=np.int64)
+        return np.searchsorted(self.split_keys, keys, side="right").astype(np.int64)

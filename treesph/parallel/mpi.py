@@ -1,0 +1,94 @@
+"""Collective helpers over mpi4py, and the abort-on-exception hook.
+
+Everything that crosses ranks goes through these few functions (numpy arrays,
+the buffer interface of mpi4py), so the distributed engine assumes no shared
+memory: the same code runs across nodes.
+"""
+import sys
+import traceback
+
+import numpy as np
+
+
+def world():
+    from mpi4py import MPI
+
+    return MPI.COMM_WORLD
+
+
+def install_abort_hook(comm):
+    """An uncaught exception on any rank prints its traceback and aborts every rank.
+
+    Without it one failing rank leaves the others waiting in a collective
+    forever (a plain ``mpiexec python script.py`` hangs).
+    """
+    if comm.size == 1:
+        return
+
+    def hook(kind, value, tb):
+        sys.stderr.write(f"treesph: rank {comm.rank} of {comm.size} failed:\n")
+        traceback.print_exception(kind, value, tb, file=sys.stderr)
+        sys.stderr.flush()
+        sys.stdout.flush()
+        comm.Abort(1)
+
+    sys.excepthook = hook
+
+
+def _mpi():
+    from mpi4py import MPI
+
+    return MPI
+
+
+def allreduce(comm, array, op="sum"):
+    """Element-wise reduction of a numpy array over all ranks (a new array)."""
+    MPI = _mpi()
+    a = np.ascontiguousarray(array)
+    out = np.empty_like(a)
+    comm.Allreduce(a, out, op={"sum": MPI.SUM, "min": MPI.MIN, "max": MPI.MAX}[op])
+    return out
+
+
+def allgather(comm, array):
+    """Concatenation over ranks (in rank order) of each rank's array (same trailing shape)."""
+    a = np.ascontiguousarray(array)
+    row = int(np.prod(a.shape[1:], dtype=np.int64)) if a.ndim > 1 else 1
+    counts = np.array(comm.allgather(a.shape[0]), dtype=np.int64)
+    out = np.empty((counts.sum(),) + a.shape[1:], dtype=a.dtype)
+    sizes = counts * row * a.dtype.itemsize
+    displ = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    comm.Allgatherv(a.view(np.uint8).reshape(-1), [out.view(np.uint8).reshape(-1), sizes, displ, _mpi().BYTE])
+    return out
+
+
+def alltoallv(comm, array, send_counts):
+    """Send rows of `array` (grouped by destination, send_counts[r] rows to rank r); returns
+    the received rows (grouped by source rank) and the receive counts."""
+    MPI = _mpi()
+    a = np.ascontiguousarray(array)
+    row_bytes = a.dtype.itemsize * (int(np.prod(a.shape[1:], dtype=np.int64)) if a.ndim > 1 else 1)
+    send_counts = np.asarray(send_counts, dtype=np.int64)
+    recv_counts = np.empty_like(send_counts)
+    comm.Alltoall(send_counts, recv_counts)
+    out = np.empty((int(recv_counts.sum()),) + a.shape[1:], dtype=a.dtype)
+    sb = send_counts * row_bytes
+    rb = recv_counts * row_bytes
+    sd = np.concatenate([[0], np.cumsum(sb)[:-1]])
+    rd = np.concatenate([[0], np.cumsum(rb)[:-1]])
+    comm.Alltoallv([a.view(np.uint8).reshape(-1), sb, sd, MPI.BYTE],
+                   [out.view(np.uint8).reshape(-1), rb, rd, MPI.BYTE])
+    return out, recv_counts
+
+
+def exchange_fields(comm, fields, destination):
+    """Move rows of every array in `fields` (a dict, same length) to rank `destination[i]`.
+
+    Rows arrive grouped by source rank, each group in its sender's order.
+    """
+    order = np.argsort(destination, kind="stable")
+    counts = np.bincount(destination, minlength=comm.size).astype(np.int64)
+    out = {}
+    for name, values in fields.items():
+        out[name], _ = alltoallv(comm, values[order], counts)
+    return out

@@ -1,0 +1,385 @@
+"""The distributed hashed oct-tree: gravity with a locally essential tree, neighbours with halos.
+
+Design (see the README's MPI section): ranks own whole groups of the global
+tree (decomposition.py), so each rank's tree below the global top is the
+serial tree's.  Every rank then assembles the same global top (moments pulled
+from the children in the serial order; bmax, B3 and B4 summed rank after rank
+in key order), and each rank sends every other rank the locally essential
+part of its cells: it walks the other rank's groups with the same opening
+criterion and ships the cells those walks visit (and the particles of the
+leaves they open).  The receiving rank's walk then takes exactly the serial
+walk's decisions on exactly the serial numbers, so forces equal the serial
+code's to the last bit (the tests demand 1e-12).  We chose the locally
+essential tree over requesting remote cells by key during the walk
+(Warren & Salmon 1993) because it needs two bulk exchanges per force
+evaluation instead of many small latency-bound requests, and mpi4py adds
+Python overhead to every message.
+"""
+import numpy as np
+
+from treesph import validate
+from treesph.parallel import mpi
+from treesph.parallel.decomposition import Domains, TopTree, cell_key_range, key_levels
+from treesph.tree.api import (DEFAULT_GRAVITY_GROUP, DEFAULT_LEAF_SIZE, DEFAULT_NEIGHBOR_GROUP,
+                              SPLINE_SUPPORT_PER_EPS, root_box_from_extent)
+from treesph.tree.hot import HashedOctTree
+from treesph.tree.keys import positions_to_keys
+
+CELL_FIELDS = ("key", "count", "childmask", "lo", "hi", "mass", "com", "quad", "bmax", "b3", "b4", "delta",
+               "hmax")
+
+
+class DistributedTree:
+    """A tree over particles spread across the ranks of `comm`.
+
+    Each rank passes its particles (any subset; together they are the whole
+    set).  The constructor moves them so each rank owns a contiguous range of
+    Morton keys made of whole groups (particles travel with `fields`, a dict of
+    per-particle arrays, and their `ids`); `self.ids`, `self.pos`, ... are the
+    particles this rank owns afterwards, in key order.
+    """
+
+    def __init__(self, comm, pos, mass, ids, box=None, leaf_size=None, group_size=DEFAULT_GRAVITY_GROUP,
+                 fields=None, work=None, domains=None):
+        self.comm = comm
+        pos = np.ascontiguousarray(pos, dtype=np.float64)
+        if pos.ndim != 2:
+            raise ValueError(f"pos must have shape (N, d), got {pos.shape}")
+        dim = int(comm.allreduce(pos.shape[1], op=_max_op()))
+        self.dim = dim
+        self.periods = validate.box_lengths(box, dim)
+        self.leaf_size = leaf_size or DEFAULT_LEAF_SIZE
+        self.group_size = group_size
+        self.domains = domains or Domains(comm.size)
+        n = len(pos)
+        work = np.ones(n) if work is None else np.asarray(work, dtype=np.float64)
+        fields = dict(fields or {})
+        fields.update({"pos": pos, "mass": np.asarray(mass, dtype=np.float64), "ids": np.asarray(ids, dtype=np.int64),
+                       "work": work})
+        # the global root box and every particle's key
+        big = np.full(dim, np.inf)
+        pmin = mpi.allreduce(comm, pos.min(axis=0) if n else big, "min")
+        pmax = mpi.allreduce(comm, pos.max(axis=0) if n else -big, "max")
+        self.root_lo, self.root_size = root_box_from_extent(pmin, pmax, self.periods)
+        self.box3 = np.zeros(3)
+        self.box3[:dim] = np.where(np.isfinite(self.periods), self.periods, 0.0)
+        pos3 = np.zeros((n, 3))
+        pos3[:, :dim] = pos
+        keys = positions_to_keys(pos3, self.root_lo, self.root_size, dim)
+        order = np.lexsort((fields["ids"], keys))
+        keys = keys[order]
+        fields = {k: v[order] for k, v in fields.items()}
+        # the global top, the serial groups, and who owns them
+        self.top = TopTree(comm, keys, fields["work"], dim, group_size)
+        starts = self.domains.assign(self.top)
+        owner = self.domains.owner(keys)
+        moved = mpi.exchange_fields(comm, dict(fields, key=keys), owner)
+        order = np.lexsort((moved["ids"], moved["key"]))
+        self.fields = {k: v[order] for k, v in moved.items()}
+        self.keys = self.fields.pop("key")
+        self.pos = self.fields["pos"]
+        self.mass = self.fields["mass"]
+        self.ids = self.fields["ids"]
+        self.n = len(self.ids)
+        self.group_range = (int(starts[comm.rank]), int(starts[comm.rank + 1]))
+        pos3 = np.zeros((self.n, 3))
+        pos3[:, :dim] = self.pos
+        self.pos3 = pos3
+        self.hot = HashedOctTree(pos3, self.mass, dim, self.root_lo, self.root_size, self.box3, self.leaf_size,
+                                 tiebreak=self.ids, split_keys=self.top.top_keys)
+        if not np.array_equal(self.hot.order, np.arange(self.n)):
+            raise AssertionError("the local tree reordered particles already in key order")
+        self._groups()
+
+    # -- groups --------------------------------------------------------------------------
+    def _groups(self):
+        """This rank's groups: particle ranges and tight boxes, as the serial tree has them."""
+        g0, g1 = self.group_range
+        lo_key = self.top.group_lo_key[g0:g1]
+        hi_key = self.top.group_hi_key[g0:g1]
+        start = np.searchsorted(self.keys, lo_key, side="left")
+        end = np.searchsorted(self.keys, hi_key, side="right")
+        count = end - start
+        if np.any(count != self.top.group_count[g0:g1]):
+            raise AssertionError("a group is split across ranks; the decomposition is broken")
+        box_lo = np.zeros((len(start), 3))
+        box_hi = np.zeros((len(start), 3))
+        if len(start):
+            box_lo = np.minimum.reduceat(self.pos3, start, axis=0)
+            box_hi = np.maximum.reduceat(self.pos3, start, axis=0)
+        self.groups = (start.astype(np.int64), count.astype(np.int64), box_lo, box_hi)
+
+    # -- gravity -------------------------------------------------------------------------
+    def gravity(self, theta=0.5, softening=0.0, *, criterion="bh", tolerance=None, relative=True,
+                reference_acceleration=None, G=1.0):
+        """Accelerations (n, d) and potentials (n,) of this rank's particles (same rules as Tree.gravity)."""
+        from treesph.gravity.walk import cell_support_max, group_parameters, mark_walks, tree_gravity
+
+        comm = self.comm
+        eps = validate.per_particle(softening, self.n, "softening", minimum=0.0) if self.n else np.zeros(0)
+        support = SPLINE_SUPPORT_PER_EPS * eps
+        tol = 0.0
+        ref = None
+        if criterion == "sw":
+            if tolerance is None:
+                raise ValueError("criterion='sw' needs tolerance=")
+            tol = float(tolerance)
+            if relative:
+                if reference_acceleration is None:
+                    ref3, _ = self.gravity(theta=0.7, softening=softening, criterion="bh", G=G)
+                else:
+                    ref3 = np.asarray(reference_acceleration, dtype=np.float64)
+                ref = np.zeros((self.n, 3))
+                ref[:, :self.dim] = ref3
+            theta = 0.0
+        self.hot.build_moments()
+        local_hmax = cell_support_max(self.hot, support) if self.n else np.zeros(self.hot.n_cells)
+        base, own_mask = self._assemble_base(support, local_hmax)
+        gstart, gcount, glo, ghi = self.groups
+        hs, gtol = group_parameters(support if self.n else np.zeros(1), ref, tol, gstart, gcount)
+        # locally essential trees: everyone walks everyone else's groups over its own cells
+        all_lo = mpi.allgather(comm, glo)
+        all_hi = mpi.allgather(comm, ghi)
+        all_hs = mpi.allgather(comm, hs)
+        all_tol = mpi.allgather(comm, gtol)
+        per_rank = np.array(comm.allgather(len(gstart)), dtype=np.int64)
+        offsets = np.concatenate([[0], np.cumsum(per_rank)])
+        base_tree = self._build(base)
+        parts_out = []
+        for r in range(comm.size):
+            if r == comm.rank:
+                parts_out.append(None)
+                continue
+            sl = slice(offsets[r], offsets[r + 1])
+            visited, opened = mark_walks(base_tree, all_lo[sl], all_hi[sl], all_hs[sl], all_tol[sl],
+                                         base["hmax"], G, theta, criterion)
+            parts_out.append(self._essential(base, own_mask, visited, opened, support))
+        received = self._send_essential(parts_out)
+        tree, support_all, hmax_all = self._with_essential(base, received, support)
+        ref_all = None
+        if ref is not None:
+            ref_all = np.zeros((len(support_all), 3))
+            ref_all[:self.n] = ref
+        acc, pot, work, (npp, npc, closed) = tree_gravity(tree, support_all, G, theta, criterion, tol, ref_all,
+                                                          self.group_size, groups=self.groups, cell_hmax=hmax_all,
+                                                          group_tolerance=gtol)
+        if closed:
+            raise AssertionError(f"rank {comm.rank}: {closed} walk(s) needed cells no rank sent")
+        self.stats = {"particle_particle": npp, "particle_cell": npc, "work": work[:self.n],
+                      "essential_cells": tree.n_cells - base_tree.n_cells,
+                      "essential_particles": len(support_all) - self.n}
+        return acc[:self.n, :self.dim].copy(), pot[:self.n].copy()
+
+    def _assemble_base(self, support, local_hmax):
+        """The global top (moments computed identically on every rank) + every cell just below
+        the top (this rank's with their subtrees from the local tree, the others' closed)."""
+        comm = self.comm
+        hot = self.hot
+        dim = self.dim
+        top_keys = self.top.top_keys
+        ntop = top_keys.size
+        nch = 1 << dim
+        below_keys, _, _ = self.top.below_top
+        # the cells just below the top: each owner packs its own from its local tree
+        idx = hot.find(below_keys)
+        mine = idx >= 0
+        below = {k: mpi.allgather(comm, v) for k, v in self._pack(idx[mine], local_hmax).items()}
+        order = np.argsort(below["key"])
+        below = {k: v[order] for k, v in below.items()}
+        nb = len(below["key"])
+        # the top: boxes, softening and multipoles pulled from the children, in the serial order
+        childmask = np.zeros(ntop, dtype=np.uint8)
+        if ntop:
+            childmask = ((self.top.child_counts > 0) * (1 << np.arange(nch))[None, :]).sum(axis=1).astype(np.uint8)
+        cells = {"key": np.concatenate([top_keys, below["key"]]),
+                 "start": np.zeros(ntop + nb, dtype=np.int64),
+                 "count": np.zeros(ntop + nb, dtype=np.int64),
+                 "childmask": np.concatenate([childmask, below["childmask"]])}
+        for name in ("lo", "hi", "mass", "com", "quad", "bmax", "b3", "b4", "delta", "hmax"):
+            shape = below[name].shape[1:]
+            cells[name] = np.concatenate([np.zeros((ntop,) + shape), below[name]])
+        given = np.concatenate([np.zeros(ntop, dtype=np.uint8), np.ones(nb, dtype=np.uint8)])
+        top_tree = HashedOctTree.assemble(dim, self.root_lo, self.root_size, self.box3, np.zeros((0, 3)),
+                                          np.zeros(0), cells, given, given)
+        base = {"key": cells["key"], "start": cells["start"], "count": cells["count"],
+                "childmask": cells["childmask"], "lo": top_tree.cell_lo.copy(), "hi": top_tree.cell_hi.copy(),
+                "hmax": top_tree.cell_hmax.copy(), "mass": top_tree.cell_mass.copy(),
+                "com": top_tree.cell_com.copy(), "quad": top_tree.cell_quad.copy(),
+                "bmax": top_tree.cell_bmax.copy(), "b3": top_tree.cell_b3.copy(), "b4": top_tree.cell_b4.copy(),
+                "delta": top_tree.cell_delta.copy()}
+        if ntop:
+            base["count"][:ntop] = self.top.child_counts.sum(axis=1)
+            # bmax, B3, B4 of top cells: exact sums over their particles, rank after rank in key order
+            lo_key, hi_key = cell_key_range(top_keys, dim)
+            moments = np.zeros((ntop, 3))
+            if comm.rank > 0:
+                comm.Recv(moments, source=comm.rank - 1, tag=71)
+            if self.n:
+                s = np.searchsorted(self.keys, lo_key, side="left")
+                e = np.searchsorted(self.keys, hi_key, side="right")
+                bmax, b3, b4 = (moments[:, k].copy() for k in range(3))
+                hot.partial_range_moments(s, e, base["com"][:ntop], bmax, b3, b4)
+                moments = np.ascontiguousarray(np.stack([bmax, b3, b4], axis=1))
+            if comm.rank < comm.size - 1:
+                comm.Send(moments, dest=comm.rank + 1, tag=71)
+            comm.Bcast(moments, root=comm.size - 1)
+            base["bmax"][:ntop], base["b3"][:ntop], base["b4"][:ntop] = moments.T
+        # this rank's cells below the top: particle ranges, and their subtrees from the local tree
+        own_below = np.isin(base["key"], below_keys[mine])
+        own_idx = np.flatnonzero(own_below)
+        lidx = hot.find(base["key"][own_idx])
+        base["start"][own_idx] = hot.cell_start[lidx]
+        base["count"][own_idx] = hot.cell_count[lidx]
+        closed = np.ones(ntop + nb, dtype=np.uint8)
+        closed[:ntop] = 0
+        closed[own_idx] = 0
+        local = np.flatnonzero(~np.isin(hot.cell_key, np.concatenate([top_keys, below_keys[mine]])))
+        sub = self._pack(local, local_hmax, with_start=True)
+        for k in base:
+            base[k] = np.concatenate([base[k], sub[k]])
+        base["closed"] = np.concatenate([closed, np.zeros(local.size, dtype=np.uint8)])
+        own = np.concatenate([own_below, np.ones(local.size, dtype=bool)])
+        return base, own
+
+    def _pack(self, idx, local_hmax, with_start=False):
+        hot = self.hot
+        out = {"key": hot.cell_key[idx], "count": hot.cell_count[idx], "childmask": hot.cell_childmask[idx],
+               "lo": hot.cell_lo[idx], "hi": hot.cell_hi[idx], "mass": hot.cell_mass[idx],
+               "com": hot.cell_com[idx], "quad": hot.cell_quad[idx], "bmax": hot.cell_bmax[idx],
+               "b3": hot.cell_b3[idx], "b4": hot.cell_b4[idx], "delta": hot.cell_delta[idx],
+               "hmax": local_hmax[idx]}
+        if with_start:
+            out["start"] = hot.cell_start[idx]
+        return out
+
+    def _build(self, cells, pos3=None, mass=None):
+        pos3 = self.pos3 if pos3 is None else pos3
+        mass = self.mass if mass is None else mass
+        n = len(cells["key"])
+        return HashedOctTree.assemble(self.dim, self.root_lo, self.root_size, self.box3, pos3, mass,
+                                      cells, np.ones(n, dtype=np.uint8), cells["closed"])
+
+    def _essential(self, base, own, visited, opened, support):
+        """What another rank's walks need of this rank's cells: the visited ones (closed unless some
+        walk opened them) and the particles of the leaves they opened."""
+        send = np.flatnonzero(visited.astype(bool) & own)
+        out = {k: base[k][send] for k in CELL_FIELDS}
+        is_leaf = base["childmask"][send] == 0
+        open_leaf = opened[send].astype(bool) & is_leaf
+        out["childmask"] = np.where(opened[send].astype(bool), base["childmask"][send], 0).astype(np.uint8)
+        out["closed"] = (~opened[send].astype(bool)).astype(np.uint8)
+        starts = base["start"][send]
+        counts = np.where(open_leaf, base["count"][send], 0)
+        pidx = np.concatenate([np.arange(s, s + c) for s, c in zip(starts[open_leaf], counts[open_leaf])]) \
+            if open_leaf.any() else np.zeros(0, dtype=np.int64)
+        out["pcount"] = counts
+        out["count"] = base["count"][send]
+        particles = {"pos": self.pos3[pidx], "mass": self.mass[pidx], "support": support[pidx]}
+        return out, particles
+
+    def _send_essential(self, parts):
+        comm = self.comm
+        keys = list(CELL_FIELDS) + ["closed", "pcount"]
+        received_cells = {}
+        received_particles = {}
+        for name in keys:
+            chunks = [parts[r][0][name] if parts[r] is not None else _empty_like_field(name) for r in range(comm.size)]
+            counts = [len(c) for c in chunks]
+            received_cells[name], _ = mpi.alltoallv(comm, np.concatenate(chunks), counts)
+        for name in ("pos", "mass", "support"):
+            chunks = [parts[r][1][name] if parts[r] is not None else
+                      (np.zeros((0, 3)) if name == "pos" else np.zeros(0)) for r in range(comm.size)]
+            counts = [len(c) for c in chunks]
+            received_particles[name], _ = mpi.alltoallv(comm, np.concatenate(chunks), counts)
+        return received_cells, received_particles
+
+    def _with_essential(self, base, received, support):
+        cells, particles = received
+        n0 = self.n
+        # leaves that came with particles point into the appended particle block
+        pstart = n0 + np.concatenate([[0], np.cumsum(cells["pcount"])[:-1]]) if len(cells["pcount"]) else \
+            np.zeros(0, dtype=np.int64)
+        incoming = {k: cells[k] for k in CELL_FIELDS}
+        incoming["start"] = pstart.astype(np.int64)
+        incoming["closed"] = cells["closed"]
+        # a received cell replaces the closed placeholder of the same key in the base
+        replace = np.isin(base["key"], incoming["key"])
+        keep = ~replace
+        merged = {k: np.concatenate([base[k][keep], incoming[k]]) for k in list(CELL_FIELDS) + ["start", "closed"]}
+        # the root first and every parent before its children: sort by (first key, level)
+        lo, _ = cell_key_range(merged["key"], self.dim)
+        order = np.lexsort((key_levels(merged["key"], self.dim), lo))
+        merged = {k: v[order] for k, v in merged.items()}
+        pos3 = np.concatenate([self.pos3, particles["pos"]])
+        mass = np.concatenate([self.mass, particles["mass"]])
+        support_all = np.concatenate([support, particles["support"]])
+        tree = self._build(merged, pos3, mass)
+        return tree, support_all, merged["hmax"]
+
+    # -- neighbours ------------------------------------------------------------------------
+    def neighbors(self, radius, mode="gather"):
+        """Neighbour lists of this rank's particles: CSR offsets and the neighbours' IDs.
+
+        Halo particles within reach of this rank's groups come from the other
+        ranks (symmetric mode: those whose own radius reaches in too); the
+        search then runs over local plus halo particles."""
+        from treesph.tree.neighbors import neighbor_search
+
+        radius = validate.per_particle(radius, self.n, "radius", strictly_positive=True) if self.n else np.zeros(0)
+        symmetric = mode == "symmetric"
+        halo = self.halo(radius, symmetric)
+        pos3 = np.concatenate([self.pos3, halo["pos3"]])
+        r_all = np.concatenate([radius, halo["radius"]])
+        ids_all = np.concatenate([self.ids, halo["ids"]])
+        if len(pos3) == 0:
+            return np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        hot = HashedOctTree(pos3, np.ones(len(pos3)), self.dim, self.root_lo, self.root_size, self.box3,
+                            self.leaf_size, tiebreak=ids_all)
+        active = np.zeros(len(pos3), dtype=np.uint8)
+        active[:self.n] = 1
+        # rows in this rank's order (halo rows empty), indices into local + halo
+        offsets, index, _ = neighbor_search(hot, r_all[hot.order], symmetric, DEFAULT_NEIGHBOR_GROUP, True,
+                                            active[hot.order])
+        return offsets[:self.n + 1].copy(), ids_all[index]
+
+    def halo(self, radius, symmetric):
+        """The other ranks' particles within reach of this rank's groups (positions, radius, ids, rank, index)."""
+        from treesph.tree.neighbors import particles_near_boxes
+
+        comm = self.comm
+        gstart, gcount, glo, ghi = self.groups
+        reach = np.maximum.reduceat(radius, gstart) if len(gstart) else np.zeros(0)
+        all_lo = mpi.allgather(comm, glo)
+        all_hi = mpi.allgather(comm, ghi)
+        all_reach = mpi.allgather(comm, reach)
+        per_rank = np.array(comm.allgather(len(gstart)), dtype=np.int64)
+        offsets = np.concatenate([[0], np.cumsum(per_rank)])
+        send_idx, dest = [], []
+        for r in range(comm.size):
+            if r == comm.rank or self.n == 0:
+                continue
+            sl = slice(offsets[r], offsets[r + 1])
+            if offsets[r + 1] == offsets[r]:
+                continue
+            mask = particles_near_boxes(self.hot, radius, all_lo[sl], all_hi[sl], all_reach[sl], symmetric)
+            sel = np.flatnonzero(mask)
+            send_idx.append(sel)
+            dest.append(np.full(sel.size, r))
+        send_idx = np.concatenate(send_idx) if send_idx else np.zeros(0, dtype=np.int64)
+        dest = np.concatenate(dest) if dest else np.zeros(0, dtype=np.int64)
+        out = mpi.exchange_fields(comm, {"pos3": self.pos3[send_idx], "radius": radius[send_idx],
+                                         "ids": self.ids[send_idx], "index": send_idx,
+                                         "rank": np.full(send_idx.size, comm.rank)}, dest)
+        return out
+
+
+def _empty_like_field(name):
+    shapes = {"lo": (0, 3), "hi": (0, 3), "com": (0, 3), "quad": (0, 6)}
+    dtypes = {"key": np.uint64, "count": np.int64, "childmask": np.uint8, "closed": np.uint8, "pcount": np.int64}
+    return np.zeros(shapes.get(name, (0,)), dtype=dtypes.get(name, np.float64))
+
+
+def _max_op():
+    from mpi4py import MPI
+
+    return MPI.MAX
