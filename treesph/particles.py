@@ -36,6 +36,7 @@ FIELDS = {
     "v_signal": (0, np.float64),
     "neighbours": (0, np.float64),
     "potential": (0, np.float64),
+    "work": (0, np.float64),         # cost of the last force evaluation (load balancing)
     "bin": (0, np.int16),            # time-step bin: dt = dt_max / 2**bin
     "t_begin": (0, np.int64),        # step boundaries on the integer timeline
     "t_end": (0, np.int64),
@@ -64,6 +65,19 @@ class ParticleSet:
 
     def fields(self):
         return {name: getattr(self, name) for name in FIELDS}
+
+    @classmethod
+    def from_fields(cls, fields, dim):
+        """A ParticleSet holding the given arrays (any field not given is zero)."""
+        n = len(fields["ids"])
+        p = cls(n, dim)
+        for name, values in fields.items():
+            if name in FIELDS:
+                getattr(p, name)[...] = np.asarray(values).reshape(getattr(p, name).shape)
+        return p
+
+    def subset(self, mask):
+        return ParticleSet.from_fields({name: getattr(self, name)[mask] for name in FIELDS}, self.dim)
 
     def copy(self):
         other = ParticleSet.__new__(ParticleSet)

@@ -18,7 +18,6 @@ One step of the loop:
 import json
 import math
 import pathlib
-import sys
 import time as wallclock
 
 import numpy as np
@@ -39,7 +38,12 @@ class Simulation:
     """A run of a scene.  `Simulation.from_scene(path)`, then `sim.run()`; `sim.particles` holds the arrays."""
 
     def __init__(self, scene, particles, periods, info=None, *, time_ticks=0, output_number=0,
-                 step_number=0, reference=None, restarted=False, quiet=False):
+                 step_number=0, reference=None, restarted=False, quiet=False, comm=None):
+        # MPI: with a communicator of more than one rank every rank holds its share of the
+        # particles; the loop below is the same, with its collective steps marked
+        self.comm = comm if comm is not None and comm.size > 1 else None
+        self.rank = comm.rank if comm is not None else 0
+        self.size = comm.size if comm is not None else 1
         self.scene = scene
         self.particles = particles
         self.dim = scene["scene"]["dimension"]
@@ -75,31 +79,41 @@ class Simulation:
         self._restarted = restarted
         self._initialised = False
         self._tree = None
+        self._dtree = None
         self._tree_step = -1
+        self._halo = None
+        if self.comm is not None:
+            from treesph.parallel.decomposition import Domains
+
+            self.domains = Domains(self.size)
         self.timings = {"tree": 0.0, "hydro": 0.0, "gravity": 0.0, "integrate": 0.0, "output": 0.0}
         self.updates = 0
 
     # -- construction --------------------------------------------------------------------
     @classmethod
-    def from_scene(cls, path, sets=(), quiet=False, **overrides):
+    def from_scene(cls, path, sets=(), quiet=False, comm=None, **overrides):
         """Read and validate a scene file, build its initial conditions.
 
         overrides: section=dict, e.g. ``run={"end_time": 0.1}``; sets: strings
-        "section.key=value" as on the command line.
+        "section.key=value" as on the command line; comm: an MPI communicator.
         """
         scene = load_scene(path, sets=sets, overrides=overrides)
-        return cls.from_config(scene, quiet=quiet)
+        return cls.from_config(scene, quiet=quiet, comm=comm)
 
     @classmethod
-    def from_config(cls, scene, quiet=False):
+    def from_config(cls, scene, quiet=False, comm=None):
         from treesph.scenes import GENERATORS
 
         generator = GENERATORS[scene["scene"]["initial_conditions"]]
         particles, periods, info = generator.build(scene)
-        return cls(scene, particles, periods, info, quiet=quiet)
+        if comm is not None and comm.size > 1:
+            # every rank builds the same initial conditions and keeps a share; the first
+            # tree build moves the particles to their domains
+            particles = particles.subset(particles.ids % comm.size == comm.rank)
+        return cls(scene, particles, periods, info, quiet=quiet, comm=comm)
 
     @classmethod
-    def from_snapshot(cls, path, sets=(), quiet=False, **overrides):
+    def from_snapshot(cls, path, sets=(), quiet=False, comm=None, **overrides):
         """Continue a run from any of its snapshots (overrides as in `from_scene`)."""
         from treesph.config import apply_override, parse_set
 
@@ -113,10 +127,12 @@ class Simulation:
             for key, value in values.items():
                 apply_override(raw, [section, key], value)
         scene = validate_scene(raw, str(path), default_name=scene["scene"]["name"])
-        p = ParticleSet(snap.n, scene["scene"]["dimension"])
-        for dataset, field in GAS_FIELDS.items():
-            values = snap.raw[dataset]
-            getattr(p, field)[...] = values.reshape(getattr(p, field).shape)
+        # each rank reads a block of rows (any rank count; the first tree build redistributes)
+        size = comm.size if comm is not None else 1
+        rank = comm.rank if comm is not None else 0
+        rows = slice(snap.n * rank // size, snap.n * (rank + 1) // size)
+        fields = {field: snap.raw[dataset][rows] for dataset, field in GAS_FIELDS.items()}
+        p = ParticleSet.from_fields(fields, scene["scene"]["dimension"])
         h = snap.header
         periods = np.asarray(h["BoxLengths"][:p.dim], dtype=np.float64)
         periods = np.where(periods > 0, periods, np.inf)
@@ -126,7 +142,7 @@ class Simulation:
                      "momentum": np.asarray(h["treesph_reference_momentum"], dtype=np.float64)}
         sim = cls(scene, p, periods, time_ticks=int(h["treesph_time_ticks"]),
                   output_number=int(h["treesph_output_number"]) + 1, step_number=int(h["treesph_step"]),
-                  reference=reference, restarted=True, quiet=quiet)
+                  reference=reference, restarted=True, quiet=quiet, comm=comm)
         if not math.isclose(sim.tick, float(h["treesph_tick"]), rel_tol=1e-15):
             raise ValueError("the output interval or max time step changed since the snapshot was written; "
                              "a restart must keep the timeline (run.output_interval, integrator.max_timestep)")
@@ -155,14 +171,29 @@ class Simulation:
         t0 = wallclock.perf_counter()
         p = self.particles
         pos = p.pos[:, :self.dim]
-        if not np.isfinite(p.pos).all():
-            self._fail("position", ~np.isfinite(pos).all(axis=1))
+        bad = ~np.isfinite(pos).all(axis=1) if not np.isfinite(p.pos).all() else None
+        self._collective_fail("position", bad)
         if (self._tree is not None and active_fraction < self.REBUILD_ACTIVE_FRACTION
                 and self.step_number - self._tree_step < self.REBUILD_AFTER_STEPS):
             self._tree.refit(p.pos)
+            if self._dtree is not None:
+                self._dtree.moved(p.pos)
             self.timings["tree"] += wallclock.perf_counter() - t0
             return self._tree, False
         self._tree_step = self.step_number
+        if self.comm is not None:
+            from treesph.parallel.tree import DistributedTree
+
+            periods = np.where(np.isfinite(self.periods), self.periods, np.inf)
+            dtree = DistributedTree(self.comm, pos, p.mass, p.ids, box=list(periods), leaf_size=DEFAULT_LEAF_SIZE,
+                                    fields=p.fields(), work=p.work, domains=self.domains)
+            fields = dict(dtree.fields)
+            fields["pos"] = dtree.pos3
+            self.particles = ParticleSet.from_fields(fields, self.dim)
+            self._dtree = dtree
+            self._tree = dtree.hot
+            self.timings["tree"] += wallclock.perf_counter() - t0
+            return self._tree, True
         lo, size = _root_box(pos, self.periods)
         tree = HashedOctTree(p.pos, p.mass, self.dim, lo, size, self.box3, DEFAULT_LEAF_SIZE, tiebreak=p.ids)
         order = tree.order
@@ -174,40 +205,137 @@ class Simulation:
 
     def _compute(self, active):
         """Density, forces and gravity of the active particles; every particle's state is current."""
-        p = self.particles
-        fraction = 1.0 if active is None else active.mean()
+        fraction = 1.0 if active is None else self._global_mean(active)
         tree, rebuilt = self._build_tree(fraction)
+        p = self.particles
         if active is None:
             active = np.ones(p.n, dtype=bool)
         elif rebuilt:
-            active = active[tree.order]  # the particles were put in the new key order
+            # the particles were put in the new key order (and moved between ranks)
+            active = p.t_end == self.time_ticks
+        reference = p.acc.copy()
         p.acc[active] = 0.0
+        p.work[active] = 0.0
         if self.hydro is not None:
             t0 = wallclock.perf_counter()
-            self.hydro.compute(p, tree, active)
+            if self.comm is None:
+                self.hydro.compute(p, tree, active)
+            else:
+                self._hydro_parallel(active)
+            p.work[active] += p.neighbours[active]
             self.timings["hydro"] += wallclock.perf_counter() - t0
         else:
             p.du_dt[active] = 0.0
         if self.gravity is not None:
             t0 = wallclock.perf_counter()
-            self._gravity(tree, active)
+            self._gravity(tree, active, reference)
             self.timings["gravity"] += wallclock.perf_counter() - t0
         self.updates += int(active.sum())
         self._check_finite(active)
         return active
 
-    def _gravity(self, tree, active):
+    def _hydro_parallel(self, active):
+        """SPH over this rank's particles and halo copies of the others' (collective)."""
+        from types import SimpleNamespace
+
+        from treesph.parallel.halos import Halo
+        from treesph.parallel import mpi
+
+        p = self.particles
+        scheme = self.hydro
+        dt = self._dtree
+        act_local = active.astype(bool)
+        list_radius = scheme.support * p.h * (1.0 + scheme.margin)
+        converged = np.zeros(p.n, dtype=np.uint8)
+        density_fields = ("pos", "vel", "mass", "h", "ids")
+        force_fields = ("pos", "vel", "mass", "h", "rho", "omega", "pressure", "sound_speed", "u", "alpha",
+                        "balsara", "ids")
+        for attempt in range(20):
+            halo = Halo(self.comm, self._tree, dt.groups, list_radius, act_local)
+            ghosts = halo.fetch({name: getattr(p, name) for name in density_fields} | {"radius": list_radius})
+            view, order, act = self._combined(p, ghosts, act_local, density_fields)
+            radius = np.concatenate([list_radius, ghosts["radius"]])[order]
+            conv = np.concatenate([converged, np.ones(halo.n_ghost, dtype=np.uint8)])[order]
+            tree = HashedOctTree(view.pos, view.mass, self.dim, dt.root_lo, dt.root_size, self.box3,
+                                 DEFAULT_LEAF_SIZE, tiebreak=view.ids)
+            need = scheme.density(view, tree, act, radius, conv)
+            local = np.empty(p.n, dtype=np.int64)
+            local_pos = np.argsort(order)[:p.n]   # where each local particle sits in the combined order
+            for name in ("h", "rho", "omega", "div_v", "neighbours"):
+                getattr(p, name)[act_local] = getattr(view, name)[local_pos][act_local]
+            p.curl_v[act_local] = view.curl_v[local_pos][act_local]
+            converged = conv[local_pos]
+            del local
+            if int(self.comm.allreduce(int(need))) == 0:
+                break
+            scheme.grow_lists(p, act_local.view(np.uint8), list_radius, converged)
+        else:
+            scheme.not_converged(p, act_local.view(np.uint8), converged)
+        scheme.finish_density(p, act_local)
+        # the force pass needs the ghosts' new densities and pressures: a second exchange
+        ghosts = halo.fetch({name: getattr(p, name) for name in force_fields})
+        view, order2, act = self._combined(p, ghosts, act_local, force_fields)
+        assert np.array_equal(order, order2)
+        scheme.forces(view, act)
+        local_pos = np.argsort(order)[:p.n]
+        p.acc[act_local] = view.acc[local_pos][act_local]
+        p.du_dt[act_local] = view.du_dt[local_pos][act_local]
+        p.v_signal[act_local] = view.v_signal[local_pos][act_local]
+        # the limiter and the wake-up work on the same combined lists and ghosts
+        self._halo = halo
+        self._combined_order = order
+        self._combined_local = local_pos
+        del SimpleNamespace, mpi
+
+    def _combined(self, p, ghosts, act_local, names):
+        """Local and ghost particles in one key-ordered view for the SPH loops."""
+        from types import SimpleNamespace
+
+        n_all = p.n + len(ghosts["ids"])
+        arrays = {name: np.concatenate([getattr(p, name), ghosts[name]]) for name in names}
+        dt = self._dtree
+        keys_pos = arrays["pos"]
+        from treesph.tree.keys import positions_to_keys
+
+        keys = positions_to_keys(keys_pos, dt.root_lo, dt.root_size, self.dim)
+        order = np.lexsort((arrays["ids"], keys))
+        view = SimpleNamespace(n=n_all, **{name: np.ascontiguousarray(v[order]) for name, v in arrays.items()})
+        for name, shape in (("rho", ()), ("omega", ()), ("div_v", ()), ("neighbours", ()), ("pressure", ()),
+                            ("sound_speed", ()), ("u", ()), ("alpha", ()), ("balsara", ()), ("v_signal", ()),
+                            ("du_dt", ()), ("curl_v", (3,)), ("acc", (3,))):
+            if not hasattr(view, name):
+                setattr(view, name, np.zeros((n_all,) + shape))
+        if "rho" not in names:
+            # the density pass starts from the last density (it is only a guess for h)
+            view.rho[:] = np.concatenate([p.rho, np.ones(len(ghosts["ids"]))])[order]
+        act = np.concatenate([act_local, np.zeros(len(ghosts["ids"]), dtype=bool)])[order].view(np.uint8)
+        return view, order, act
+
+    def _gravity(self, tree, active, reference):
+        """Self-gravity of the active particles; `reference`: last step's accelerations (relative
+        Salmon-Warren tolerance)."""
         g = self.scene["gravity"]
         p = self.particles
         support = np.full(p.n, SPLINE_SUPPORT_PER_EPS * g["softening"])
-        if self.gravity == "tree":
+        ref = reference if g["criterion"] == "sw" and self._initialised else None
+        if self.comm is not None:
+            if self.gravity != "tree":
+                raise RunError("physics.gravity = 'direct' runs on one rank only; use 'tree' under MPI")
+            acc3 = np.zeros((p.n, 3))
+            acc, pot = self._dtree.gravity(theta=g["theta"], softening=g["softening"], criterion=g["criterion"],
+                                           tolerance=g["tolerance"], G=g["G"],
+                                           reference_acceleration=None if ref is None else ref[:, :self.dim])
+            acc3[:, :self.dim] = acc
+            acc = acc3
+            p.work += self._dtree.stats["work"]
+        elif self.gravity == "tree":
             from treesph.gravity.walk import tree_gravity
 
-            ref = p.acc.copy() if g["criterion"] == "sw" and self._initialised else None
             if g["criterion"] == "sw" and ref is None:
                 ref, _, _, _ = tree_gravity(tree, support, g["G"], 0.7, "bh", 0.0, None, DEFAULT_GRAVITY_GROUP)
-            acc, pot, _, _ = tree_gravity(tree, support, g["G"], g["theta"], g["criterion"], g["tolerance"],
-                                          ref if g["criterion"] == "sw" else None, DEFAULT_GRAVITY_GROUP)
+            acc, pot, work, _ = tree_gravity(tree, support, g["G"], g["theta"], g["criterion"], g["tolerance"],
+                                             ref if g["criterion"] == "sw" else None, DEFAULT_GRAVITY_GROUP)
+            p.work += work
         else:
             from treesph.gravity.direct import direct_sum
 
@@ -225,13 +353,27 @@ class Simulation:
         p = self.particles
         for name in ("u", "vel", "rho", "h", "pressure", "acc", "du_dt"):
             values = getattr(p, name)
-            if np.isfinite(values).all():  # the common case, without a per-particle mask
-                continue
-            bad = ~np.isfinite(values.reshape(p.n, -1)).all(axis=1)
-            if name not in ("u", "vel"):
-                bad &= active  # inactive particles keep last step's values; they are checked when active
-            if bad.any():
-                self._fail(name, bad)
+            bad = None
+            if not np.isfinite(values).all():  # the common case needs no per-particle mask
+                bad = ~np.isfinite(values.reshape(p.n, -1)).all(axis=1)
+                if name not in ("u", "vel"):
+                    bad &= active  # inactive particles keep last step's values; checked when active
+                if not bad.any():
+                    bad = None
+            self._collective_fail(name, bad)
+
+    def _collective_fail(self, quantity, bad):
+        """Raise RunError on every rank if any rank found a bad particle (bad: mask or None).
+
+        Under MPI the failing rank's message reaches everyone, so all ranks stop
+        together (nothing waits in a collective) and rank 0 reports it."""
+        message = None
+        if bad is not None:
+            try:
+                self._fail(quantity, bad)
+            except RunError as exc:
+                message = str(exc)
+        self._collective_raise(message)
 
     def _fail(self, quantity, bad):
         p = self.particles
@@ -258,18 +400,24 @@ class Simulation:
             dt = np.minimum(dt, integ["acceleration_factor"] * np.sqrt(length / amag))
         bins = np.ceil(np.log2(self.dt_max / dt) - 1e-12).astype(np.int64)
         bins = np.maximum(bins, 0)
+        message = None
         if bins.max(initial=0) > self.max_bins:
             i = np.flatnonzero(active)[int(np.argmax(bins))]
-            raise RunError(f"step {self.step_number}, t = {self.time:.6g}: particle ID {int(p.ids[i])} needs a time "
-                           f"step {dt.min():.3g} below dt_max / 2**integrator.max_bins = "
-                           f"{self.dt_max / 2 ** self.max_bins:.3g}; the time step collapsed")
+            message = (f"step {self.step_number}, t = {self.time:.6g}: particle ID {int(p.ids[i])} needs a time "
+                       f"step {dt.min():.3g} below dt_max / 2**integrator.max_bins = "
+                       f"{self.dt_max / 2 ** self.max_bins:.3g}; the time step collapsed")
+        self._collective_raise(message)
         new = p.bin.copy()
         new[active] = bins
         if integ["timestep"] == "global":
-            new[:] = new[active].max()
+            top = int(new[active].max(initial=0))
+            new[:] = self.comm.allreduce(top, op=_mpi_max()) if self.comm is not None else top
         elif integ["limiter"] and self.hydro is not None and self.hydro.offsets is not None:
-            wake = np.empty(p.n, dtype=np.int16)
-            limit_bins(active.view(np.uint8), new, self.hydro.offsets, self.hydro.index, 2, wake)
+            if self.comm is None:
+                wake = np.empty(p.n, dtype=np.int16)
+                limit_bins(active.view(np.uint8), new, self.hydro.offsets, self.hydro.index, 2, wake)
+            else:
+                wake = self._limit_parallel(active, new)
             self._wake(active, wake)
         # a step must start on a multiple of its length
         mine = new[active].astype(np.int64)
@@ -281,6 +429,44 @@ class Simulation:
         if mine.max(initial=0) > self.max_bins:
             raise RunError(f"step {self.step_number}: time bins exceed integrator.max_bins = {self.max_bins}")
         p.bin[active] = mine
+
+    def _limit_parallel(self, active, new):
+        """The limiter over local and ghost particles, exchanging ghost bins to the global fixed
+        point (the same least fixed point the serial sweep reaches); wake-ups of ghosts go back
+        to their owners.  Returns this rank's wake requests."""
+        p = self.particles
+        halo = self._halo
+        order = self._combined_order
+        where = np.argsort(order)
+        local_pos, ghost_pos = where[:p.n], where[p.n:]
+        act = np.zeros(len(order), dtype=np.uint8)
+        act[local_pos] = active
+        combined = np.empty(len(order), dtype=np.int16)
+        wake_c = np.empty(len(order), dtype=np.int16)
+        while True:
+            combined[local_pos] = new
+            combined[ghost_pos] = halo.fetch({"bin": new})["bin"]
+            limit_bins(act, combined, self.hydro.offsets, self.hydro.index, 2, wake_c)
+            raised = combined[local_pos]
+            changed = bool(np.any(raised != new))
+            new[:] = raised
+            if not self.comm.allreduce(changed, op=_mpi_lor()):
+                break
+        wake = wake_c[local_pos].copy()
+        return halo.send_back_max(wake_c[ghost_pos], wake)
+
+    def _collective_raise(self, message):
+        if self.comm is not None:
+            messages = [m for m in self.comm.allgather(message) if m]
+            message = messages[0] if messages else None
+        if message:
+            raise RunError(message)
+
+    def _global_mean(self, mask):
+        if self.comm is None:
+            return float(mask.mean()) if mask.size else 0.0
+        total = self.comm.allreduce(np.array([mask.sum(), mask.size], dtype=np.float64), op=_mpi_sum())
+        return float(total[0] / max(total[1], 1.0))
 
     def _wake(self, active, wake):
         """End the steps of inactive particles early (Durier & Dalla Vecchia 2012).
@@ -326,9 +512,14 @@ class Simulation:
         if self.hydro is not None:
             self.hydro.update_alpha(p, active, dt)
 
+    def _print(self, text):
+        if not self.quiet and self.rank == 0:
+            print(text, flush=True)
+
     def _initialise(self):
         p = self.particles
-        self.output_dir.mkdir(parents=True, exist_ok=True)
+        if self.rank == 0:
+            self.output_dir.mkdir(parents=True, exist_ok=True)
         if self.hydro is not None and not self._restarted:
             self.hydro.initialise(p)
         if not self._restarted:
@@ -348,7 +539,9 @@ class Simulation:
         """Advance to the next step end of the earliest particles."""
         p = self.particles
         t0 = wallclock.perf_counter()
-        t_next = int(p.t_end.min())
+        t_next = int(p.t_end.min(initial=np.iinfo(np.int64).max))
+        if self.comm is not None:
+            t_next = int(self.comm.allreduce(t_next, op=_mpi_min()))
         dt = (t_next - self.time_ticks) * self.tick
         self.time_ticks = t_next
         self.step_number += 1
@@ -382,25 +575,41 @@ class Simulation:
         return self
 
     # -- diagnostics and output -------------------------------------------------------------
+    def _sum(self, value):
+        """Sum over ranks (collective under MPI)."""
+        if self.comm is None:
+            return value
+        return self.comm.allreduce(np.asarray(value, dtype=np.float64), op=_mpi_sum())
+
     def total_energy(self):
         p = self.particles
         e = np.sum(p.mass * (0.5 * np.einsum("ij,ij->i", p.vel, p.vel) + p.u))
         if self.gravity is not None:
             e += 0.5 * np.sum(p.mass * p.potential)
-        return float(e)
+        return float(self._sum(e))
 
     def total_momentum(self):
         p = self.particles
-        return (p.mass[:, None] * p.vel).sum(axis=0)
+        return np.asarray(self._sum((p.mass[:, None] * p.vel).sum(axis=0)))
 
     def conservation(self):
-        """Relative energy error and momentum error (relative to sum m |v|) against t = 0."""
+        """Relative energy error and momentum error (relative to sum m |v|) against t = 0 (collective)."""
         p = self.particles
-        e0 = self.reference.get("energy", self.total_energy())
-        de = (self.total_energy() - e0) / abs(e0) if e0 != 0 else 0.0
-        scale = np.sum(p.mass * np.linalg.norm(p.vel, axis=1)) or 1.0
+        e0 = self.reference.get("energy", None)
+        e = self.total_energy()
+        e0 = e if e0 is None else e0
+        de = (e - e0) / abs(e0) if e0 != 0 else 0.0
+        scale = float(self._sum(np.sum(p.mass * np.linalg.norm(p.vel, axis=1)))) or 1.0
         dp = np.linalg.norm(self.total_momentum() - self.reference.get("momentum", 0.0)) / scale
         return de, float(dp)
+
+    def _bin_range(self):
+        p = self.particles
+        lo, hi = int(p.bin.min(initial=99)), int(p.bin.max(initial=-1))
+        if self.comm is not None:
+            lo = int(self.comm.allreduce(lo, op=_mpi_min()))
+            hi = int(self.comm.allreduce(hi, op=_mpi_max()))
+        return lo, hi
 
     def _output(self):
         t0 = wallclock.perf_counter()
@@ -415,37 +624,77 @@ class Simulation:
                  "reference_energy": self.reference["energy"],
                  "reference_momentum": np.asarray(self.reference["momentum"], dtype=np.float64)}
         support = self.hydro.support if self.hydro is not None else 1.0
-        write_snapshot(path, p, time=self.time, scene=self.scene, units=units, support=support,
-                       periods=self.periods, state=state)
+        whole = p
+        if self.comm is not None:
+            # rank 0 gathers the particles field by field and writes one file
+            from treesph.parallel.mpi import gather_fields
+
+            fields = gather_fields(self.comm, p.fields())
+            whole = ParticleSet.from_fields(fields, self.dim) if self.rank == 0 else None
+        if self.rank == 0:
+            write_snapshot(path, whole, time=self.time, scene=self.scene, units=units, support=support,
+                           periods=self.periods, state=state)
+        if self.comm is not None:
+            self.comm.Barrier()  # the file is complete before anyone reports or restarts from it
         self.output_number += 1
         self.timings["output"] += wallclock.perf_counter() - t0
         if not self.quiet:
             de, dp = self.conservation()
-            bins = p.bin
-            print(f"output {path.name}: t = {self.time:.5g}, step {self.step_number}, dt = "
-                  f"[{self.dt_max / 2 ** int(bins.max()):.3g}, {self.dt_max / 2 ** int(bins.min()):.3g}], "
-                  f"dE/E = {de:.2e}, dp = {dp:.2e}", flush=True)
+            lo, hi = self._bin_range()
+            self._print(f"output {path.name}: t = {self.time:.5g}, step {self.step_number}, dt = "
+                        f"[{self.dt_max / 2 ** hi:.3g}, {self.dt_max / 2 ** lo:.3g}], "
+                        f"dE/E = {de:.2e}, dp = {dp:.2e}")
 
     def _progress(self):
         if self.quiet:
             return
         now = wallclock.perf_counter()
-        if now - self._last_progress < self.scene["run"]["progress_interval"]:
+        due = now - self._last_progress >= self.scene["run"]["progress_interval"]
+        if self.comm is not None:
+            due = self.comm.bcast(due, root=0)  # rank 0's clock decides: the diagnostics are collective
+        if not due:
             return
         self._last_progress = now
         wall = now - self._wall_start
         steps = self.step_number - self._steps_at_start
         de, _ = self.conservation()
-        p = self.particles
-        print(f"  t = {self.time:.5g} / {self.end_ticks * self.tick:.5g}, step {self.step_number}, "
-              f"dt = [{self.dt_max / 2 ** int(p.bin.max()):.3g}, {self.dt_max / 2 ** int(p.bin.min()):.3g}], "
-              f"{steps / wall:.1f} steps/s, {self.updates / wall:.3g} updates/s, wall {wall:.1f} s, "
-              f"dE/E ~ {de:.1e} (predicted velocities)", flush=True)
+        lo, hi = self._bin_range()
+        updates = float(self._sum(float(self.updates)))
+        self._print(f"  t = {self.time:.5g} / {self.end_ticks * self.tick:.5g}, step {self.step_number}, "
+                    f"dt = [{self.dt_max / 2 ** hi:.3g}, {self.dt_max / 2 ** lo:.3g}], "
+                    f"{steps / wall:.1f} steps/s, {updates / wall:.3g} updates/s, wall {wall:.1f} s, "
+                    f"dE/E ~ {de:.1e} (predicted velocities)")
 
     def _summary(self):
         wall = wallclock.perf_counter() - self._wall_start if self._initialised else 0.0
         de, dp = self.conservation()
+        updates = int(self._sum(float(self.updates)))
         parts = ", ".join(f"{k} {v:.2f} s" for k, v in self.timings.items())
-        print(f"done: t = {self.time:.5g}, {self.step_number} steps, {self.updates} particle updates in "
-              f"{wall:.1f} s ({self.updates / max(wall, 1e-9):.3g} updates/s); dE/E = {de:.2e}, dp = {dp:.2e}; "
-              f"{parts}", file=sys.stdout, flush=True)
+        ranks = f" on {self.size} ranks (rank 0's split)" if self.comm is not None else ""
+        self._print(f"done: t = {self.time:.5g}, {self.step_number} steps, {updates} particle updates in "
+                    f"{wall:.1f} s ({updates / max(wall, 1e-9):.3g} updates/s){ranks}; dE/E = {de:.2e}, "
+                    f"dp = {dp:.2e}; {parts}")
+
+
+def _mpi_min():
+    from mpi4py import MPI
+
+    return MPI.MIN
+
+
+def _mpi_max():
+    from mpi4py import MPI
+
+    return MPI.MAX
+
+
+def _mpi_sum():
+    from mpi4py import MPI
+
+    return MPI.SUM
+
+
+def _mpi_lor():
+    from mpi4py import MPI
+
+    return MPI.LOR

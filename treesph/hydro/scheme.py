@@ -62,39 +62,56 @@ class SPHScheme:
         list_radius = self.support * p.h * (1.0 + self.margin)
         converged = np.zeros(p.n, dtype=np.uint8)
         for attempt in range(20):
-            t0 = time.perf_counter()
-            offsets, index, _ = neighbor_search(tree, list_radius, True, DEFAULT_NEIGHBOR_GROUP, False, act)
-            t1 = time.perf_counter()
-            need = sph.density(p.pos, p.vel, p.mass, p.h, act, offsets, index, list_radius, self.box3, self.dim,
-                               self.kernel, self.eta, self.tolerance, self.max_iterations, p.rho, p.omega,
-                               p.div_v, p.curl_v, p.neighbours, converged)
-            self.timings["neighbour search"] += t1 - t0
-            self.timings["density"] += time.perf_counter() - t1
-            if need == 0:
+            if self.density(p, tree, act, list_radius, converged) == 0:
                 break
             # h outgrew the lists of some particles (or needs more iterations): longer
             # lists for those, then iterate them again from where they stopped
-            self.list_rebuilds += 1
-            grow = act.astype(bool) & (converged == 0)
-            list_radius[grow] = np.maximum(list_radius[grow], self.support * p.h[grow] * (1.0 + self.margin))
+            self.grow_lists(p, act, list_radius, converged)
         else:
-            bad = np.flatnonzero(act.astype(bool) & (converged == 0))
-            raise RunError(f"the smoothing-length iteration did not converge for {bad.size} particle(s), "
-                               f"e.g. ID {int(p.ids[bad[0]])} (h = {p.h[bad[0]]:.4g})")
-        self.offsets, self.index = offsets, index
-        mask = active
+            self.not_converged(p, act, converged)
+        self.finish_density(p, active)
+        self.forces(p, act)
+
+    def density(self, p, tree, act, list_radius, converged):
+        """One round of neighbour lists (radius list_radius, symmetric) and the h iteration of the
+        active, unconverged particles; returns how many need longer lists."""
+        t0 = time.perf_counter()
+        self.offsets, self.index, _ = neighbor_search(tree, list_radius, True, DEFAULT_NEIGHBOR_GROUP, False, act)
+        t1 = time.perf_counter()
+        need = sph.density(p.pos, p.vel, p.mass, p.h, act, self.offsets, self.index, list_radius, self.box3,
+                           self.dim, self.kernel, self.eta, self.tolerance, self.max_iterations, p.rho, p.omega,
+                           p.div_v, p.curl_v, p.neighbours, converged)
+        self.timings["neighbour search"] += t1 - t0
+        self.timings["density"] += time.perf_counter() - t1
+        return need
+
+    def grow_lists(self, p, act, list_radius, converged):
+        self.list_rebuilds += 1
+        grow = act.astype(bool) & (converged == 0)
+        list_radius[grow] = np.maximum(list_radius[grow], self.support * p.h[grow] * (1.0 + self.margin))
+
+    def not_converged(self, p, act, converged):
+        bad = np.flatnonzero(act.astype(bool) & (converged == 0))
+        raise RunError(f"the smoothing-length iteration did not converge for {bad.size} particle(s), "
+                       f"e.g. ID {int(p.ids[bad[0]])} (h = {p.h[bad[0]]:.4g})")
+
+    def finish_density(self, p, mask):
+        """Pressure, sound speed and switches of the particles whose density is new."""
         self.update_eos(p, mask)
         if self.use_balsara:
             curl = np.linalg.norm(p.curl_v[mask], axis=1)
             div = np.abs(p.div_v[mask])
             p.balsara[mask] = div / (div + curl + 1e-4 * p.sound_speed[mask] / p.h[mask])
+
+    def forces(self, p, act):
+        """Accelerations, du/dt and signal velocities of the active particles, over the last lists."""
         t0 = time.perf_counter()
         sph.forces(p.pos, p.vel, p.mass, p.h, p.rho, p.omega, p.pressure, p.sound_speed, p.u, p.alpha,
-                   p.balsara, act, offsets, index, self.box3, self.dim, self.kernel, self.symmetrisation,
+                   p.balsara, act, self.offsets, self.index, self.box3, self.dim, self.kernel, self.symmetrisation,
                    self.alpha_u, p.acc, p.du_dt, p.v_signal)
         self.timings["forces"] += time.perf_counter() - t0
         if not self.eos.evolves_energy:
-            p.du_dt[mask] = 0.0
+            p.du_dt[act.astype(bool)] = 0.0
 
     def update_alpha(self, p, active, dt):
         """Morris & Monaghan (1997): d alpha/dt = max(-div v, 0) - (alpha - alpha_min) / tau,

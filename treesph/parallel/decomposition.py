@@ -166,16 +166,24 @@ class Domains:
             self.split_keys = np.zeros(0, dtype=np.uint64)
             return np.array([0] * self.size + [ng])
         work = np.maximum(top.group_work, 1e-300)
-        if self.split_keys is not None and not rebalance:
+        if self.split_keys is not None and self.split_keys.size == self.size - 1 and not rebalance:
             starts = self._snap(top)
             self.imbalance = self._imbalance(work, starts)
             if self.imbalance <= self.threshold:
+                self._set_splits(top, starts)
                 return starts
         starts = self._balanced(work)
         self.rebalances += 1
-        self.split_keys = top.group_lo_key[starts[1:-1]]
+        self._set_splits(top, starts)
         self.imbalance = self._imbalance(work, starts)
         return starts
+
+    def _set_splits(self, top, starts):
+        """Split keys at the first key of each rank's first group (past the end: owns nothing)."""
+        inner = starts[1:-1]
+        ng = top.group_count.size
+        past = np.iinfo(np.uint64).max
+        self.split_keys = np.where(inner < ng, top.group_lo_key[np.minimum(inner, ng - 1)], past).astype(np.uint64)
 
     def _balanced(self, work):
         cum = np.cumsum(work)

@@ -92,3 +92,23 @@ def exchange_fields(comm, fields, destination):
     for name, values in fields.items():
         out[name], _ = alltoallv(comm, values[order], counts)
     return out
+
+
+def gather_fields(comm, fields, root=0):
+    """Concatenate every rank's arrays on `root` (rank order), one field at a time; None elsewhere."""
+    MPI = _mpi()
+    out = {} if comm.rank == root else None
+    for name, values in fields.items():
+        a = np.ascontiguousarray(values)
+        row_bytes = a.dtype.itemsize * (int(np.prod(a.shape[1:], dtype=np.int64)) if a.ndim > 1 else 1)
+        counts = np.array(comm.gather(a.shape[0], root=root) or [0], dtype=np.int64)
+        if comm.rank == root:
+            buf = np.empty((int(counts.sum()),) + a.shape[1:], dtype=a.dtype)
+            sizes = counts * row_bytes
+            displ = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+            comm.Gatherv(a.view(np.uint8).reshape(-1), [buf.view(np.uint8).reshape(-1), sizes, displ, MPI.BYTE],
+                         root=root)
+            out[name] = buf
+        else:
+            comm.Gatherv(a.view(np.uint8).reshape(-1), None, root=root)
+    return out

@@ -91,6 +91,12 @@ class DistributedTree:
             raise AssertionError("the local tree reordered particles already in key order")
         self._groups()
 
+    def moved(self, pos3):
+        """The particles drifted (same order, same ranks): new positions for groups and essential trees."""
+        self.pos3 = pos3
+        self.pos = pos3[:, :self.dim]
+        self._groups()
+
     # -- groups --------------------------------------------------------------------------
     def _groups(self):
         """This rank's groups: particle ranges and tight boxes, as the serial tree has them."""

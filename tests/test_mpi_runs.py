@@ -1,0 +1,107 @@
+"""SPH runs on 2 ranks against 1 rank; restarts across rank counts; load balance; failures."""
+import numpy as np
+import pytest
+
+from mpi_helpers import ROOT, json_lines, run_mpi
+from treesph.io import load
+from treesph.simulation import Simulation
+
+pytestmark = pytest.mark.mpi
+RUNS = ROOT / "runs"
+# the fields of the state; derived noise fields (curl, signal velocity) get a looser bound
+PRIMARY = ("Coordinates", "Velocities", "InternalEnergy", "Density", "Pressure", "SmoothingLengthH", "Masses")
+
+
+def by_id(snap):
+    order = np.argsort(snap.raw["ParticleIDs"])
+    return {k: np.asarray(v)[order].astype(np.float64) for k, v in snap.raw.items()}
+
+
+def max_relative_difference(a, b):
+    """Per field: max |a - b| / max |a| (over particles sorted by ID)."""
+    out = {}
+    for name in a:
+        scale = np.abs(a[name]).max() or 1.0
+        out[name] = float(np.abs(a[name] - b[name]).max() / scale)
+    return out
+
+
+def serial(scene, out, **overrides):
+    overrides.setdefault("run", {})
+    overrides["run"]["output_dir"] = str(out)
+    return Simulation.from_scene(RUNS / scene, quiet=True, **overrides).run()
+
+
+def parallel(scene, out, sets=(), restart=None):
+    args = ["-m", "treesph", "run"]
+    args += ["--restart", str(restart)] if restart else [str(RUNS / scene)]
+    if out:
+        args += ["--out", str(out)]
+    for s in sets:
+        args += ["--set", s]
+    res = run_mpi(args)
+    assert res.returncode == 0, res.stdout + res.stderr
+    return res
+
+
+@pytest.mark.parametrize("scene,sets,last", [
+    ("sod_3d.toml", ["initial_conditions.n_left=48"], 4),
+    ("sedov_3d.toml", ["initial_conditions.n_per_axis=24", "run.output_interval=0.05"], 1),
+])
+def test_two_ranks_match_one(tmp_path, scene, sets, last):
+    overrides = {}
+    for s in sets:
+        key, value = s.split("=")
+        section, name = key.split(".")
+        overrides.setdefault(section, {})[name] = float(value) if "." in value else int(value)
+    one = serial(scene, tmp_path / "one", **overrides)
+    res = parallel(scene, tmp_path / "two", sets)
+    assert "on 2 MPI ranks" in res.stdout
+    a = by_id(load(tmp_path / "one" / f"snapshot_{last:04d}.hdf5"))
+    b = by_id(load(tmp_path / "two" / f"snapshot_{last:04d}.hdf5"))
+    diff = max_relative_difference(a, b)
+    # same steps, same bins: the runs differ only by the order of neighbour sums (round-off),
+    # which grows a little over the run; measured: <= 5e-12 in the state, <= 2e-10 in curl v
+    assert a["StepEnd"].tolist() == b["StepEnd"].tolist()
+    for name in PRIMARY:
+        assert diff[name] < 1e-10, (name, diff[name])
+    assert max(diff.values()) < 1e-8, diff
+    assert one.step_number > 0
+
+
+def test_restart_across_rank_counts(tmp_path):
+    sets = ["initial_conditions.n_left=48"]
+    straight = serial("sod_3d.toml", tmp_path / "straight", initial_conditions={"n_left": 48})
+    # 2 ranks to t = 0.1, then 1 rank to the end
+    parallel("sod_3d.toml", tmp_path / "a", sets + ["run.end_time=0.1"])
+    one = Simulation.from_snapshot(tmp_path / "a" / "snapshot_0002.hdf5", quiet=True,
+                                   run={"end_time": 0.2}).run()
+    assert one.time == pytest.approx(0.2)
+    # 1 rank to t = 0.1, then 2 ranks to the end
+    serial("sod_3d.toml", tmp_path / "b", initial_conditions={"n_left": 48}, run={"end_time": 0.1})
+    parallel(None, None, ["run.end_time=0.2"], restart=tmp_path / "b" / "snapshot_0002.hdf5")
+    ref = by_id(load(tmp_path / "straight" / "snapshot_0004.hdf5"))
+    for path in (tmp_path / "a" / "snapshot_0004.hdf5", tmp_path / "b" / "snapshot_0004.hdf5"):
+        diff = max_relative_difference(ref, by_id(load(path)))
+        for name in PRIMARY:
+            assert diff[name] < 1e-10, (path, name, diff[name])
+    assert straight.step_number == one.step_number
+
+
+def test_load_balance_of_a_clustered_distribution():
+    res = run_mpi([ROOT / "tests" / "mpi" / "balance.py"])
+    assert res.returncode == 0, res.stdout + res.stderr
+    (r,) = json_lines(res.stdout)
+    assert r["imbalance_before"] > 0.1      # balancing particle counts does not balance the work
+    assert r["imbalance_after"] < 0.1       # the measured work does
+    assert r["rebalances"] >= 2
+
+
+def test_a_failing_rank_stops_every_rank(tmp_path):
+    res = run_mpi([ROOT / "tests" / "mpi" / "fail_rank.py", "nan", tmp_path / "nan"], timeout=300)
+    assert res.returncode != 0
+    assert res.stdout.count("has a non-finite u") == 2  # both ranks stopped, with rank 1's message
+    assert (tmp_path / "nan" / "snapshot_0001.hdf5").exists()
+    res = run_mpi([ROOT / "tests" / "mpi" / "fail_rank.py", "raise", tmp_path / "raise"], timeout=300)
+    assert res.returncode != 0
+    assert "deliberate failure on rank 1" in res.stderr

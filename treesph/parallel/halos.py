@@ -1,0 +1,64 @@
+"""Halo (ghost) particles for distributed SPH.
+
+A rank's active groups, with the largest search radius of their active
+particles, go to every other rank; each rank answers with copies of its
+particles that may be neighbours of them: within the group's radius, or
+within their own radius (the symmetric search of SPH with variable h).
+Periodic images need nothing special: the receiver's search takes the
+minimum image.  The send lists are kept, so later exchanges of the same
+ghosts (updated densities for the force pass, time bins for the limiter)
+move only values, and requests on ghosts (wake-ups) travel back to their
+owners along the same lists.
+"""
+import numpy as np
+
+from treesph.parallel import mpi
+from treesph.tree.neighbors import particles_near_boxes
+
+
+class Halo:
+    def __init__(self, comm, hot, groups, radius, active):
+        """hot: this rank's tree (its particles in key order); groups: (start, count, lo, hi);
+        radius: (n,) search radius of every local particle; active: (n,) bool."""
+        self.comm = comm
+        n = len(radius)
+        gstart, gcount, glo, ghi = groups
+        if len(gstart) and n:
+            has_active = np.add.reduceat(active.astype(np.int64), gstart) > 0
+            reach = np.maximum.reduceat(np.where(active, radius, 0.0), gstart)
+        else:
+            has_active = np.zeros(0, dtype=bool)
+            reach = np.zeros(0)
+        boxes_lo = mpi.allgather(comm, glo[has_active])
+        boxes_hi = mpi.allgather(comm, ghi[has_active])
+        boxes_reach = mpi.allgather(comm, reach[has_active])
+        per_rank = np.array(comm.allgather(int(has_active.sum())), dtype=np.int64)
+        offsets = np.concatenate([[0], np.cumsum(per_rank)])
+        send, counts = [], np.zeros(comm.size, dtype=np.int64)
+        for r in range(comm.size):
+            if r == comm.rank or per_rank[r] == 0 or n == 0:
+                continue
+            sl = slice(offsets[r], offsets[r + 1])
+            sel = np.flatnonzero(particles_near_boxes(hot, radius, boxes_lo[sl], boxes_hi[sl], boxes_reach[sl],
+                                                      True))
+            send.append(sel)
+            counts[r] = sel.size
+        self.send_index = np.concatenate(send) if send else np.zeros(0, dtype=np.int64)
+        self.send_counts = counts
+        self.recv_counts = np.empty_like(counts)
+        comm.Alltoall(counts, self.recv_counts)
+        self.n_ghost = int(self.recv_counts.sum())
+
+    def fetch(self, arrays):
+        """Ghost copies of the given per-particle arrays (a dict), in the receive order."""
+        out = {}
+        for name, values in arrays.items():
+            out[name], _ = mpi.alltoallv(self.comm, values[self.send_index], self.send_counts)
+        return out
+
+    def send_back_max(self, ghost_values, local_values):
+        """Each ghost's value travels to its owner, which keeps the maximum with its own."""
+        back, _ = mpi.alltoallv(self.comm, np.ascontiguousarray(ghost_values), self.recv_counts)
+        if back.size:
+            np.maximum.at(local_values, self.send_index, back)
+        return local_values
