@@ -47,6 +47,7 @@ def parallel(scene, out, sets=(), restart=None):
 @pytest.mark.parametrize("scene,sets,last", [
     ("sod_3d.toml", ["initial_conditions.n_left=48"], 4),
     ("sedov_3d.toml", ["initial_conditions.n_per_axis=24", "run.output_interval=0.05"], 1),
+    ("sedov_gravity_3d.toml", ["initial_conditions.n_per_axis=16", "run.output_interval=0.05"], 1),
 ])
 def test_two_ranks_match_one(tmp_path, scene, sets, last):
     overrides = {}

@@ -236,10 +236,7 @@ class Simulation:
 
     def _hydro_parallel(self, active):
         """SPH over this rank's particles and halo copies of the others' (collective)."""
-        from types import SimpleNamespace
-
         from treesph.parallel.halos import Halo
-        from treesph.parallel import mpi
 
         p = self.particles
         scheme = self.hydro
@@ -259,13 +256,12 @@ class Simulation:
             tree = HashedOctTree(view.pos, view.mass, self.dim, dt.root_lo, dt.root_size, self.box3,
                                  DEFAULT_LEAF_SIZE, tiebreak=view.ids)
             need = scheme.density(view, tree, act, radius, conv)
-            local = np.empty(p.n, dtype=np.int64)
             local_pos = np.argsort(order)[:p.n]   # where each local particle sits in the combined order
+            done = act_local & (converged == 0)    # the particles this round iterated
             for name in ("h", "rho", "omega", "div_v", "neighbours"):
-                getattr(p, name)[act_local] = getattr(view, name)[local_pos][act_local]
-            p.curl_v[act_local] = view.curl_v[local_pos][act_local]
+                getattr(p, name)[done] = getattr(view, name)[local_pos][done]
+            p.curl_v[done] = view.curl_v[local_pos][done]
             converged = conv[local_pos]
-            del local
             if int(self.comm.allreduce(int(need))) == 0:
                 break
             scheme.grow_lists(p, act_local.view(np.uint8), list_radius, converged)
@@ -284,8 +280,6 @@ class Simulation:
         # the limiter and the wake-up work on the same combined lists and ghosts
         self._halo = halo
         self._combined_order = order
-        self._combined_local = local_pos
-        del SimpleNamespace, mpi
 
     def _combined(self, p, ghosts, act_local, names):
         """Local and ghost particles in one key-ordered view for the SPH loops."""

@@ -1,7 +1,8 @@
 """Sedov-Taylor point explosion in 2D or 3D (1D allowed: a planar blast).
 
-A cell-centred cubic lattice of `n_per_axis`^d particles fills the periodic
-box [0, box_length)^d at uniform density with a tiny ambient pressure; the
+A cell-centred cubic lattice of `n_per_axis`^d particles fills the box
+[0, box_length)^d (periodic, or an isolated cube with physics.boundary =
+"open") at uniform density with a tiny ambient pressure; the
 blast energy is deposited as internal energy in the particles around the box
 centre, weighted by the M4 kernel of the lattice's smoothing length (a
 standard smooth start; the total is exactly `energy`).
@@ -23,8 +24,8 @@ PARAMETERS = {
 
 
 def check(scene):
-    if scene["physics"]["boundary"] != "periodic":
-        raise SceneError("initial_conditions = 'sedov' needs physics.boundary = 'periodic'")
+    # periodic: the classic test; open: an isolated cube (used with self-gravity, which
+    # treesph has for open boundaries only) -- its edge barely moves by the usual end time
     if scene["hydro"]["eos"] != "ideal":
         raise SceneError(f"initial_conditions = 'sedov' needs hydro.eos = 'ideal', got {scene['hydro']['eos']!r}")
 
