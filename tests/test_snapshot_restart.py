@@ -112,3 +112,28 @@ def test_cli_run_info_and_restart(tmp_path):
                           "--set", "run.end_time=0.15"], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     assert load(out / "snapshot_0003.hdf5").header["Time"] == pytest.approx(0.15)
+
+
+def test_multi_file_snapshots_are_read_whole(tmp_path):
+    sim = small_sod(tmp_path).run(until=0.05)
+    single = tmp_path / "snapshot_0001.hdf5"
+    whole = load(single)
+    # split it the way a code writing one file per rank does: snapshot_0001.R.hdf5
+    with h5py.File(single) as f:
+        n = whole.n
+        cut = n // 3
+        for k, rows in enumerate((slice(0, cut), slice(cut, n))):
+            with h5py.File(tmp_path / f"part_0001.{k}.hdf5", "w") as g:
+                f.copy("Header", g)
+                f.copy("Parameters", g)
+                g["Header"].attrs["NumFilesPerSnapshot"] = 2
+                counts = np.zeros(6, dtype=np.int32)
+                counts[0] = rows.stop - rows.start
+                g["Header"].attrs["NumPart_ThisFile"] = counts
+                for name, data in f["PartType0"].items():
+                    g.create_dataset(f"PartType0/{name}", data=data[rows])
+    parts = load(tmp_path / "part_0001.1.hdf5")
+    assert parts.n == whole.n
+    for name in whole.raw:
+        assert np.array_equal(parts.raw[name], whole.raw[name]), name
+    del sim

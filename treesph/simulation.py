@@ -270,8 +270,7 @@ class Simulation:
         scheme.finish_density(p, act_local)
         # the force pass needs the ghosts' new densities and pressures: a second exchange
         ghosts = halo.fetch({name: getattr(p, name) for name in force_fields})
-        view, order2, act = self._combined(p, ghosts, act_local, force_fields)
-        assert np.array_equal(order, order2)
+        view, _, act = self._combined(p, ghosts, act_local, force_fields, order)
         scheme.forces(view, act)
         local_pos = np.argsort(order)[:p.n]
         p.acc[act_local] = view.acc[local_pos][act_local]
@@ -281,18 +280,19 @@ class Simulation:
         self._halo = halo
         self._combined_order = order
 
-    def _combined(self, p, ghosts, act_local, names):
-        """Local and ghost particles in one key-ordered view for the SPH loops."""
+    def _combined(self, p, ghosts, act_local, names, order=None):
+        """Local and ghost particles in one key-ordered view for the SPH loops (the order of a
+        previous view of the same particles may be given)."""
         from types import SimpleNamespace
+
+        from treesph.tree.keys import positions_to_keys
 
         n_all = p.n + len(ghosts["ids"])
         arrays = {name: np.concatenate([getattr(p, name), ghosts[name]]) for name in names}
-        dt = self._dtree
-        keys_pos = arrays["pos"]
-        from treesph.tree.keys import positions_to_keys
-
-        keys = positions_to_keys(keys_pos, dt.root_lo, dt.root_size, self.dim)
-        order = np.lexsort((arrays["ids"], keys))
+        if order is None:
+            dt = self._dtree
+            keys = positions_to_keys(arrays["pos"], dt.root_lo, dt.root_size, self.dim)
+            order = np.lexsort((arrays["ids"], keys))
         view = SimpleNamespace(n=n_all, **{name: np.ascontiguousarray(v[order]) for name, v in arrays.items()})
         for name, shape in (("rho", ()), ("omega", ()), ("div_v", ()), ("neighbours", ()), ("pressure", ()),
                             ("sound_speed", ()), ("u", ()), ("alpha", ()), ("balsara", ()), ("v_signal", ()),

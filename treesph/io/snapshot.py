@@ -141,13 +141,21 @@ class Snapshot:
         import astropy.units as u
 
         self.path = str(path)
-        with h5py.File(path, "r") as f:
+        parts = snapshot_parts(path)
+        with h5py.File(parts[0], "r") as f:
             self.header = {k: _decode(v) for k, v in f["Header"].attrs.items()}
             params = f["Parameters"].attrs
             self.scene = json.loads(_decode(params["scene_json"]))
             self.unit_values = {k: float(params[k]) for k in
                                 ("UnitLength_in_cm", "UnitMass_in_g", "UnitVelocity_in_cm_per_s")}
-            self.raw = {name: f["PartType0"][name][...] for name in f["PartType0"]}
+        chunks = {}
+        for part in parts:
+            with h5py.File(part, "r") as f:
+                if "PartType0" not in f:
+                    continue
+                for name in f["PartType0"]:
+                    chunks.setdefault(name, []).append(f["PartType0"][name][...])
+        self.raw = {name: np.concatenate(values) for name, values in chunks.items()}
         self.dim = int(self.header["Dimension"])
         L = self.unit_values["UnitLength_in_cm"] * u.cm
         M = self.unit_values["UnitMass_in_g"] * u.g
@@ -175,6 +183,23 @@ class Snapshot:
     def positions(self):
         """Coordinates (N, d) in code units, without the padding columns."""
         return self.raw["Coordinates"][:, :self.dim]
+
+
+def snapshot_parts(path):
+    """The files of a snapshot: [path], or for a multi-file GADGET snapshot (snapshot_NNNN.R.hdf5,
+    Header/NumFilesPerSnapshot files) every part in order; any part's name may be given."""
+    path = pathlib.Path(path)
+    stem = path.name[:-len(".hdf5")] if path.name.endswith(".hdf5") else path.name
+    base, _, number = stem.rpartition(".")
+    if base and number.isdigit():
+        with h5py.File(path, "r") as f:
+            n = int(f["Header"].attrs["NumFilesPerSnapshot"])
+        parts = [path.with_name(f"{base}.{k}.hdf5") for k in range(n)]
+        missing = [str(p) for p in parts if not p.exists()]
+        if missing:
+            raise FileNotFoundError(f"multi-file snapshot {path}: missing part(s) {', '.join(missing)}")
+        return parts
+    return [path]
 
 
 def _decode(value):

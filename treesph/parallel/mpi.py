@@ -4,10 +4,26 @@ Everything that crosses ranks goes through these few functions (numpy arrays,
 the buffer interface of mpi4py), so the distributed engine assumes no shared
 memory: the same code runs across nodes.
 """
+import functools
 import sys
+import time
 import traceback
 
 import numpy as np
+
+#: seconds spent inside the collective helpers below (communication, including waiting)
+timers = {"communication": 0.0}
+
+
+def _timed(fn):
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            timers["communication"] += time.perf_counter() - t0
+    return wrapper
 
 
 def world():
@@ -41,6 +57,7 @@ def _mpi():
     return MPI
 
 
+@_timed
 def allreduce(comm, array, op="sum"):
     """Element-wise reduction of a numpy array over all ranks (a new array)."""
     MPI = _mpi()
@@ -50,6 +67,7 @@ def allreduce(comm, array, op="sum"):
     return out
 
 
+@_timed
 def allgather(comm, array):
     """Concatenation over ranks (in rank order) of each rank's array (same trailing shape)."""
     a = np.ascontiguousarray(array)
@@ -62,6 +80,7 @@ def allgather(comm, array):
     return out
 
 
+@_timed
 def alltoallv(comm, array, send_counts):
     """Send rows of `array` (grouped by destination, send_counts[r] rows to rank r); returns
     the received rows (grouped by source rank) and the receive counts."""
@@ -94,6 +113,7 @@ def exchange_fields(comm, fields, destination):
     return out
 
 
+@_timed
 def gather_fields(comm, fields, root=0):
     """Concatenate every rank's arrays on `root` (rank order), one field at a time; None elsewhere."""
     MPI = _mpi()

@@ -73,9 +73,14 @@ class DistributedTree:
         self.top = TopTree(comm, keys, fields["work"], dim, group_size)
         starts = self.domains.assign(self.top)
         owner = self.domains.owner(keys)
-        moved = mpi.exchange_fields(comm, dict(fields, key=keys), owner)
-        order = np.lexsort((moved["ids"], moved["key"]))
-        self.fields = {k: v[order] for k, v in moved.items()}
+        # only the particles changing rank travel; the others stay where they are
+        stay = owner == comm.rank
+        leaving = ~stay
+        arrived = mpi.exchange_fields(comm, {k: v[leaving] for k, v in dict(fields, key=keys).items()},
+                                      owner[leaving])
+        merged = {k: np.concatenate([v[stay], arrived[k]]) for k, v in dict(fields, key=keys).items()}
+        order = np.lexsort((merged["ids"], merged["key"])) if arrived["key"].size else np.arange(stay.sum())
+        self.fields = {k: v[order] for k, v in merged.items()}
         self.keys = self.fields.pop("key")
         self.pos = self.fields["pos"]
         self.mass = self.fields["mass"]

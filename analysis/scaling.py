@@ -1,0 +1,151 @@
+"""Strong and weak scaling from 1 to 2 ranks (a benchmark, not a test).
+
+    python analysis/scaling.py                     # N ~ 1e5 and 1e6, strong and weak, ~5 minutes
+    python analysis/scaling.py --sizes 46 --steps 3   # quick
+
+Workload: runs/sedov_gravity_3d.toml (3D Sedov blast with self-gravity in an
+isolated cube: tree gravity with the Salmon-Warren criterion, SPH with M4),
+n^3 particles, global time steps so every step moves every particle; after
+the first force evaluation, `--steps` steps are timed.  Each rank count runs
+in its own `mpiexec -n R`.  The table follows the seed's Warren et al. "SPH
+Performance" table: seconds per step for the tree build (with the domain
+decomposition), density (with the halo exchange), forces (SPH and gravity
+with the locally essential tree), the imbalance (largest minus mean busy
+time of the ranks), the communication (time inside treesph's collectives,
+waiting included) and the total, and the parallel efficiency
+T(1) / (R T(R)) (weak scaling: T(1, N) / T(R, R N)).  Writes
+analysis/out/scaling.png and scaling.json.
+"""
+import argparse
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def worker(args):
+    import numpy as np
+    from mpi4py import MPI
+
+    from treesph.parallel import mpi
+    from treesph.parallel.mpi import install_abort_hook
+    from treesph.simulation import Simulation
+
+    comm = MPI.COMM_WORLD
+    install_abort_hook(comm)
+    with tempfile.TemporaryDirectory() as tmp:
+        sim = Simulation.from_scene(ROOT / "runs" / "sedov_gravity_3d.toml", comm=comm, quiet=True,
+                                    initial_conditions={"n_per_axis": args.n},
+                                    integrator={"timestep": "global"},
+                                    run={"output_dir": tmp if comm.rank == 0 else tmp, "end_time": 1.0,
+                                         "output_interval": 1.0})
+        sim.run(until=0.0)  # the first force evaluation and snapshot 0, not timed
+        for key in sim.timings:
+            sim.timings[key] = 0.0
+        for key in sim.hydro.timings:
+            sim.hydro.timings[key] = 0.0
+        mpi.timers["communication"] = 0.0
+        comm.Barrier()
+        t0 = time.perf_counter()
+        for _ in range(args.steps):
+            sim.step()
+        comm.Barrier()
+        wall = (time.perf_counter() - t0) / args.steps
+        t = {k: v / args.steps for k, v in sim.timings.items()}
+        h = {k: v / args.steps for k, v in sim.hydro.timings.items()}
+        comm_s = mpi.timers["communication"] / args.steps
+        busy = t["tree"] + t["hydro"] + t["gravity"] + t["integrate"] - comm_s
+        row = {"tree": t["tree"], "density": h["neighbour search"] + h["density"],
+               "force": h["forces"] + t["gravity"], "hydro_total": t["hydro"], "communication": comm_s,
+               "busy": busy, "n_local": sim.particles.n}
+        rows = comm.gather(row, root=0)
+        n_total = comm.allreduce(sim.particles.n)
+    if comm.rank == 0:
+        mean_busy = float(np.mean([r["busy"] for r in rows]))
+        out = {"ranks": comm.size, "n": int(n_total), "steps": args.steps, "total": wall,
+               "tree": float(np.max([r["tree"] for r in rows])),
+               "density": float(np.max([r["density"] for r in rows])),
+               "force": float(np.max([r["force"] for r in rows])),
+               "communication": float(np.max([r["communication"] for r in rows])),
+               "imbalance": float(np.max([r["busy"] for r in rows]) - mean_busy),
+               "particles_per_rank": [r["n_local"] for r in rows]}
+        print("RESULT " + json.dumps(out), flush=True)
+
+
+def launch(ranks, n, steps):
+    here = pathlib.Path(sys.executable).parent / "mpiexec"
+    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", OMPI_ALLOW_RUN_AS_ROOT="1",
+               OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+    cmd = [str(here) if here.exists() else "mpiexec", "-n", str(ranks), sys.executable, __file__, "--worker",
+           "--n", str(n), "--steps", str(steps)]
+    res = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
+    if res.returncode != 0:
+        raise RuntimeError(res.stdout[-2000:] + res.stderr[-3000:])
+    line = [l for l in res.stdout.splitlines() if l.startswith("RESULT ")][-1]
+    return json.loads(line[len("RESULT "):])
+
+
+def table(title, rows, base):
+    print(f"\n{title}")
+    print(f"{'ranks':>5} {'N':>9} {'tree':>7} {'density':>8} {'force':>7} {'imbal.':>7} {'comm.':>7} "
+          f"{'total':>7} {'speed-up':>8} {'effic.':>7}")
+    for r in rows:
+        speedup = base["total"] / r["total"] * (r["n"] / base["n"])
+        eff = speedup / r["ranks"]
+        r["speedup"], r["efficiency"] = speedup, eff
+        print(f"{r['ranks']:5d} {r['n']:9d} {r['tree']:7.2f} {r['density']:8.2f} {r['force']:7.2f} "
+              f"{r['imbalance']:7.2f} {r['communication']:7.2f} {r['total']:7.2f} {speedup:8.2f} {eff:7.0%}")
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--n", type=int, default=46, help=argparse.SUPPRESS)
+    parser.add_argument("--sizes", type=int, nargs="+", default=[46, 100], help="n per axis (N = n^3)")
+    parser.add_argument("--steps", type=int, default=4)
+    parser.add_argument("--out", default="analysis/out")
+    args = parser.parse_args()
+    if args.worker:
+        worker(args)
+        return
+    os.makedirs(args.out, exist_ok=True)
+    results = {"strong": {}, "weak": []}
+    for n in args.sizes:
+        rows = [launch(r, n, args.steps) for r in (1, 2)]
+        table(f"strong scaling, N = {rows[0]['n']} (seconds per step, global time steps, {args.steps} steps)",
+              rows, rows[0])
+        results["strong"][str(n)] = rows
+    n0 = args.sizes[0]
+    n2 = int(round(n0 * 2 ** (1 / 3)))
+    weak = [results["strong"][str(n0)][0], launch(2, n2, args.steps)]
+    table(f"weak scaling, N / rank ~ {weak[0]['n']}", weak, weak[0])
+    results["weak"] = weak
+    with open(os.path.join(args.out, "scaling.json"), "w") as f:
+        json.dump(results, f, indent=1)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for n, rows in results["strong"].items():
+        ax.plot([r["ranks"] for r in rows], [r["speedup"] for r in rows], "o-", label=f"strong, N = {rows[0]['n']}")
+    ax.plot([1, 2], [1, weak[1]["speedup"] / 1.0 * 1.0], "s--", label=f"weak, N/rank = {weak[0]['n']}")
+    ax.plot([1, 2], [1, 2], "k:", label="ideal")
+    ax.set_xlabel("MPI ranks")
+    ax.set_ylabel("speed-up")
+    ax.set_xticks([1, 2])
+    ax.legend(fontsize=8)
+    ax.set_title("3D Sedov with self-gravity")
+    fig.tight_layout()
+    fig.savefig(os.path.join(args.out, "scaling.png"), dpi=110)
+    print(f"chart: {os.path.join(args.out, 'scaling.png')}")
+
+
+if __name__ == "__main__":
+    main()
