@@ -60,7 +60,10 @@ def worker(args):
         h = {k: v / args.steps for k, v in sim.hydro.timings.items()}
         comm_s = mpi.timers["communication"] / args.steps
         busy = t["tree"] + t["hydro"] + t["gravity"] + t["integrate"] - comm_s
-        row = {"tree": t["tree"], "density": h["neighbour search"] + h["density"],
+        import resource
+
+        row = {"peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+               "tree": t["tree"], "density": h["neighbour search"] + h["density"],
                "force": h["forces"] + t["gravity"], "hydro_total": t["hydro"], "communication": comm_s,
                "busy": busy, "n_local": sim.particles.n}
         rows = comm.gather(row, root=0)
@@ -73,7 +76,8 @@ def worker(args):
                "force": float(np.max([r["force"] for r in rows])),
                "communication": float(np.max([r["communication"] for r in rows])),
                "imbalance": float(np.max([r["busy"] for r in rows]) - mean_busy),
-               "particles_per_rank": [r["n_local"] for r in rows]}
+               "particles_per_rank": [r["n_local"] for r in rows],
+               "peak_rss_mb_per_rank": [r["peak_rss_mb"] for r in rows]}
         print("RESULT " + json.dumps(out), flush=True)
 
 
@@ -99,7 +103,9 @@ def table(title, rows, base):
         eff = speedup / r["ranks"]
         r["speedup"], r["efficiency"] = speedup, eff
         print(f"{r['ranks']:5d} {r['n']:9d} {r['tree']:7.2f} {r['density']:8.2f} {r['force']:7.2f} "
-              f"{r['imbalance']:7.2f} {r['communication']:7.2f} {r['total']:7.2f} {speedup:8.2f} {eff:7.0%}")
+              f"{r['imbalance']:7.2f} {r['communication']:7.2f} {r['total']:7.2f} {speedup:8.2f} {eff:7.0%}"
+              f"   peak memory {max(r['peak_rss_mb_per_rank']):.0f} MB/rank "
+              f"({max(r['peak_rss_mb_per_rank']) * 2 ** 20 / max(r['particles_per_rank']):.0f} B/particle)")
 
 
 def main():

@@ -187,3 +187,23 @@ def test_balsara_factor_separates_shear_from_compression():
         scheme.compute(p, tree, np.ones(p.n, dtype=bool))
         moving = np.abs(np.cos(2 * np.pi * (p.pos[:, 1] if flow == "shear" else p.pos[:, 0]))) > 0.5
         assert np.allclose(p.balsara[moving], expect, atol=0.05), flow
+
+
+def test_pure_nbody_run_does_no_neighbour_search(tmp_path, monkeypatch):
+    import treesph.hydro.scheme as scheme
+    import treesph.tree.neighbors as neighbors
+
+    calls = []
+
+    def forbidden(*args, **kwargs):
+        calls.append(1)
+        raise AssertionError("a pure N-body run searched for neighbours")
+
+    monkeypatch.setattr(neighbors, "neighbor_search", forbidden)
+    monkeypatch.setattr(scheme, "neighbor_search", forbidden)
+    sim = run("sedov_gravity_3d.toml", tmp_path, physics={"hydro": "none"},
+              initial_conditions={"n_per_axis": 10}, run={"end_time": 0.01, "output_interval": 0.01})
+    assert sim.hydro is None and not calls
+    assert sim._tree.has_moments
+    de, _ = sim.conservation()
+    assert abs(de) < 1e-3
