@@ -83,41 +83,64 @@ cdef void _cell_support_max(const TreeData* t, const double* support, double* ce
                 cell_hmax[p] = cell_hmax[c]
 
 
-cdef inline bint _accept(const TreeData* t, int64_t c, const double* glo, const double* ghi, double hgroup,
-                         const double* cell_hmax, const double* rcrit2, int criterion, double tol_abs,
-                         double G) noexcept nogil:
-    """The opening criterion: may cell c act on the group in [glo, ghi] as a multipole?"""
+cdef inline int _accept(const TreeData* t, int64_t c, const double* glo, const double* ghi, double hgroup,
+                        const double* cell_hmax, const double* rcrit2, int criterion, double tol_abs,
+                        double G) noexcept nogil:
+    """The opening criterion: 0 open cell c, 1 use its monopole, 2 its monopole + quadrupole.
+
+    Salmon & Warren (1994): a cell is used at the lowest order whose error bound
+    is below the tolerance -- monopole (p = 1, the dipole vanishes about the
+    centre of mass) G/r^2/(1-b/r)^2 (3 B2/r^2 - 2 B3/r^3), else quadrupole
+    (p = 2) G/r^2/(1-b/r)^2 (4 B3/r^3 - 3 B4/r^4).  Barnes-Hut always uses the
+    quadrupole."""
     cdef double r2 = point_box_gap2(t, &t.cell_com[3 * c], glo, ghi)
     cdef double hsoft = hgroup if hgroup > cell_hmax[c] else cell_hmax[c]
     cdef double reach = t.cell_bmax[c] + hsoft
-    cdef double r, ratio, bound
+    cdef double r, ratio, scale
     if not (r2 > reach * reach and t.cell_mass[c] > 0.0):
-        return False
+        return 0
     if criterion == 0:
-        return r2 > rcrit2[c]
+        return 2 if r2 > rcrit2[c] else 0
     r = sqrt(r2)
     ratio = t.cell_bmax[c] / r
-    bound = G / (r2 * (1.0 - ratio) * (1.0 - ratio)) * (
-        4.0 * t.cell_b3[c] / (r2 * r) - 3.0 * t.cell_b4[c] / (r2 * r2))
-    return bound <= tol_abs
+    scale = G / (r2 * (1.0 - ratio) * (1.0 - ratio))
+    if scale * (3.0 * t.cell_b2[c] / r2 - 2.0 * t.cell_b3[c] / (r2 * r)) <= tol_abs:
+        return 1
+    if scale * (4.0 * t.cell_b3[c] / (r2 * r) - 3.0 * t.cell_b4[c] / (r2 * r2)) <= tol_abs:
+        return 2
+    return 0
 
 
 cdef int _walk_group(const TreeData* t, const double* glo, const double* ghi, double hgroup,
                      const double* support, const double* cell_hmax, const double* rcrit2,
                      int criterion, double tol_abs, double G,
-                     Columns* P, Columns* S, Columns* C, int64_t* closed_opened) noexcept nogil:
+                     Columns* P, Columns* S, Columns* C, int64_t* closed_opened,
+                     int64_t* n_monopoles) noexcept nogil:
     cdef int64_t stack[1100]
-    cdef int top = 1, o, nchild = 1 << t.dim
+    cdef int top = 1, o, nchild = 1 << t.dim, order
     cdef int64_t c, j, k
     cdef double r2, hj
     P.n = 0
     S.n = 0
     C.n = 0
+    n_monopoles[0] = 0
     stack[0] = 0
     while top > 0:
         top -= 1
         c = stack[top]
-        if _accept(t, c, glo, ghi, hgroup, cell_hmax, rcrit2, criterion, tol_abs, G):
+        order = _accept(t, c, glo, ghi, hgroup, cell_hmax, rcrit2, criterion, tol_abs, G)
+        if order == 1:
+            # a monopole is a pseudo-particle beyond every softening length: the Newtonian list
+            if _reserve(P, P.n + 1) != 0:
+                return -1
+            k = P.n
+            P.data[k] = t.cell_com[3 * c]
+            P.data[P.cap + k] = t.cell_com[3 * c + 1]
+            P.data[2 * P.cap + k] = t.cell_com[3 * c + 2]
+            P.data[3 * P.cap + k] = t.cell_mass[c]
+            P.n += 1
+            n_monopoles[0] += 1
+        elif order == 2:
             if _reserve(C, C.n + 1) != 0:
                 return -1
             k = C.n
@@ -174,7 +197,7 @@ cdef void _mark_group(const TreeData* t, const double* glo, const double* ghi, d
         top -= 1
         c = stack[top]
         visited[c] = 1
-        if _accept(t, c, glo, ghi, hgroup, cell_hmax, rcrit2, criterion, tol_abs, G):
+        if _accept(t, c, glo, ghi, hgroup, cell_hmax, rcrit2, criterion, tol_abs, G) != 0:
             continue
         opened[c] = 1
         if t.cell_childmask[c] == 0 or (t.cell_closed != NULL and t.cell_closed[c]):
@@ -329,7 +352,7 @@ def tree_gravity(HashedOctTree tree, support, double G, double theta, str criter
     P.n = S.n = C.n = 0
     P.cap = S.cap = C.cap = 0
     P.data = S.data = C.data = NULL
-    cdef int64_t gi, i, npp = 0, npc = 0, closed_opened = 0
+    cdef int64_t gi, i, npp = 0, npc = 0, closed_opened = 0, nmono = 0
     cdef double tol_abs, hgroup
     cdef int status = 0
     with nogil:
@@ -342,12 +365,12 @@ def tree_gravity(HashedOctTree tree, support, double G, double theta, str criter
             else:
                 tol_abs = group_tolerance_abs(&amag[0], relative, tolerance, gs[gi], gc[gi])
             if _walk_group(t, &gl[gi, 0], &gh[gi, 0], hgroup, &h[0], &chm[0], &rc2[0], crit, tol_abs, G,
-                           &P, &S, &C, &closed_opened) != 0:
+                           &P, &S, &C, &closed_opened, &nmono) != 0:
                 status = -1
                 break
             _evaluate_group(t, gs[gi], gc[gi], &h[0], G, &P, &S, &C, &a[0, 0], &ph[0], &wk[0])
-            npp += gc[gi] * (P.n + S.n)
-            npc += gc[gi] * C.n
+            npp += gc[gi] * (P.n - nmono + S.n)
+            npc += gc[gi] * (C.n + nmono)
     free(P.data)
     free(S.data)
     free(C.data)

@@ -25,7 +25,7 @@ from treesph.tree.api import (DEFAULT_GRAVITY_GROUP, DEFAULT_LEAF_SIZE, DEFAULT_
 from treesph.tree.hot import HashedOctTree
 from treesph.tree.keys import positions_to_keys
 
-CELL_FIELDS = ("key", "count", "childmask", "lo", "hi", "mass", "com", "quad", "bmax", "b3", "b4", "delta",
+CELL_FIELDS = ("key", "count", "childmask", "lo", "hi", "mass", "com", "quad", "bmax", "b2", "b3", "b4", "delta",
                "hmax")
 
 
@@ -206,7 +206,7 @@ class DistributedTree:
                  "start": np.zeros(ntop + nb, dtype=np.int64),
                  "count": np.zeros(ntop + nb, dtype=np.int64),
                  "childmask": np.concatenate([childmask, below["childmask"]])}
-        for name in ("lo", "hi", "mass", "com", "quad", "bmax", "b3", "b4", "delta", "hmax"):
+        for name in ("lo", "hi", "mass", "com", "quad", "bmax", "b2", "b3", "b4", "delta", "hmax"):
             shape = below[name].shape[1:]
             cells[name] = np.concatenate([np.zeros((ntop,) + shape), below[name]])
         given = np.concatenate([np.zeros(ntop, dtype=np.uint8), np.ones(nb, dtype=np.uint8)])
@@ -216,25 +216,26 @@ class DistributedTree:
                 "childmask": cells["childmask"], "lo": top_tree.cell_lo.copy(), "hi": top_tree.cell_hi.copy(),
                 "hmax": top_tree.cell_hmax.copy(), "mass": top_tree.cell_mass.copy(),
                 "com": top_tree.cell_com.copy(), "quad": top_tree.cell_quad.copy(),
-                "bmax": top_tree.cell_bmax.copy(), "b3": top_tree.cell_b3.copy(), "b4": top_tree.cell_b4.copy(),
+                "bmax": top_tree.cell_bmax.copy(), "b2": top_tree.cell_b2.copy(), "b3": top_tree.cell_b3.copy(),
+                "b4": top_tree.cell_b4.copy(),
                 "delta": top_tree.cell_delta.copy()}
         if ntop:
             base["count"][:ntop] = self.top.child_counts.sum(axis=1)
             # bmax, B3, B4 of top cells: exact sums over their particles, rank after rank in key order
             lo_key, hi_key = cell_key_range(top_keys, dim)
-            moments = np.zeros((ntop, 3))
+            moments = np.zeros((ntop, 4))
             if comm.rank > 0:
                 comm.Recv(moments, source=comm.rank - 1, tag=71)
             if self.n:
                 s = np.searchsorted(self.keys, lo_key, side="left")
                 e = np.searchsorted(self.keys, hi_key, side="right")
-                bmax, b3, b4 = (moments[:, k].copy() for k in range(3))
-                hot.partial_range_moments(s, e, base["com"][:ntop], bmax, b3, b4)
-                moments = np.ascontiguousarray(np.stack([bmax, b3, b4], axis=1))
+                bmax, b2, b3, b4 = (moments[:, k].copy() for k in range(4))
+                hot.partial_range_moments(s, e, base["com"][:ntop], bmax, b2, b3, b4)
+                moments = np.ascontiguousarray(np.stack([bmax, b2, b3, b4], axis=1))
             if comm.rank < comm.size - 1:
                 comm.Send(moments, dest=comm.rank + 1, tag=71)
             comm.Bcast(moments, root=comm.size - 1)
-            base["bmax"][:ntop], base["b3"][:ntop], base["b4"][:ntop] = moments.T
+            base["bmax"][:ntop], base["b2"][:ntop], base["b3"][:ntop], base["b4"][:ntop] = moments.T
         # this rank's cells below the top: particle ranges, and their subtrees from the local tree
         own_below = np.isin(base["key"], below_keys[mine])
         own_idx = np.flatnonzero(own_below)
@@ -257,7 +258,8 @@ class DistributedTree:
         out = {"key": hot.cell_key[idx], "count": hot.cell_count[idx], "childmask": hot.cell_childmask[idx],
                "lo": hot.cell_lo[idx], "hi": hot.cell_hi[idx], "mass": hot.cell_mass[idx],
                "com": hot.cell_com[idx], "quad": hot.cell_quad[idx], "bmax": hot.cell_bmax[idx],
-               "b3": hot.cell_b3[idx], "b4": hot.cell_b4[idx], "delta": hot.cell_delta[idx],
+               "b2": hot.cell_b2[idx], "b3": hot.cell_b3[idx], "b4": hot.cell_b4[idx],
+               "delta": hot.cell_delta[idx],
                "hmax": local_hmax[idx]}
         if with_start:
             out["start"] = hot.cell_start[idx]

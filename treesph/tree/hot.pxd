@@ -36,6 +36,7 @@ cdef struct TreeData:
     double* cell_com     # (n_cells, 3)
     double* cell_quad    # (n_cells, 6) traceless: xx xy xz yy yz zz
     double* cell_bmax    # largest distance from the centre of mass to a member
+    double* cell_b2      # sum m |x - com|^2   (monopole error bound)
     double* cell_b3      # sum m |x - com|^3   (Salmon & Warren 1994 error bound)
     double* cell_b4      # sum m |x - com|^4
     double* cell_delta   # distance from the centre of mass to the geometric centre
@@ -109,7 +110,7 @@ cdef inline double min_image(double dx, double L) noexcept nogil:
     return dx
 
 cdef void range_moments(const TreeData* t, int64_t start, int64_t end, const double* com,
-                        double* bmax, double* b3, double* b4) noexcept nogil
+                        double* bmax, double* b2, double* b3, double* b4) noexcept nogil
 cdef double centre_offset(const TreeData* t, uint64_t key, const double* com) noexcept nogil
 
 cdef class HashedOctTree:
@@ -131,6 +132,7 @@ cdef class HashedOctTree:
     cdef readonly object cell_com
     cdef readonly object cell_quad
     cdef readonly object cell_bmax
+    cdef readonly object cell_b2
     cdef readonly object cell_b3
     cdef readonly object cell_b4
     cdef readonly object cell_delta

@@ -257,16 +257,17 @@ cdef void _moments(TreeData* t) noexcept nogil:
                 Q[4] += t.cell_quad[6 * ch + 4] + mc * 3.0 * s[1] * s[2]
                 Q[5] += t.cell_quad[6 * ch + 5] + mc * (3.0 * s[2] * s[2] - s2)
         t.cell_bmax[c] = 0.0
+        t.cell_b2[c] = 0.0
         t.cell_b3[c] = 0.0
         t.cell_b4[c] = 0.0
         range_moments(t, t.cell_start[c], t.cell_start[c] + t.cell_count[c], &t.cell_com[3 * c],
-                      &t.cell_bmax[c], &t.cell_b3[c], &t.cell_b4[c])
+                      &t.cell_bmax[c], &t.cell_b2[c], &t.cell_b3[c], &t.cell_b4[c])
         t.cell_delta[c] = centre_offset(t, t.cell_key[c], &t.cell_com[3 * c])
 
 
 cdef void range_moments(const TreeData* t, int64_t start, int64_t end, const double* com,
-                        double* bmax, double* b3, double* b4) noexcept nogil:
-    """Continue bmax = max |x - com|, B3 and B4 over particles [start, end), in order."""
+                        double* bmax, double* b2, double* b3, double* b4) noexcept nogil:
+    """Continue bmax = max |x - com|, B2, B3 and B4 over particles [start, end), in order."""
     cdef int64_t i
     cdef int a
     cdef double d2, r, r3, dx
@@ -279,6 +280,7 @@ cdef void range_moments(const TreeData* t, int64_t start, int64_t end, const dou
         if r > bmax[0]:
             bmax[0] = r
         r3 = r * d2
+        b2[0] += t.mass[i] * d2
         b3[0] += t.mass[i] * r3
         b4[0] += t.mass[i] * r3 * r
 
@@ -429,6 +431,7 @@ cdef class HashedOctTree:
         t.cell_com = NULL
         t.cell_quad = NULL
         t.cell_bmax = NULL
+        t.cell_b2 = NULL
         t.cell_b3 = NULL
         t.cell_b4 = NULL
         t.cell_delta = NULL
@@ -444,7 +447,7 @@ cdef class HashedOctTree:
         """A tree from explicit cells (a distributed tree's view on one rank).
 
         cells: dict of arrays key, start, count, childmask, lo, hi and, for cells
-        flagged `given`, mass, com, quad, bmax, b3, b4, delta.  Cell 0 is the root
+        flagged `given`, mass, com, quad, bmax, b2, b3, b4, delta.  Cell 0 is the root
         and a parent precedes its children.  `closed` cells have children
         elsewhere that a walk must never need.  Moments of the other cells are
         computed from their children or particles.
@@ -508,6 +511,7 @@ cdef class HashedOctTree:
         self.cell_com = field("com", (nc, 3))
         self.cell_quad = field("quad", (nc, 6))
         self.cell_bmax = field("bmax", (nc,))
+        self.cell_b2 = field("b2", (nc,))
         self.cell_b3 = field("b3", (nc,))
         self.cell_b4 = field("b4", (nc,))
         self.cell_delta = field("delta", (nc,))
@@ -515,6 +519,7 @@ cdef class HashedOctTree:
         t.cell_com = _dptr(self.cell_com)
         t.cell_quad = _dptr(self.cell_quad)
         t.cell_bmax = _dptr(self.cell_bmax)
+        t.cell_b2 = _dptr(self.cell_b2)
         t.cell_b3 = _dptr(self.cell_b3)
         t.cell_b4 = _dptr(self.cell_b4)
         t.cell_delta = _dptr(self.cell_delta)
@@ -533,8 +538,8 @@ cdef class HashedOctTree:
         self.moment_builds = 1
         return self
 
-    def partial_range_moments(self, starts, ends, coms, bmax, b3, b4):
-        """Continue bmax, B3, B4 (arrays, updated in place) of cells over particle ranges
+    def partial_range_moments(self, starts, ends, coms, bmax, b2, b3, b4):
+        """Continue bmax, B2, B3, B4 (arrays, updated in place) of cells over particle ranges
         [starts, ends) with centres of mass `coms` (m, 3): one rank's share of a
         distributed cell, added in key order after the previous ranks' shares."""
         self.build_moments()
@@ -542,12 +547,13 @@ cdef class HashedOctTree:
         cdef int64_t[::1] e = np.ascontiguousarray(ends, dtype=np.int64)
         cdef double[:, ::1] c = np.ascontiguousarray(coms, dtype=np.float64)
         cdef double[::1] bm = bmax
+        cdef double[::1] v2 = b2
         cdef double[::1] v3 = b3
         cdef double[::1] v4 = b4
         cdef Py_ssize_t k
         with nogil:
             for k in range(s.shape[0]):
-                range_moments(&self.data, s[k], e[k], &c[k, 0], &bm[k], &v3[k], &v4[k])
+                range_moments(&self.data, s[k], e[k], &c[k, 0], &bm[k], &v2[k], &v3[k], &v4[k])
 
     def centre_offsets(self, keys, coms):
         """Barnes (1994) centre offsets of cells `keys` with centres of mass `coms`."""
@@ -607,6 +613,7 @@ cdef class HashedOctTree:
         self.cell_com = np.empty((nc, 3))
         self.cell_quad = np.empty((nc, 6))
         self.cell_bmax = np.empty(nc)
+        self.cell_b2 = np.empty(nc)
         self.cell_b3 = np.empty(nc)
         self.cell_b4 = np.empty(nc)
         self.cell_delta = np.empty(nc)
@@ -615,6 +622,7 @@ cdef class HashedOctTree:
         t.cell_com = _dptr(self.cell_com)
         t.cell_quad = _dptr(self.cell_quad)
         t.cell_bmax = _dptr(self.cell_bmax)
+        t.cell_b2 = _dptr(self.cell_b2)
         t.cell_b3 = _dptr(self.cell_b3)
         t.cell_b4 = _dptr(self.cell_b4)
         t.cell_delta = _dptr(self.cell_delta)
@@ -668,7 +676,7 @@ cdef class HashedOctTree:
         for arr in (self.order, self.pos, self.mass, self.keys, self.cell_key,
                     self.cell_start, self.cell_count, self.cell_childmask, self.cell_lo, self.cell_hi,
                     self.table, self.cell_mass, self.cell_com, self.cell_quad, self.cell_bmax,
-                    self.cell_b3, self.cell_b4, self.cell_delta):
+                    self.cell_b2, self.cell_b3, self.cell_b4, self.cell_delta):
             if arr is not None:
                 total += arr.nbytes
         return total
