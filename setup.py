@@ -19,6 +19,7 @@ MODULES = [
     "treesph.tree.neighbors",
     "treesph.gravity.walk",
     "treesph.gravity.direct",
+    "treesph.gravity.mesh",
     "treesph.hydro.sph",
     "treesph.integrate.timesteps",
     "treesph.integrate.drift",

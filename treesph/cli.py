@@ -47,7 +47,7 @@ def _run(args):
         where = f" on {comm.size} MPI ranks" if comm is not None else ""
         print(f"treesph run {sim.scene['scene']['name']}: {n} particles, {sim.dim}D{where}, "
               f"hydro {sim.scene['physics']['hydro']}, gravity {sim.scene['physics']['gravity']}, "
-              f"end time {sim.end_ticks * sim.tick:g}, outputs every {sim.out_interval:g} to {sim.output_dir}/",
+              f"end {sim._clock(sim.end_ticks * sim.tick)}, {sim.n_outputs} outputs to {sim.output_dir}/",
               flush=True)
     try:
         sim.run()

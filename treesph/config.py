@@ -79,7 +79,8 @@ SCHEMA = {
     "initial_conditions": None,   # validated by the scene generator's own schema
     "physics": {
         "hydro": Field("str", "sph", allowed=["sph", "none"]),
-        "gravity": Field("str", "none", allowed=["none", "tree", "direct"]),
+        "gravity": Field("str", "none", allowed=["none", "tree", "direct", "pm"],
+                         doc="tree/direct: open boundaries; pm: periodic (particle mesh; exact sheets in 1D)"),
         "boundary": Field("str", "open", allowed=["open", "periodic"],
                           doc="periodic: the box of the initial conditions is periodic on every axis"),
     },
@@ -109,6 +110,7 @@ SCHEMA = {
         "alpha": Field("float", 0.0, minimum=0.0, doc="Price (2008) artificial conductivity; 0 = off"),
     },
     "gravity": {
+        "mesh": Field("int", 0, minimum=0, doc="pm: mesh cells per axis; 0 = one per mean particle spacing"),
         "criterion": Field("str", "sw", allowed=["bh", "sw"]),
         "theta": Field("float", 0.5, minimum=0.0),
         "tolerance": Field("float", 3e-3, above=0.0),
@@ -123,8 +125,21 @@ SCHEMA = {
         "max_bins": Field("int", 40, minimum=1, maximum=50),
         "limiter": Field("bool", True, doc="Saitoh & Makino (2009): neighbours' steps differ by <= 4x"),
     },
+    "cosmology": {
+        "enabled": Field("bool", False, doc="comoving integration in tau = a^alpha (GADGET units, h-scaled)"),
+        "model": Field("str", "eds", allowed=["eds", "flat_lcdm", "lcdm", "Planck18", "Planck15", "WMAP9"]),
+        "hubble": Field("float", 0.7, above=0.0, doc="h = H0 / (100 km/s/Mpc)"),
+        "omega_matter": Field("float", 1.0, above=0.0),
+        "omega_lambda": Field("float", 0.0, minimum=0.0),
+        "omega_baryon": Field("float", 0.0, minimum=0.0, doc="gas share of the matter; 0 = no gas"),
+        "z_start": Field("float", 99.0, above=-1.0),
+        "z_end": Field("float", 0.0, above=-1.0),
+        "alpha": Field("float", 1.0, above=0.0, doc="the time variable is a^alpha (Owen et al.)"),
+        "outputs": Field("int", 10, minimum=1, doc="snapshots after the initial one, evenly in a^alpha"),
+        "max_dln_a": Field("float", 0.02, above=0.0, doc="longest step in ln a"),
+    },
     "run": {
-        "end_time": Field("float", above=0.0),
+        "end_time": Field("float", 0.0, minimum=0.0, doc="required unless cosmology.enabled"),
         "output_interval": Field("float", 0.0, minimum=0.0, doc="0 = end_time / 10"),
         "output_dir": Field("str", "", doc="default: out/<name>"),
         "progress_interval": Field("float", 5.0, above=0.0, doc="seconds between progress lines"),
@@ -231,6 +246,11 @@ def validate_scene(raw, source="scene", default_name="scene"):
     if scene["hydro"]["eta"] == 0.0:
         scene["hydro"]["eta"] = DEFAULT_ETA[scene["hydro"]["kernel"]]
     run = scene["run"]
+    cosmo = scene["cosmology"]
+    if cosmo["enabled"]:
+        _cosmological(scene, source)
+    elif run["end_time"] <= 0.0:
+        raise SceneError(f"{source}: run.end_time is required (> 0) unless cosmology.enabled = true")
     if run["output_interval"] == 0.0:
         run["output_interval"] = run["end_time"] / 10.0
     if run["output_interval"] > run["end_time"]:
@@ -245,13 +265,45 @@ def validate_scene(raw, source="scene", default_name="scene"):
     return scene
 
 
+def _cosmological(scene, source):
+    """Comoving runs: the time variable tau = a^alpha - a_start^alpha sets end time and outputs;
+    GADGET's units."""
+    cosmo = scene["cosmology"]
+    if cosmo["z_end"] >= cosmo["z_start"]:
+        raise SceneError(f"{source}: cosmology.z_end = {cosmo['z_end']} must be below cosmology.z_start = "
+                         f"{cosmo['z_start']}")
+    if scene["physics"]["boundary"] != "periodic":
+        raise SceneError(f"{source}: cosmology.enabled needs physics.boundary = 'periodic', got "
+                         f"{scene['physics']['boundary']!r}")
+    if scene["physics"]["gravity"] not in ("pm", "none"):
+        raise SceneError(f"{source}: cosmology.enabled needs physics.gravity = 'pm' (or 'none'), got "
+                         f"{scene['physics']['gravity']!r}")
+    if cosmo["omega_baryon"] > cosmo["omega_matter"]:
+        raise SceneError(f"{source}: cosmology.omega_baryon = {cosmo['omega_baryon']} exceeds "
+                         f"cosmology.omega_matter = {cosmo['omega_matter']}")
+    alpha = cosmo["alpha"]
+    a0, a1 = 1.0 / (1.0 + cosmo["z_start"]), 1.0 / (1.0 + cosmo["z_end"])
+    tau_end = a1 ** alpha - a0 ** alpha
+    scene["run"]["end_time"] = tau_end
+    scene["run"]["output_interval"] = tau_end / cosmo["outputs"]
+    units = scene["units"]
+    from treesph.integrate.cosmology import UNIT_LENGTH_CM, UNIT_MASS_G, UNIT_VELOCITY_CM_S
+
+    units.update(length_in_cm=UNIT_LENGTH_CM, mass_in_g=UNIT_MASS_G, velocity_in_cm_per_s=UNIT_VELOCITY_CM_S)
+    if cosmo["model"] == "eds" and (cosmo["omega_matter"] != 1.0 or cosmo["omega_lambda"] != 0.0):
+        raise SceneError(f"{source}: cosmology.model = 'eds' has omega_matter = 1, omega_lambda = 0; got "
+                         f"{cosmo['omega_matter']}, {cosmo['omega_lambda']}")
+
+
 def _cross_checks(scene):
     phys = scene["physics"]
     if phys["hydro"] == "none" and phys["gravity"] == "none":
         raise SceneError("physics.hydro = 'none' and physics.gravity = 'none': nothing to integrate")
-    if phys["boundary"] == "periodic" and phys["gravity"] != "none":
-        raise SceneError(f"physics.gravity = {phys['gravity']!r} with physics.boundary = 'periodic': periodic "
-                         "gravity (Ewald/TreePM) is not available yet; allowed with periodic: 'none'")
+    if phys["boundary"] == "periodic" and phys["gravity"] in ("tree", "direct"):
+        raise SceneError(f"physics.gravity = {phys['gravity']!r} with physics.boundary = 'periodic': the tree "
+                         "and direct summation are for open boundaries; allowed with periodic: 'pm', 'none'")
+    if phys["boundary"] == "open" and phys["gravity"] == "pm":
+        raise SceneError("physics.gravity = 'pm' needs physics.boundary = 'periodic'")
     visc = scene["viscosity"]
     if visc["alpha_min"] > visc["alpha_max"]:
         raise SceneError(f"viscosity.alpha_min = {visc['alpha_min']} exceeds viscosity.alpha_max = "

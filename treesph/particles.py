@@ -19,7 +19,8 @@ FIELDS = {
     "pos": (3, np.float64),
     "vel": (3, np.float64),          # velocity at the particle's last step boundary
     "vel_half": (3, np.float64),     # mid-step velocity: the drift velocity of the KDK step
-    "acc": (3, np.float64),
+    "acc": (3, np.float64),          # dv/dt from hydrodynamics (and gravity, outside cosmology)
+    "acc_grav": (3, np.float64),     # cosmology: -grad(phi), kicked by int dt / a
     "mass": (0, np.float64),
     "u": (0, np.float64),            # specific internal energy at the last step boundary
     "u_half": (0, np.float64),

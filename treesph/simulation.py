@@ -29,7 +29,8 @@ from treesph.hydro.scheme import SPHScheme
 from treesph.integrate.drift import drift_and_predict
 from treesph.integrate.timesteps import limit_bins
 from treesph.io.snapshot import GAS_FIELDS, Snapshot, write_snapshot
-from treesph.particles import ParticleSet
+from treesph.integrate.cosmology import G_CODE
+from treesph.particles import GAS, ParticleSet
 from treesph.tree.api import DEFAULT_LEAF_SIZE, DEFAULT_GRAVITY_GROUP, SPLINE_SUPPORT_PER_EPS, _root_box
 from treesph.tree.hot import HashedOctTree
 
@@ -57,6 +58,9 @@ class Simulation:
         self.box3[:self.dim] = np.where(np.isfinite(self.periods), self.periods, 0.0)
         self.hydro = SPHScheme(scene, self.box3) if phys["hydro"] == "sph" else None
         self.gravity = phys["gravity"] if phys["gravity"] != "none" else None
+        self.timeline = self._make_timeline(scene)
+        # comoving runs kick gravity (int dt / a) and hydrodynamics (int dt) separately
+        self.split_gravity = self.timeline.cosmological
         integ = scene["integrator"]
         run = scene["run"]
         self.max_bins = integ["max_bins"]
@@ -130,9 +134,19 @@ class Simulation:
         # each rank reads a block of rows (any rank count; the first tree build redistributes)
         size = comm.size if comm is not None else 1
         rank = comm.rank if comm is not None else 0
-        rows = slice(snap.n * rank // size, snap.n * (rank + 1) // size)
-        fields = {field: snap.raw[dataset][rows] for dataset, field in GAS_FIELDS.items()}
-        p = ParticleSet.from_fields(fields, scene["scene"]["dimension"])
+        from treesph.io.snapshot import DM_FIELDS
+
+        blocks = []
+        for kind, raw, mapping in ((0, snap.raw, GAS_FIELDS), (1, snap.raw_dark_matter, DM_FIELDS)):
+            count = len(raw.get("ParticleIDs", ()))
+            if count == 0:
+                continue
+            rows = slice(count * rank // size, count * (rank + 1) // size)
+            fields = {field: raw["TreesphMomentum" if dataset == "Velocities" and "TreesphMomentum" in raw
+                                 else dataset][rows] for dataset, field in mapping.items()}
+            fields["ptype"] = np.full(rows.stop - rows.start, kind, dtype=np.int8)
+            blocks.append(fields)
+        p = ParticleSet.from_fields(_merge_blocks(blocks), scene["scene"]["dimension"])
         h = snap.header
         periods = np.asarray(h["BoxLengths"][:p.dim], dtype=np.float64)
         periods = np.where(periods > 0, periods, np.inf)
@@ -147,6 +161,27 @@ class Simulation:
             raise ValueError("the output interval or max time step changed since the snapshot was written; "
                              "a restart must keep the timeline (run.output_interval, integrator.max_timestep)")
         return sim
+
+    @staticmethod
+    def _make_timeline(scene):
+        from treesph.integrate.cosmology import CosmologicalTimeline, Timeline, make_background
+
+        cosmo = scene.get("cosmology", {})
+        if not cosmo.get("enabled"):
+            return Timeline()
+        return CosmologicalTimeline(make_background(cosmo), 1.0 / (1.0 + cosmo["z_start"]),
+                                    1.0 / (1.0 + cosmo["z_end"]), cosmo["alpha"])
+
+    def _tau(self, ticks):
+        return np.asarray(ticks, dtype=np.float64) * self.tick
+
+    def _kicks(self, t1, t2):
+        """Hydro and gravity kick factors (arrays) between tick times t1 and t2."""
+        tau1, tau2 = self._tau(t1), self._tau(t2)
+        if not self.timeline.cosmological:
+            k = tau2 - tau1
+            return k, k
+        return self.timeline.kick_hydro(tau1, tau2), self.timeline.kick_gravity(tau1, tau2)
 
     # -- properties ----------------------------------------------------------------------
     @property
@@ -213,19 +248,28 @@ class Simulation:
         elif rebuilt:
             # the particles were put in the new key order (and moved between ranks)
             active = p.t_end == self.time_ticks
-        reference = p.acc.copy()
+        reference = p.acc + p.acc_grav if self.split_gravity else p.acc.copy()
         p.acc[active] = 0.0
         p.work[active] = 0.0
+        p.du_dt[active] = 0.0
+        gas = p.ptype == GAS
+        hydro_active = active & gas
         if self.hydro is not None:
             t0 = wallclock.perf_counter()
+            tau = float(self._tau(self.time_ticks))
+            self.hydro.scale_factor = float(self.timeline.a(tau))
+            self.hydro.hubble = self.timeline.hubble(tau)
+            self.hydro.candidates = None if gas.all() else gas.view(np.uint8)
             if self.comm is None:
-                self.hydro.compute(p, tree, active)
+                self.hydro.compute(p, tree, hydro_active)
             else:
-                self._hydro_parallel(active)
-            p.work[active] += p.neighbours[active]
+                self._hydro_parallel(hydro_active)
+            if self.timeline.cosmological:
+                # adiabatic cooling of the expansion: du/dt = -3 (gamma - 1) H u
+                gamma = self.scene["hydro"]["gamma"]
+                p.du_dt[hydro_active] -= 3.0 * (gamma - 1.0) * self.hydro.hubble * p.u[hydro_active]
+            p.work[hydro_active] += p.neighbours[hydro_active]
             self.timings["hydro"] += wallclock.perf_counter() - t0
-        else:
-            p.du_dt[active] = 0.0
         if self.gravity is not None:
             t0 = wallclock.perf_counter()
             self._gravity(tree, active, reference)
@@ -310,6 +354,19 @@ class Simulation:
         Salmon-Warren tolerance)."""
         g = self.scene["gravity"]
         p = self.particles
+        if self.gravity == "pm":
+            from treesph.gravity.periodic import PeriodicGravity
+
+            G = G_CODE if self.timeline.cosmological else g["G"]
+            solver = PeriodicGravity(self.dim, self.periods, G, g["mesh"] or None, self.comm)
+            acc, pot = solver.accelerations(p.pos, p.mass)
+            target = p.acc_grav if self.split_gravity else p.acc
+            if self.split_gravity:
+                target[active] = acc[active]
+            else:
+                target[active] += acc[active]
+            p.potential[active] = pot[active]
+            return
         support = np.full(p.n, SPLINE_SUPPORT_PER_EPS * g["softening"])
         ref = reference if g["criterion"] == "sw" and self._initialised else None
         if self.comm is not None:
@@ -384,14 +441,32 @@ class Simulation:
         """Bins for the particles whose steps start now (they are all in `active`)."""
         p = self.particles
         integ = self.scene["integrator"]
-        dt = np.full(int(active.sum()), self.dt_max)
+        tau = float(self._tau(self.time_ticks))
+        a = float(self.timeline.a(tau))
+        dt = np.full(int(active.sum()), np.inf)
+        gas = p.ptype[active] == GAS
         if self.hydro is not None:
-            dt = np.minimum(dt, self.hydro.timestep(p, active))
-        amag = np.linalg.norm(p.acc[active], axis=1)
-        length = p.h[active] if self.hydro is not None else np.full(dt.size, max(
-            SPLINE_SUPPORT_PER_EPS * self.scene["gravity"]["softening"], 1e-300))
+            dt[gas] = self.hydro.timestep(p, active)[gas]
+        # physical acceleration: dp/dt / a, plus gravity's -grad(phi) / a^2 in comoving runs
+        amag = np.linalg.norm(p.acc[active], axis=1) / a
+        if self.split_gravity:
+            amag = amag + np.linalg.norm(p.acc_grav[active], axis=1) / (a * a)
+        spacing = float(np.min(self.periods[np.isfinite(self.periods)], initial=np.inf))
+        n_total = p.n if self.comm is None else self.comm.allreduce(p.n)
+        if np.isfinite(spacing):
+            spacing /= n_total ** (1.0 / self.dim)
+        soft = SPLINE_SUPPORT_PER_EPS * self.scene["gravity"]["softening"]
+        # without hydro the length of the acceleration criterion is the softening, else a
+        # twentieth of the mean spacing (periodic mesh gravity has no softening)
+        fallback = soft if soft > 0 else (0.05 * spacing if np.isfinite(spacing) else 1e-300)
+        length = np.where(gas, p.h[active] if self.hydro is not None else fallback, fallback) * a
         with np.errstate(divide="ignore"):
             dt = np.minimum(dt, integ["acceleration_factor"] * np.sqrt(length / amag))
+        # to the time variable (tau = a^alpha in comoving runs), capped at dt_max and the expansion limit
+        dt = dt * self.timeline.dtau_dt(tau)
+        if self.timeline.cosmological:
+            dt = np.minimum(dt, self.scene["cosmology"]["max_dln_a"] * self.timeline.alpha * a ** self.timeline.alpha)
+        dt = np.minimum(dt, self.dt_max)
         bins = np.ceil(np.log2(self.dt_max / dt) - 1e-12).astype(np.int64)
         bins = np.maximum(bins, 0)
         message = None
@@ -476,14 +551,19 @@ class Simulation:
         dt_new = self.dt_ticks(wake[woken])
         t_end = (self.time_ticks // dt_new + 1) * dt_new
         t_end = np.minimum(t_end, p.t_end[woken])
-        old = (p.t_end[woken] - p.t_begin[woken]) * self.tick
-        new = (t_end - p.t_begin[woken]) * self.tick
-        elapsed = (self.time_ticks - p.t_begin[woken]) * self.tick
-        dv = p.acc[woken] * (0.5 * (new - old))[:, None]
+        t_b = p.t_begin[woken]
+        # the first half kick should have reached the middle of the shorter step
+        mid_old = 0.5 * (t_b + p.t_end[woken])
+        mid_new = 0.5 * (t_b + t_end)
+        kh, kg = self._kicks(mid_old, mid_new)
+        dv = p.acc[woken] * kh[:, None]
+        if self.split_gravity:
+            dv += p.acc_grav[woken] * kg[:, None]
         p.vel_half[woken] += dv
-        p.pos[woken] += dv * elapsed[:, None]
-        du = p.du_dt[woken] * 0.5 * (new - old)
-        p.u_half[woken] += du
+        drifted = (self.timeline.drift(self._tau(t_b), self._tau(self.time_ticks)) if self.timeline.cosmological
+                   else self._tau(self.time_ticks) - self._tau(t_b))
+        p.pos[woken] += dv * np.asarray(drifted)[:, None]
+        p.u_half[woken] += p.du_dt[woken] * kh
         p.t_end[woken] = t_end
         p.bin[woken] = wake[woken]
 
@@ -491,19 +571,26 @@ class Simulation:
     def _kick_open(self, active):
         """First half kick of the steps starting now."""
         p = self.particles
-        dt = self.dt_ticks(p.bin[active]) * self.tick
+        steps = self.dt_ticks(p.bin[active])
         p.t_begin[active] = self.time_ticks
-        p.t_end[active] = self.time_ticks + self.dt_ticks(p.bin[active])
-        p.vel_half[active] = p.vel[active] + p.acc[active] * (0.5 * dt)[:, None]
-        p.u_half[active] = p.u[active] + p.du_dt[active] * 0.5 * dt
+        p.t_end[active] = self.time_ticks + steps
+        kh, kg = self._kicks(np.full(steps.shape, self.time_ticks), self.time_ticks + 0.5 * steps)
+        p.vel_half[active] = p.vel[active] + p.acc[active] * kh[:, None]
+        if self.split_gravity:
+            p.vel_half[active] += p.acc_grav[active] * kg[:, None]
+        p.u_half[active] = p.u[active] + p.du_dt[active] * kh
 
     def _kick_close(self, active):
         """Second half kick of the steps ending now."""
         p = self.particles
-        dt = (p.t_end[active] - p.t_begin[active]) * self.tick
-        p.vel[active] = p.vel_half[active] + p.acc[active] * (0.5 * dt)[:, None]
-        p.u[active] = p.u_half[active] + p.du_dt[active] * 0.5 * dt
+        t_b, t_e = p.t_begin[active], p.t_end[active]
+        kh, kg = self._kicks(0.5 * (t_b + t_e), t_e)
+        p.vel[active] = p.vel_half[active] + p.acc[active] * kh[:, None]
+        if self.split_gravity:
+            p.vel[active] += p.acc_grav[active] * kg[:, None]
+        p.u[active] = p.u_half[active] + p.du_dt[active] * kh
         if self.hydro is not None:
+            dt = self.timeline.kick_hydro(self._tau(t_b), self._tau(t_e))  # physical time of the step
             self.hydro.update_alpha(p, active, dt)
 
     def _print(self, text):
@@ -541,9 +628,12 @@ class Simulation:
         self.step_number += 1
         active = p.t_end == t_next
         # drift everyone; predict v and u of everyone, rho and h of the inactive, at the new time
-        drift_and_predict(p.pos, p.vel, p.vel_half, p.acc, p.u, p.u_half, p.du_dt, p.rho, p.h, p.div_v,
-                          p.t_begin, p.t_end, active.view(np.uint8), t_next, self.tick, dt, self.box3, self.dim,
-                          self.hydro is not None)
+        drift = float(self.timeline.drift(self._tau(t_next) - dt, self._tau(t_next)))
+        kh, kg = self._kicks(0.5 * (p.t_begin + p.t_end), np.full(p.n, t_next))
+        drift_and_predict(p.pos, p.vel, p.vel_half, p.acc, p.acc_grav, p.u, p.u_half, p.du_dt, p.rho, p.h,
+                          p.div_v, np.ascontiguousarray(kh, dtype=np.float64),
+                          np.ascontiguousarray(kg, dtype=np.float64), active.view(np.uint8), drift, self.box3,
+                          self.dim, self.hydro is not None, self.split_gravity)
         if self.hydro is not None:
             self.hydro.update_eos(p, ~active)  # the active get theirs after the density pass
         self.timings["integrate"] += wallclock.perf_counter() - t0
@@ -625,9 +715,17 @@ class Simulation:
 
             fields = gather_fields(self.comm, p.fields())
             whole = ParticleSet.from_fields(fields, self.dim) if self.rank == 0 else None
+        cosmology = None
+        if self.timeline.cosmological:
+            background = self.timeline.background
+            a = float(self.timeline.a(self.time))
+            cosmology = {"a": a, "omega0": background.Om0, "omega_lambda": background.Ode0,
+                         "hubble_param": background.h,
+                         "age_gyr": float(background.age(1.0 / a - 1.0).to("Gyr").value),
+                         "gamma": self.scene["hydro"]["gamma"], "mu": self.scene["initial_conditions"].get("mu", 1.0)}
         if self.rank == 0:
             write_snapshot(path, whole, time=self.time, scene=self.scene, units=units, support=support,
-                           periods=self.periods, state=state)
+                           periods=self.periods, state=state, cosmology=cosmology)
         if self.comm is not None:
             self.comm.Barrier()  # the file is complete before anyone reports or restarts from it
         self.output_number += 1
@@ -635,9 +733,22 @@ class Simulation:
         if not self.quiet:
             de, dp = self.conservation()
             lo, hi = self._bin_range()
-            self._print(f"output {path.name}: t = {self.time:.5g}, step {self.step_number}, dt = "
-                        f"[{self.dt_max / 2 ** hi:.3g}, {self.dt_max / 2 ** lo:.3g}], "
-                        f"dE/E = {de:.2e}, dp = {dp:.2e}")
+            self._print(f"output {path.name}: {self._clock()}, step {self.step_number}, dt = "
+                        f"[{self.dt_max / 2 ** hi:.3g}, {self.dt_max / 2 ** lo:.3g}], {self._errors(de, dp)}")
+
+    def _clock(self, tau=None):
+        tau = self.time if tau is None else tau
+        if self.timeline.cosmological:
+            a = float(self.timeline.a(tau))
+            return f"a = {a:.5g} (z = {1.0 / a - 1.0:.4g})"
+        return f"t = {tau:.5g}"
+
+    def _errors(self, de, dp):
+        # the energy of a comoving run is not conserved (no Layzer-Irvine term is tracked)
+        parts = [] if self.timeline.cosmological else [f"dE/E = {de:.2e}"]
+        if dp is not None:
+            parts.append(f"dp = {dp:.2e}")
+        return ", ".join(parts)
 
     def _progress(self):
         if self.quiet:
@@ -654,10 +765,10 @@ class Simulation:
         de, _ = self.conservation()
         lo, hi = self._bin_range()
         updates = float(self._sum(float(self.updates)))
-        self._print(f"  t = {self.time:.5g} / {self.end_ticks * self.tick:.5g}, step {self.step_number}, "
+        self._print(f"  {self._clock()} (end {self._clock(self.end_ticks * self.tick)}), step {self.step_number}, "
                     f"dt = [{self.dt_max / 2 ** hi:.3g}, {self.dt_max / 2 ** lo:.3g}], "
                     f"{steps / wall:.1f} steps/s, {updates / wall:.3g} updates/s, wall {wall:.1f} s, "
-                    f"dE/E ~ {de:.1e} (predicted velocities)")
+                    f"{self._errors(de, None)} (predicted velocities)")
 
     def _summary(self):
         wall = wallclock.perf_counter() - self._wall_start if self._initialised else 0.0
@@ -665,9 +776,25 @@ class Simulation:
         updates = int(self._sum(float(self.updates)))
         parts = ", ".join(f"{k} {v:.2f} s" for k, v in self.timings.items())
         ranks = f" on {self.size} ranks (rank 0's split)" if self.comm is not None else ""
-        self._print(f"done: t = {self.time:.5g}, {self.step_number} steps, {updates} particle updates in "
-                    f"{wall:.1f} s ({updates / max(wall, 1e-9):.3g} updates/s){ranks}; dE/E = {de:.2e}, "
-                    f"dp = {dp:.2e}; {parts}")
+        self._print(f"done: {self._clock()}, {self.step_number} steps, {updates} particle updates in "
+                    f"{wall:.1f} s ({updates / max(wall, 1e-9):.3g} updates/s){ranks}; {self._errors(de, dp)}; {parts}")
+
+
+def _merge_blocks(blocks):
+    """One field dict from per-type dicts (fields a type lacks are zero)."""
+    names = set().union(*blocks)
+    out = {}
+    for name in names:
+        parts = []
+        for b in blocks:
+            n = len(b["ids"])
+            if name in b:
+                parts.append(np.asarray(b[name]))
+            else:
+                template = next(x[name] for x in blocks if name in x)
+                parts.append(np.zeros((n,) + np.asarray(template).shape[1:], dtype=np.asarray(template).dtype))
+        out[name] = np.concatenate(parts)
+    return out
 
 
 def _mpi_min():

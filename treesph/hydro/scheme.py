@@ -45,6 +45,11 @@ class SPHScheme:
         #: neighbour lists of the last compute (key order), for the time-step limiter
         self.offsets = None
         self.index = None
+        #: comoving runs: the scale factor and Hubble rate of the current force evaluation
+        self.scale_factor = 1.0
+        self.hubble = 0.0
+        #: (n,) uint8 mask of the particles SPH sees (gas), or None for all
+        self.candidates = None
         self.list_rebuilds = 0
         self.timings = {"neighbour search": 0.0, "density": 0.0, "forces": 0.0}
 
@@ -76,7 +81,8 @@ class SPHScheme:
         """One round of neighbour lists (radius list_radius, symmetric) and the h iteration of the
         active, unconverged particles; returns how many need longer lists."""
         t0 = time.perf_counter()
-        self.offsets, self.index, _ = neighbor_search(tree, list_radius, True, DEFAULT_NEIGHBOR_GROUP, False, act)
+        self.offsets, self.index, _ = neighbor_search(tree, list_radius, True, DEFAULT_NEIGHBOR_GROUP, False, act,
+                                                      candidates=self.candidates)
         t1 = time.perf_counter()
         need = sph.density(p.pos, p.vel, p.mass, p.h, act, self.offsets, self.index, list_radius, self.box3,
                            self.dim, self.kernel, self.eta, self.tolerance, self.max_iterations, p.rho, p.omega,
@@ -108,7 +114,7 @@ class SPHScheme:
         t0 = time.perf_counter()
         sph.forces(p.pos, p.vel, p.mass, p.h, p.rho, p.omega, p.pressure, p.sound_speed, p.u, p.alpha,
                    p.balsara, act, self.offsets, self.index, self.box3, self.dim, self.kernel, self.symmetrisation,
-                   self.alpha_u, p.acc, p.du_dt, p.v_signal)
+                   self.alpha_u, p.acc, p.du_dt, p.v_signal, self.scale_factor, self.hubble)
         self.timings["forces"] += time.perf_counter() - t0
         if not self.eos.evolves_energy:
             p.du_dt[act.astype(bool)] = 0.0
@@ -119,11 +125,12 @@ class SPHScheme:
         if self.switch != "morris_monaghan":
             return
         a = p.alpha[active]
-        tau = p.h[active] / (self.decay * np.maximum(p.sound_speed[active], 1e-300))
-        source = np.maximum(-p.div_v[active], 0.0)
+        tau = self.scale_factor * p.h[active] / (self.decay * np.maximum(p.sound_speed[active], 1e-300))
+        # physical peculiar divergence (velocities are canonical momenta p = a^2 dx/dt in comoving runs)
+        source = np.maximum(-p.div_v[active] / self.scale_factor ** 2, 0.0)
         a = a + (source - (a - self.alpha_min) / tau) * dt
         p.alpha[active] = np.clip(a, self.alpha_min, self.alpha_max)
 
     def timestep(self, p, active):
-        """Courant condition dt = C h / v_signal for the active particles."""
-        return self.courant * p.h[active] / np.maximum(p.v_signal[active], 1e-300)
+        """Courant condition dt = C a h / v_signal (physical) for the active particles."""
+        return self.courant * self.scale_factor * p.h[active] / np.maximum(p.v_signal[active], 1e-300)

@@ -194,12 +194,22 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
            const double[::1] sound_speed, const double[::1] u, const double[::1] alpha,
            const double[::1] balsara, const uint8_t[::1] active, const int64_t[::1] offsets,
            const int32_t[::1] index, const double[::1] box, int dim, str kernel, str symmetrisation,
-           double alpha_u, double[:, ::1] acc, double[::1] du_dt, double[::1] v_signal):
+           double alpha_u, double[:, ::1] acc, double[::1] du_dt, double[::1] v_signal,
+           double scale_factor=1.0, double hubble=0.0):
     """Hydrodynamic accelerations, du/dt and the largest signal velocity of each active particle.
 
     Pairs with |r_ij| < max(R h_i, R h_j) contribute; the neighbour lists must
     hold them (symmetric search).  acc, du_dt, v_signal are overwritten for
     active particles only.
+
+    Comoving runs (scale_factor a, hubble H): positions and densities comoving,
+    `vel` the canonical momenta p = a^2 dx/dt, pressures P = (gamma-1) rho u
+    with comoving rho.  The pressure force needs no factor of a (it is then the
+    physical (1/rho) grad P per unit comoving length, the kick dp/dt); the
+    pressure work takes the comoving velocity p/a^2; the viscosity sees the
+    physical approach speed w = (p_ij . e)/a + H a r_ij (Hubble flow included,
+    as GADGET-2 does) and its heating and the conductivity get 1/a (physical
+    gradient over physical density).  a = 1, H = 0 is the Newtonian case.
     """
     cdef int kind = KERNELS[kernel]
     cdef int form = SYMMETRISATIONS[symmetrisation]
@@ -210,7 +220,9 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
     cdef double Lx = box[0], Ly = box[1], Lz = box[2]
     cdef double Hi, Hj, dx, dy, dz, r2, r, inv_r, q, f, df, dWi, dWj, dWbar, ex, ey, ez
     cdef double vx, vy, vz, w, pi_term, pj_term, fpair, de, ax, ay, az, du, vsig_max, vs
-    cdef double rho_bar, visc, alpha_ij, vsig_u, hmax, inv_hi, inv_hj, Hmax
+    cdef double rho_bar, visc, alpha_ij, vsig_u, hmax, inv_hi, inv_hj, Hmax, w_phys
+    cdef double inv_a = 1.0 / scale_factor, inv_a2 = 1.0 / (scale_factor * scale_factor)
+    cdef double hubble_a = hubble * scale_factor
     with nogil:
         for i in range(n):
             if not active[i]:
@@ -258,27 +270,28 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
                 if form == 0:
                     pj_term = pressure[j] / (omega[j] * rho[j] * rho[j])
                     fpair = pi_term * dWi + pj_term * dWj
-                    de = pi_term * w * dWi
+                    de = pi_term * w * dWi * inv_a2
                 elif form == 1:
                     pj_term = pressure[i] / (rho[i] * rho[i]) + pressure[j] / (rho[j] * rho[j])
                     fpair = pj_term * dWbar
-                    de = 0.5 * pj_term * w * dWbar
+                    de = 0.5 * pj_term * w * dWbar * inv_a2
                 else:
                     pj_term = (pressure[i] + pressure[j]) / (rho[i] * rho[j])
                     fpair = pj_term * dWbar
-                    de = 0.5 * pj_term * w * dWbar
-                vs = sound_speed[i] + sound_speed[j] - 3.0 * (w if w < 0.0 else 0.0)
+                    de = 0.5 * pj_term * w * dWbar * inv_a2
+                w_phys = w * inv_a + hubble_a * r
+                vs = sound_speed[i] + sound_speed[j] - 3.0 * (w_phys if w_phys < 0.0 else 0.0)
                 if vs > vsig_max:
                     vsig_max = vs
                 rho_bar = 0.5 * (rho[i] + rho[j])
-                if w < 0.0:
+                if w_phys < 0.0:
                     alpha_ij = 0.25 * (alpha[i] + alpha[j]) * (balsara[i] + balsara[j])
-                    visc = -alpha_ij * (0.5 * (sound_speed[i] + sound_speed[j]) - 2.0 * w) * w / rho_bar
+                    visc = -alpha_ij * (0.5 * (sound_speed[i] + sound_speed[j]) - 2.0 * w_phys) * w_phys / rho_bar
                     fpair += visc * dWbar
-                    de += 0.5 * visc * w * dWbar
+                    de += 0.5 * visc * w_phys * dWbar * inv_a
                 if alpha_u > 0.0:
                     vsig_u = sqrt(fabs(pressure[i] - pressure[j]) / rho_bar)
-                    de += alpha_u * vsig_u * (u[i] - u[j]) * dWbar / rho_bar
+                    de += alpha_u * vsig_u * (u[i] - u[j]) * dWbar / rho_bar * inv_a
                 ax -= mass[j] * fpair * ex
                 ay -= mass[j] * fpair * ey
                 az -= mass[j] * fpair * ez

@@ -1,35 +1,41 @@
 """The drift of a KDK step and the predictions at the new time, in one pass over the particles.
 
-x += v_half dt (wrapped on periodic axes); v = v_half + a (t - t_mid) and
-u = u_half + du/dt (t - t_mid) for every particle (t_mid the middle of its
-current step); for inactive particles also rho *= exp(-div v dt) and
-h *= exp(div v dt / d) (GADGET-2's drift of density and smoothing length).
+x += v_half D (wrapped on periodic axes), D the drift factor of the interval
+(dt, or int dt / a^2 in comoving runs); v = v_half + a K_h + a_grav K_g and
+u = u_half + du/dt K_h for every particle, K_h and K_g its kick factors from
+the middle of its current step to now (int dt and int dt / a; both dt in
+Newtonian runs); for inactive particles also rho *= exp(-div v D) and
+h *= exp(div v D / d) (GADGET-2's drift of density and smoothing length).
 """
 from libc.stdint cimport int64_t, uint8_t
 from libc.math cimport exp, floor
 
 
 def drift_and_predict(double[:, ::1] pos, double[:, ::1] vel, const double[:, ::1] vel_half,
-                      const double[:, ::1] acc, double[::1] u, const double[::1] u_half,
-                      const double[::1] du_dt, double[::1] rho, double[::1] h, const double[::1] div_v,
-                      const int64_t[::1] t_begin, const int64_t[::1] t_end, const uint8_t[::1] active,
-                      int64_t t_now, double tick, double dt, const double[::1] box, int dim, bint hydro):
+                      const double[:, ::1] acc, const double[:, ::1] acc_grav, double[::1] u,
+                      const double[::1] u_half, const double[::1] du_dt, double[::1] rho, double[::1] h,
+                      const double[::1] div_v, const double[::1] kick_h, const double[::1] kick_g,
+                      const uint8_t[::1] active, double drift, const double[::1] box, int dim, bint hydro,
+                      bint split_gravity):
     cdef Py_ssize_t n = pos.shape[0], i
     cdef int a
-    cdef double lag, g, L
+    cdef double g, L, kh, kg
     with nogil:
         for i in range(n):
-            lag = (t_now - 0.5 * (t_begin[i] + t_end[i])) * tick
+            kh = kick_h[i]
+            kg = kick_g[i]
             for a in range(3):
-                pos[i, a] += vel_half[i, a] * dt
+                pos[i, a] += vel_half[i, a] * drift
                 L = box[a]
                 if L > 0.0 and (pos[i, a] < 0.0 or pos[i, a] >= L):
                     pos[i, a] -= L * floor(pos[i, a] / L)
                     if pos[i, a] >= L:  # a tiny negative wraps to L in floating point
                         pos[i, a] = 0.0
-                vel[i, a] = vel_half[i, a] + acc[i, a] * lag
-            u[i] = u_half[i] + du_dt[i] * lag
+                vel[i, a] = vel_half[i, a] + acc[i, a] * kh
+                if split_gravity:
+                    vel[i, a] += acc_grav[i, a] * kg
+            u[i] = u_half[i] + du_dt[i] * kh
             if hydro and not active[i]:
-                g = div_v[i] * dt
+                g = div_v[i] * drift
                 rho[i] *= exp(-g)
                 h[i] *= exp(g / dim)

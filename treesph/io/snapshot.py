@@ -78,46 +78,81 @@ def _attr(value):
     return value
 
 
-def write_snapshot(path, particles, *, time, scene, units, support, periods, state):
+#: dark matter (PartType1) carries the fields of a collisionless particle
+DM_FIELDS = {k: v for k, v in GAS_FIELDS.items()
+             if k in ("Coordinates", "Velocities", "Masses", "ParticleIDs", "Acceleration", "Potential", "TimeBin",
+                      "StepBegin", "StepEnd")}
+
+
+def write_snapshot(path, particles, *, time, scene, units, support, periods, state, cosmology=None):
     """Write `particles` (a ParticleSet) to `path` atomically.
 
     support: kernel support in units of h; periods: (d,) box lengths, inf on
     open axes; state: integrator attributes (written to the Header as
-    treesph_*) that a restart needs.
+    treesph_*) that a restart needs; cosmology: None, or a dict with a, omega0,
+    omega_lambda, hubble_param, age_gyr, gamma, mu for a comoving run (GADGET's
+    conventions: Time = a, comoving coordinates, velocities sqrt(a) dx/dt =
+    p / a^(3/2) for canonical momenta p; treesph keeps p itself in
+    TreesphMomentum for restarts; gas Temperature in kelvin).
     """
     path = pathlib.Path(path)
     tmp = path.with_name("." + path.name + ".tmp")
     order = np.argsort(particles.ids, kind="stable")
-    n = particles.n
+    ptype = particles.ptype[order]
     dim = particles.dim
     length, mass, velocity = units["length_in_cm"], units["mass_in_g"], units["velocity_in_cm_per_s"]
     finite = periods[np.isfinite(periods)]
+    groups = [(0, order[ptype == 0], GAS_FIELDS), (1, order[ptype == 1], DM_FIELDS)]
     with h5py.File(tmp, "w") as f:
         header = f.create_group("Header")
-        counts = np.array([n, 0, 0, 0, 0, 0], dtype=np.int64)
+        counts = np.zeros(6, dtype=np.int64)
+        for kind, rows, _ in groups:
+            counts[kind] = rows.size
         header.attrs["NumPart_ThisFile"] = counts.astype(np.int32)
         header.attrs["NumPart_Total"] = (counts % 2 ** 32).astype(np.uint32)
         header.attrs["NumPart_Total_HighWord"] = (counts // 2 ** 32).astype(np.uint32)
         header.attrs["MassTable"] = np.zeros(6)
-        header.attrs["Time"] = float(time)
-        header.attrs["Redshift"] = 0.0
         header.attrs["BoxSize"] = float(finite.max()) if finite.size else 0.0
         header.attrs["NumFilesPerSnapshot"] = 1
         for flag in ("Flag_Sfr", "Flag_Cooling", "Flag_StellarAge", "Flag_Metals", "Flag_Feedback"):
             header.attrs[flag] = 0
         header.attrs["Flag_DoublePrecision"] = 1
         header.attrs["Dimension"] = dim
-        header.attrs["Time_GYR"] = float(time) * (length / velocity) / SECONDS_PER_GYR
+        if cosmology is None:
+            header.attrs["Time"] = float(time)
+            header.attrs["Redshift"] = 0.0
+            header.attrs["Time_GYR"] = float(time) * (length / velocity) / SECONDS_PER_GYR
+        else:
+            a = float(cosmology["a"])
+            header.attrs["Time"] = a
+            header.attrs["Redshift"] = 1.0 / a - 1.0
+            header.attrs["Omega0"] = float(cosmology["omega0"])
+            header.attrs["OmegaLambda"] = float(cosmology["omega_lambda"])
+            header.attrs["HubbleParam"] = float(cosmology["hubble_param"])
+            header.attrs["Time_GYR"] = float(cosmology["age_gyr"])
         header.attrs["Code"] = np.bytes_(b"treesph")
         box = np.zeros(3)
         box[:dim] = np.where(np.isfinite(periods), periods, 0.0)
         header.attrs["BoxLengths"] = box
         for key, value in state.items():
             header.attrs[f"treesph_{key}"] = value
-        gas = f.create_group("PartType0")
-        for dataset, field in GAS_FIELDS.items():
-            gas.create_dataset(dataset, data=getattr(particles, field)[order])
-        gas.create_dataset("SmoothingLength", data=support * particles.h[order])
+        for kind, rows, fields in groups:
+            if rows.size == 0:
+                continue
+            group = f.create_group(f"PartType{kind}")
+            for dataset, field in fields.items():
+                values = getattr(particles, field)[rows]
+                if dataset == "Velocities" and cosmology is not None:
+                    group.create_dataset("TreesphMomentum", data=values)
+                    values = values / float(cosmology["a"]) ** 1.5
+                group.create_dataset(dataset, data=values)
+            if kind == 0:
+                group.create_dataset("SmoothingLength", data=support * particles.h[rows])
+                if cosmology is not None:
+                    from treesph.integrate.cosmology import temperature
+
+                    group.create_dataset("Temperature", data=temperature(particles.u[rows], cosmology["gamma"],
+                                                                          cosmology["mu"]))
         params = f.create_group("Parameters")
         for key, value in _flatten(scene).items():
             params.attrs[key] = _attr(value)
@@ -127,6 +162,9 @@ def write_snapshot(path, particles, *, time, scene, units, support, periods, sta
         params.attrs["UnitVelocity_in_cm_per_s"] = float(velocity)
         # pynbody reads the time of a run with a Parameters group from there
         params.attrs["Time_GYR"] = header.attrs["Time_GYR"]
+        if cosmology is not None:
+            for key in ("Omega0", "OmegaLambda", "HubbleParam"):
+                params.attrs[key] = header.attrs[key]
     os.replace(tmp, path)
 
 
@@ -148,14 +186,17 @@ class Snapshot:
             self.scene = json.loads(_decode(params["scene_json"]))
             self.unit_values = {k: float(params[k]) for k in
                                 ("UnitLength_in_cm", "UnitMass_in_g", "UnitVelocity_in_cm_per_s")}
-        chunks = {}
+        chunks = {0: {}, 1: {}}
         for part in parts:
             with h5py.File(part, "r") as f:
-                if "PartType0" not in f:
-                    continue
-                for name in f["PartType0"]:
-                    chunks.setdefault(name, []).append(f["PartType0"][name][...])
-        self.raw = {name: np.concatenate(values) for name, values in chunks.items()}
+                for kind in (0, 1):
+                    if f"PartType{kind}" not in f:
+                        continue
+                    for name in f[f"PartType{kind}"]:
+                        chunks[kind].setdefault(name, []).append(f[f"PartType{kind}"][name][...])
+        #: gas fields (numpy); dark matter in `raw_dark_matter`
+        self.raw = {name: np.concatenate(values) for name, values in chunks[0].items()}
+        self.raw_dark_matter = {name: np.concatenate(values) for name, values in chunks[1].items()}
         self.dim = int(self.header["Dimension"])
         L = self.unit_values["UnitLength_in_cm"] * u.cm
         M = self.unit_values["UnitMass_in_g"] * u.g
@@ -178,7 +219,16 @@ class Snapshot:
 
     @property
     def n(self):
-        return len(self.raw["ParticleIDs"])
+        """Gas particles (dark matter: n_dark_matter)."""
+        return len(self.raw.get("ParticleIDs", ()))
+
+    @property
+    def n_dark_matter(self):
+        return len(self.raw_dark_matter.get("ParticleIDs", ()))
+
+    @property
+    def cosmological(self):
+        return "HubbleParam" in self.header
 
     def positions(self):
         """Coordinates (N, d) in code units, without the padding columns."""
@@ -219,7 +269,11 @@ def load_yt(path):
 
     with h5py.File(path, "r") as f:
         params = f["Parameters"].attrs
-        unit_base = {"length": (float(params["UnitLength_in_cm"]), "cm"),
-                     "mass": (float(params["UnitMass_in_g"]), "g"),
-                     "velocity": (float(params["UnitVelocity_in_cm_per_s"]), "cm/s")}
+        if "HubbleParam" in f["Header"].attrs:
+            # GADGET's cosmological units: comoving Mpc/h, 1e10 Msun/h, km/s
+            unit_base = {"length": (1.0, "Mpccm/h"), "mass": (1e10, "Msun/h"), "velocity": (1.0, "km/s")}
+        else:
+            unit_base = {"length": (float(params["UnitLength_in_cm"]), "cm"),
+                         "mass": (float(params["UnitMass_in_g"]), "g"),
+                         "velocity": (float(params["UnitVelocity_in_cm_per_s"]), "cm/s")}
     return yt.load(str(path), unit_base=unit_base)

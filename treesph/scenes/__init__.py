@@ -4,10 +4,11 @@
 * ``check(scene)``: cross-checks against the rest of the scene (SceneError),
 * ``build(scene)``: (ParticleSet, periods (d,) with inf on open axes, info dict).
 """
-from treesph.scenes import noh, sedov, shocktube
+from treesph.scenes import noh, sedov, shocktube, zeldovich
 
 GENERATORS = {
     "shocktube": shocktube,
     "sedov": sedov,
     "noh": noh,
+    "zeldovich": zeldovich,
 }

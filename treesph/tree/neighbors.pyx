@@ -175,6 +175,7 @@ cdef struct Search:
     const double* radius
     const double* cell_rmax
     const uint8_t* active      # NULL: every particle wants its neighbours
+    const uint8_t* candidate   # NULL: every particle can be a neighbour
     const int64_t* cell_active
     bint symmetric
     int64_t group_size
@@ -326,6 +327,8 @@ cdef int _test_group(Search* s, int64_t gi) noexcept nogil:
     for li in range(first, g.leaf_end[gi]):
         leaf = g.leaves.data[li]
         for j in range(t.cell_start[leaf], t.cell_start[leaf] + t.cell_count[leaf]):
+            if s.candidate != NULL and not s.candidate[j]:
+                continue
             s.cand.x[k] = t.pos[3 * j]
             s.cand.y[k] = t.pos[3 * j + 1]
             s.cand.z[k] = t.pos[3 * j + 2]
@@ -432,12 +435,14 @@ cdef int _descend(Search* s, int64_t cell, int64_t begin, int64_t end) noexcept 
 
 
 def neighbor_search(HashedOctTree tree, radius, bint symmetric, Py_ssize_t group_size, bint input_order,
-                    active=None):
+                    active=None, candidates=None):
     """Neighbour lists as CSR: offsets (N+1,) int64, index (nnz,) int32, candidate tests.
 
     radius: (N,) in key order.  active: optional (N,) uint8 mask in key order;
     rows of inactive particles are then left empty (their neighbours are not
-    searched, though they may appear as neighbours).  input_order: rows and indices in the caller's
+    searched, though they may appear as neighbours).  candidates: optional (N,)
+    uint8 mask of the particles that may be neighbours (SPH among gas only,
+    with dark matter in the same tree).  input_order: rows and indices in the caller's
     numbering (tree.order maps key order to it); otherwise in key order.  The
     descent records each group's candidate leaves once.  In key order one pass
     appends the rows; in the caller's order a counting pass sizes the rows and
@@ -455,6 +460,11 @@ def neighbor_search(HashedOctTree tree, radius, bint symmetric, Py_ssize_t group
     cdef double[::1] crm = cell_rmax
     cell_active = np.empty(t.n_cells, dtype=np.int64)
     cdef int64_t[::1] cav = cell_active
+    cdef const uint8_t[::1] cand_mask
+    if candidates is not None:
+        cand_mask = np.ascontiguousarray(candidates, dtype=np.uint8)
+        if cand_mask.shape[0] != n:
+            raise ValueError(f"candidates mask must have {n} entries, got {cand_mask.shape[0]}")
     cdef const uint8_t[::1] act
     if active is not None:
         act = np.ascontiguousarray(active, dtype=np.uint8)
@@ -467,6 +477,7 @@ def neighbor_search(HashedOctTree tree, radius, bint symmetric, Py_ssize_t group
     s.cell_rmax = &crm[0]
     s.cell_active = &cav[0]
     s.active = &act[0] if active is not None else NULL
+    s.candidate = &cand_mask[0] if candidates is not None else NULL
     s.symmetric = symmetric
     s.group_size = group_size
     s.counts = &cv[0]
