@@ -106,3 +106,24 @@ def test_a_failing_rank_stops_every_rank(tmp_path):
     res = run_mpi([ROOT / "tests" / "mpi" / "fail_rank.py", "raise", tmp_path / "raise"], timeout=300)
     assert res.returncode != 0
     assert "deliberate failure on rank 1" in res.stderr
+
+
+@pytest.mark.parametrize("scene,n", [("pancake_1d.toml", 128), ("pancake_2d.toml", 32)])
+def test_pancake_two_ranks_match_one(tmp_path, scene, n):
+    # to a = 0.9 a_caustic: exact sheets (1D) or TreePM (2D), gas and dark matter
+    z_end = 1.0 / (0.9 * 0.004) - 1.0
+    serial(scene, tmp_path / "one", initial_conditions={"n_per_axis": n}, cosmology={"z_end": z_end, "outputs": 1})
+    parallel(scene, tmp_path / "two", [f"initial_conditions.n_per_axis={n}", f"cosmology.z_end={z_end!r}",
+                                       "cosmology.outputs=1"])
+    a, b = load(tmp_path / "one" / "snapshot_0001.hdf5"), load(tmp_path / "two" / "snapshot_0001.hdf5")
+    for name, raw_a, raw_b in (("gas", a.raw, b.raw), ("dark matter", a.raw_dark_matter, b.raw_dark_matter)):
+        oa, ob = np.argsort(raw_a["ParticleIDs"]), np.argsort(raw_b["ParticleIDs"])
+        for field in ("Coordinates", "TreesphMomentum", "Density", "InternalEnergy"):
+            if field not in raw_a:
+                continue
+            x, y = np.asarray(raw_a[field])[oa], np.asarray(raw_b[field])[ob]
+            if field == "Coordinates":   # a particle on the box face may wrap either way
+                box = float(np.max(a.header["BoxSize"]))
+                y = x + ((y - x + 0.5 * box) % box - 0.5 * box)
+            # measured: <= 2e-14 (the mesh and the neighbour sums add in a different order)
+            assert np.abs(x - y).max() <= 1e-10 * np.abs(x).max(), (name, field)

@@ -46,6 +46,9 @@ def test_good_scene_fills_defaults(tmp_path):
     (("boundary = \"periodic\"", "boundary = \"open\""), r"needs physics.boundary = 'periodic'"),
     (("[physics]", "[physics]\ngravity = 'tree'"), r"physics.gravity = 'tree' with physics.boundary = 'periodic'"),
     (("[scene]", "[cosmology]\nenabled = true\nz_start = 1.0\nz_end = 2.0\n[scene]"), r"cosmology.z_end = 2.0 must be below"),
+    (("[physics]", "[gravity]\nmesh = 8\n[physics]\ngravity = 'treepm'"), r"gravity.mesh = 8: the short-range reach"),
+    (("[hydro]", "[gravity]\nassignment = 'ngp'\n[hydro]"),
+     r"gravity.assignment = 'ngp' is not allowed; choose one of 'cic', 'tsc'"),
     (("[scene]", "[initial_conditions]\nn_left = 2.5\n[scene]"), r"initial_conditions.n_left = 2.5 must be an integer"),
     (("[scene]", "[viscosity]\nswitch = 'cullen'\n[scene]"), r"viscosity.switch = 'cullen' is not allowed"),
 ])

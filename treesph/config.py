@@ -79,8 +79,9 @@ SCHEMA = {
     "initial_conditions": None,   # validated by the scene generator's own schema
     "physics": {
         "hydro": Field("str", "sph", allowed=["sph", "none"]),
-        "gravity": Field("str", "none", allowed=["none", "tree", "direct", "pm"],
-                         doc="tree/direct: open boundaries; pm: periodic (particle mesh; exact sheets in 1D)"),
+        "gravity": Field("str", "none", allowed=["none", "tree", "direct", "treepm", "pm"],
+                         doc="tree/direct: open boundaries; treepm (tree + mesh) or pm (mesh alone): "
+                             "periodic boxes (1D: exact sheets for both)"),
         "boundary": Field("str", "open", allowed=["open", "periodic"],
                           doc="periodic: the box of the initial conditions is periodic on every axis"),
     },
@@ -110,7 +111,11 @@ SCHEMA = {
         "alpha": Field("float", 0.0, minimum=0.0, doc="Price (2008) artificial conductivity; 0 = off"),
     },
     "gravity": {
-        "mesh": Field("int", 0, minimum=0, doc="pm: mesh cells per axis; 0 = one per mean particle spacing"),
+        "mesh": Field("int", 0, minimum=0, doc="treepm/pm: mesh cells per axis; 0 = one per mean particle spacing"),
+        "split": Field("float", 1.25, above=0.0, doc="treepm: split scale r_s in mesh cells"),
+        "cut": Field("float", 6.0, above=0.0, doc="treepm: the short-range walk stops at cut * r_s"),
+        "assignment": Field("str", "tsc", allowed=["cic", "tsc"], doc="treepm/pm: mesh assignment kernel"),
+        "interlace": Field("bool", True, doc="treepm/pm: average with a half-cell shifted mesh (cancels aliases)"),
         "criterion": Field("str", "sw", allowed=["bh", "sw"]),
         "theta": Field("float", 0.5, minimum=0.0),
         "tolerance": Field("float", 3e-3, above=0.0),
@@ -275,8 +280,8 @@ def _cosmological(scene, source):
     if scene["physics"]["boundary"] != "periodic":
         raise SceneError(f"{source}: cosmology.enabled needs physics.boundary = 'periodic', got "
                          f"{scene['physics']['boundary']!r}")
-    if scene["physics"]["gravity"] not in ("pm", "none"):
-        raise SceneError(f"{source}: cosmology.enabled needs physics.gravity = 'pm' (or 'none'), got "
+    if scene["physics"]["gravity"] not in ("treepm", "pm", "none"):
+        raise SceneError(f"{source}: cosmology.enabled needs physics.gravity = 'treepm', 'pm' or 'none', got "
                          f"{scene['physics']['gravity']!r}")
     if cosmo["omega_baryon"] > cosmo["omega_matter"]:
         raise SceneError(f"{source}: cosmology.omega_baryon = {cosmo['omega_baryon']} exceeds "
@@ -301,9 +306,15 @@ def _cross_checks(scene):
         raise SceneError("physics.hydro = 'none' and physics.gravity = 'none': nothing to integrate")
     if phys["boundary"] == "periodic" and phys["gravity"] in ("tree", "direct"):
         raise SceneError(f"physics.gravity = {phys['gravity']!r} with physics.boundary = 'periodic': the tree "
-                         "and direct summation are for open boundaries; allowed with periodic: 'pm', 'none'")
-    if phys["boundary"] == "open" and phys["gravity"] == "pm":
-        raise SceneError("physics.gravity = 'pm' needs physics.boundary = 'periodic'")
+                         "and direct summation are for open boundaries; allowed with periodic: 'treepm', 'pm', "
+                         "'none'")
+    if phys["boundary"] == "open" and phys["gravity"] in ("treepm", "pm"):
+        raise SceneError(f"physics.gravity = {phys['gravity']!r} needs physics.boundary = 'periodic'")
+    g = scene["gravity"]
+    if phys["gravity"] == "treepm" and g["mesh"] and not g["cut"] * g["split"] < 0.5 * g["mesh"]:
+        raise SceneError(f"gravity.mesh = {g['mesh']}: the short-range reach gravity.cut * gravity.split = "
+                         f"{g['cut'] * g['split']:g} cells must be below half the mesh; allowed: mesh > "
+                         f"{2 * g['cut'] * g['split']:g}")
     visc = scene["viscosity"]
     if visc["alpha_min"] > visc["alpha_max"]:
         raise SceneError(f"viscosity.alpha_min = {visc['alpha_min']} exceeds viscosity.alpha_max = "

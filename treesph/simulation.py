@@ -183,6 +183,17 @@ class Simulation:
             return k, k
         return self.timeline.kick_hydro(tau1, tau2), self.timeline.kick_gravity(tau1, tau2)
 
+    def _cooling(self, t1, t2):
+        """The adiabatic cooling of the expansion between tick times t1 and t2, exactly:
+        du/dt = -3 (gamma - 1) H u gives u2 / u1 = (a1 / a2)^(3 (gamma - 1)).  The SPH rate
+        du/dt (compression, viscosity) is kicked on top of it; in comoving runs the SPH
+        loops see the comoving density, so the expansion's part is this factor alone."""
+        shape = np.broadcast(np.asarray(t1), np.asarray(t2)).shape
+        if not self.timeline.cosmological or self.hydro is None:
+            return np.ones(shape)
+        a1, a2 = self.timeline.a(self._tau(t1)), self.timeline.a(self._tau(t2))
+        return np.broadcast_to((a1 / a2) ** (3.0 * (self.scene["hydro"]["gamma"] - 1.0)), shape)
+
     # -- properties ----------------------------------------------------------------------
     @property
     def time(self):
@@ -264,10 +275,6 @@ class Simulation:
                 self.hydro.compute(p, tree, hydro_active)
             else:
                 self._hydro_parallel(hydro_active)
-            if self.timeline.cosmological:
-                # adiabatic cooling of the expansion: du/dt = -3 (gamma - 1) H u
-                gamma = self.scene["hydro"]["gamma"]
-                p.du_dt[hydro_active] -= 3.0 * (gamma - 1.0) * self.hydro.hubble * p.u[hydro_active]
             p.work[hydro_active] += p.neighbours[hydro_active]
             self.timings["hydro"] += wallclock.perf_counter() - t0
         if self.gravity is not None:
@@ -288,15 +295,18 @@ class Simulation:
         act_local = active.astype(bool)
         list_radius = scheme.support * p.h * (1.0 + scheme.margin)
         converged = np.zeros(p.n, dtype=np.uint8)
-        density_fields = ("pos", "vel", "mass", "h", "ids")
+        density_fields = ("pos", "vel", "mass", "h", "ids", "ptype")
         force_fields = ("pos", "vel", "mass", "h", "rho", "omega", "pressure", "sound_speed", "u", "alpha",
-                        "balsara", "ids")
+                        "balsara", "ids", "ptype")
+        mixed = bool(self.comm.allreduce(int(np.any(p.ptype != GAS))))
         for attempt in range(20):
             halo = Halo(self.comm, self._tree, dt.groups, list_radius, act_local)
             ghosts = halo.fetch({name: getattr(p, name) for name in density_fields} | {"radius": list_radius})
             view, order, act = self._combined(p, ghosts, act_local, density_fields)
             radius = np.concatenate([list_radius, ghosts["radius"]])[order]
             conv = np.concatenate([converged, np.ones(halo.n_ghost, dtype=np.uint8)])[order]
+            # dark matter (local or ghost) is never an SPH neighbour
+            scheme.candidates = (view.ptype == GAS).view(np.uint8) if mixed else None
             tree = HashedOctTree(view.pos, view.mass, self.dim, dt.root_lo, dt.root_size, self.box3,
                                  DEFAULT_LEAF_SIZE, tiebreak=view.ids)
             need = scheme.density(view, tree, act, radius, conv)
@@ -315,6 +325,7 @@ class Simulation:
         # the force pass needs the ghosts' new densities and pressures: a second exchange
         ghosts = halo.fetch({name: getattr(p, name) for name in force_fields})
         view, _, act = self._combined(p, ghosts, act_local, force_fields, order)
+        scheme.candidates = (view.ptype == GAS).view(np.uint8) if mixed else None
         scheme.forces(view, act)
         local_pos = np.argsort(order)[:p.n]
         p.acc[act_local] = view.acc[local_pos][act_local]
@@ -354,12 +365,19 @@ class Simulation:
         Salmon-Warren tolerance)."""
         g = self.scene["gravity"]
         p = self.particles
-        if self.gravity == "pm":
+        if self.gravity in ("pm", "treepm"):
             from treesph.gravity.periodic import PeriodicGravity
 
             G = G_CODE if self.timeline.cosmological else g["G"]
-            solver = PeriodicGravity(self.dim, self.periods, G, g["mesh"] or None, self.comm)
-            acc, pot = solver.accelerations(p.pos, p.mass)
+            solver = PeriodicGravity(self.dim, self.periods, G, g["mesh"] or None, self.comm, method=self.gravity,
+                                     split_cells=g["split"], cut=g["cut"], criterion=g["criterion"],
+                                     theta=g["theta"], tolerance=g["tolerance"], softening=g["softening"],
+                                     assignment=g["assignment"], interlace=g["interlace"])
+            previous = p.acc_grav if self.split_gravity else reference
+            acc, pot = solver.accelerations(p.pos, p.mass, active=active, ids=p.ids,
+                                            reference=previous if self._initialised else None)
+            if solver.work is not None:
+                p.work += solver.work
             target = p.acc_grav if self.split_gravity else p.acc
             if self.split_gravity:
                 target[active] = acc[active]
@@ -563,7 +581,7 @@ class Simulation:
         drifted = (self.timeline.drift(self._tau(t_b), self._tau(self.time_ticks)) if self.timeline.cosmological
                    else self._tau(self.time_ticks) - self._tau(t_b))
         p.pos[woken] += dv * np.asarray(drifted)[:, None]
-        p.u_half[woken] += p.du_dt[woken] * kh
+        p.u_half[woken] = p.u_half[woken] * self._cooling(mid_old, mid_new) + p.du_dt[woken] * kh
         p.t_end[woken] = t_end
         p.bin[woken] = wake[woken]
 
@@ -578,7 +596,8 @@ class Simulation:
         p.vel_half[active] = p.vel[active] + p.acc[active] * kh[:, None]
         if self.split_gravity:
             p.vel_half[active] += p.acc_grav[active] * kg[:, None]
-        p.u_half[active] = p.u[active] + p.du_dt[active] * kh
+        p.u_half[active] = (p.u[active] * self._cooling(np.full(steps.shape, self.time_ticks),
+                                                        self.time_ticks + 0.5 * steps) + p.du_dt[active] * kh)
 
     def _kick_close(self, active):
         """Second half kick of the steps ending now."""
@@ -588,7 +607,7 @@ class Simulation:
         p.vel[active] = p.vel_half[active] + p.acc[active] * kh[:, None]
         if self.split_gravity:
             p.vel[active] += p.acc_grav[active] * kg[:, None]
-        p.u[active] = p.u_half[active] + p.du_dt[active] * kh
+        p.u[active] = p.u_half[active] * self._cooling(0.5 * (t_b + t_e), t_e) + p.du_dt[active] * kh
         if self.hydro is not None:
             dt = self.timeline.kick_hydro(self._tau(t_b), self._tau(t_e))  # physical time of the step
             self.hydro.update_alpha(p, active, dt)
@@ -632,7 +651,9 @@ class Simulation:
         kh, kg = self._kicks(0.5 * (p.t_begin + p.t_end), np.full(p.n, t_next))
         drift_and_predict(p.pos, p.vel, p.vel_half, p.acc, p.acc_grav, p.u, p.u_half, p.du_dt, p.rho, p.h,
                           p.div_v, np.ascontiguousarray(kh, dtype=np.float64),
-                          np.ascontiguousarray(kg, dtype=np.float64), active.view(np.uint8), drift, self.box3,
+                          np.ascontiguousarray(kg, dtype=np.float64),
+                          np.ascontiguousarray(self._cooling(0.5 * (p.t_begin + p.t_end), np.full(p.n, t_next)),
+                                               dtype=np.float64), active.view(np.uint8), drift, self.box3,
                           self.dim, self.hydro is not None, self.split_gravity)
         if self.hydro is not None:
             self.hydro.update_eos(p, ~active)  # the active get theirs after the density pass

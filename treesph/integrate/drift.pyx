@@ -2,9 +2,10 @@
 
 x += v_half D (wrapped on periodic axes), D the drift factor of the interval
 (dt, or int dt / a^2 in comoving runs); v = v_half + a K_h + a_grav K_g and
-u = u_half + du/dt K_h for every particle, K_h and K_g its kick factors from
+u = u_half C + du/dt K_h for every particle, K_h and K_g its kick factors from
 the middle of its current step to now (int dt and int dt / a; both dt in
-Newtonian runs); for inactive particles also rho *= exp(-div v D) and
+Newtonian runs), C the exact adiabatic cooling of the expansion over the same
+interval ((a_mid / a)^(3 (gamma - 1)); 1 in Newtonian runs); for inactive particles also rho *= exp(-div v D) and
 h *= exp(div v D / d) (GADGET-2's drift of density and smoothing length).
 """
 from libc.stdint cimport int64_t, uint8_t
@@ -15,6 +16,7 @@ def drift_and_predict(double[:, ::1] pos, double[:, ::1] vel, const double[:, ::
                       const double[:, ::1] acc, const double[:, ::1] acc_grav, double[::1] u,
                       const double[::1] u_half, const double[::1] du_dt, double[::1] rho, double[::1] h,
                       const double[::1] div_v, const double[::1] kick_h, const double[::1] kick_g,
+                      const double[::1] cooling,
                       const uint8_t[::1] active, double drift, const double[::1] box, int dim, bint hydro,
                       bint split_gravity):
     cdef Py_ssize_t n = pos.shape[0], i
@@ -34,7 +36,7 @@ def drift_and_predict(double[:, ::1] pos, double[:, ::1] vel, const double[:, ::
                 vel[i, a] = vel_half[i, a] + acc[i, a] * kh
                 if split_gravity:
                     vel[i, a] += acc_grav[i, a] * kg
-            u[i] = u_half[i] + du_dt[i] * kh
+            u[i] = u_half[i] * cooling[i] + du_dt[i] * kh
             if hydro and not active[i]:
                 g = div_v[i] * drift
                 rho[i] *= exp(-g)

@@ -165,6 +165,7 @@ def write_snapshot(path, particles, *, time, scene, units, support, periods, sta
         if cosmology is not None:
             for key in ("Omega0", "OmegaLambda", "HubbleParam"):
                 params.attrs[key] = header.attrs[key]
+            params.attrs["ComovingIntegrationOn"] = 1     # GADGET-3/4's flag
     os.replace(tmp, path)
 
 
@@ -264,16 +265,60 @@ def load(path):
 
 
 def load_yt(path):
-    """Open a treesph snapshot with yt, passing the run's units (yt ignores units stored in files)."""
+    """Open a treesph snapshot with yt, passing the run's units (yt ignores units stored in files).
+
+    yt decides that a GADGET file is cosmological from OmegaLambda != 0, so it
+    would read an Einstein-de Sitter run (Owen et al.'s pancakes) as a static
+    one at z = 0; treesph's files say ComovingIntegrationOn = 1, and this
+    loader honours it (comoving lengths, sqrt(a) in the velocities, the
+    redshift and the cosmology from the header)."""
     import yt
 
     with h5py.File(path, "r") as f:
         params = f["Parameters"].attrs
-        if "HubbleParam" in f["Header"].attrs:
-            # GADGET's cosmological units: comoving Mpc/h, 1e10 Msun/h, km/s
-            unit_base = {"length": (1.0, "Mpccm/h"), "mass": (1e10, "Msun/h"), "velocity": (1.0, "km/s")}
+        comoving = bool(params.get("ComovingIntegrationOn", 0))
+        if comoving:
+            # GADGET's cosmological units: comoving Mpc/h, 1e10 Msun/h, and km/s given as
+            # UnitVelocity so that yt applies GADGET's sqrt(a) to the stored velocities
+            unit_base = {"length": (1.0, "Mpccm/h"), "mass": (1e10, "Msun/h"), "UnitVelocity_in_cm_per_s": 1e5}
         else:
             unit_base = {"length": (float(params["UnitLength_in_cm"]), "cm"),
                          "mass": (float(params["UnitMass_in_g"]), "g"),
                          "velocity": (float(params["UnitVelocity_in_cm_per_s"]), "cm/s")}
+        no_lambda = comoving and float(f["Header"].attrs["OmegaLambda"]) == 0.0
+    if no_lambda:
+        return _comoving_yt_dataset()(str(path), unit_base=unit_base)
     return yt.load(str(path), unit_base=unit_base)
+
+
+_YT_CLASS = None
+
+
+def _comoving_yt_dataset():
+    """yt's GADGET HDF5 dataset, cosmological whatever OmegaLambda says (made once, never
+    offered to yt.load's format detection)."""
+    global _YT_CLASS
+    if _YT_CLASS is None:
+        import yt.frontends.gadget.api  # noqa: F401  (registers the frontend's readers)
+        from yt.frontends.gadget.data_structures import GadgetHDF5Dataset
+        from yt.utilities.cosmology import Cosmology
+
+        class ComovingGadgetHDF5Dataset(GadgetHDF5Dataset):
+            @classmethod
+            def _is_valid(cls, *args, **kwargs):
+                return False
+
+            def _parse_parameter_file(self):
+                super()._parse_parameter_file()
+                hvals = self.parameters
+                self.cosmological_simulation = 1
+                self.current_redshift = float(hvals["Redshift"])
+                self.omega_lambda = float(hvals["OmegaLambda"])
+                self.omega_matter = float(hvals["Omega0"])
+                self.hubble_constant = float(hvals["HubbleParam"])
+                cosmology = Cosmology(hubble_constant=self.hubble_constant, omega_matter=self.omega_matter,
+                                      omega_lambda=self.omega_lambda)
+                self.current_time = cosmology.t_from_z(self.current_redshift)
+
+        _YT_CLASS = ComovingGadgetHDF5Dataset
+    return _YT_CLASS

@@ -71,8 +71,9 @@ def _random_displacement(n, dim, box, slope, delta_rms, seed, shift):
         delta_k = wk * amp
         # the lattice points sit at (i + 0.5 + shift) spacing: a phase per mode
         phase = np.exp(1j * sum(g * (0.5 + shift) * spacing for g in grids))
-        psi = [np.fft.irfftn(np.where(k2 > 0, 1j * g / k2, 0.0) * delta_k * phase, s=shape) for g in grids]
-    delta = np.fft.irfftn(delta_k * phase, s=shape)
+        psi = [np.fft.irfftn(np.where(k2 > 0, 1j * g / k2, 0.0) * delta_k * phase, s=shape, axes=tuple(range(dim)))
+               for g in grids]
+    delta = np.fft.irfftn(delta_k * phase, s=shape, axes=tuple(range(dim)))
     scale = delta_rms / delta.std() if delta.std() > 0 else 0.0
     return np.stack([p.ravel() for p in psi], axis=1) * scale, delta.ravel() * scale
 
