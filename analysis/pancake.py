@@ -58,31 +58,41 @@ def main():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    fig, grid = plt.subplots(2, 3, figsize=(15, 8.4))
+    widest = 0.0
     for index, path in enumerate(args.snapshots):
         snap, res, text = summary(path)
         print(text)
+        if "gas" in res and res["a_over_ac"] > 1.0:
+            left, right = shock_fronts(res["gas"]["s"], res["gas"]["entropy"])
+            widest = max(widest, abs(left or 0.0), abs(right or 0.0))
         tag = f"{snap.dim}D, N = {snap.scene['initial_conditions']['n_per_axis']}^{snap.dim}"
-        for name, marker in (("dark matter", "x"), ("gas", ".")):
-            if name in res:
-                e = res[name]
-                axes[0].plot(e["s"], e["v"], marker, ms=2, alpha=0.6, label=f"{name} ({tag})")
-        if "gas" in res:
-            g = res["gas"]
-            axes[1].semilogy(g["s"], g["rho"], ".", ms=2, label=tag)
-            axes[2].semilogy(g["s"], g["T"], ".", ms=2, label=tag)
-        if index == 0 and res["a_over_ac"] < 1.0 and "gas" in res:
-            g = res["gas"]
-            o = np.argsort(g["s_exact"])
-            axes[0].plot(g["s_exact"][o], g["v_exact"][o], "k-", lw=0.8, label="Zeldovich")
-            axes[1].semilogy(g["s_exact"][o], g["rho_exact"][o], "k-", lw=0.8, label="Zeldovich")
-            axes[2].semilogy(g["s_exact"][o], g["T_exact"][o], "k-", lw=0.8, label="adiabatic Zeldovich")
-    axes[0].set_ylabel("peculiar velocity along k [km/s]")
-    axes[1].set_ylabel("gas density / mean")
-    axes[2].set_ylabel("gas temperature [K]")
-    for ax in axes:
-        ax.set_xlabel("distance from the pancake [Mpc/h]")
-        ax.legend(fontsize=7)
+        for axes in grid:          # the whole wavelength, then the pancake itself
+            for name, marker in (("dark matter", "x"), ("gas", ".")):
+                if name in res:
+                    e = res[name]
+                    axes[0].plot(e["s"], e["v"], marker, ms=2, alpha=0.6, label=f"{name} ({tag})")
+            if "gas" in res:
+                g = res["gas"]
+                axes[1].semilogy(g["s"], g["rho"], ".", ms=2, label=tag)
+                axes[2].semilogy(g["s"], g["T"], ".", ms=2, label=tag)
+            if index == 0 and res["a_over_ac"] < 1.0 and "gas" in res:
+                g = res["gas"]
+                o = np.argsort(g["s_exact"])
+                axes[0].plot(g["s_exact"][o], g["v_exact"][o], "k-", lw=0.8, label="Zeldovich")
+                axes[1].semilogy(g["s_exact"][o], g["rho_exact"][o], "k-", lw=0.8, label="Zeldovich")
+                axes[2].semilogy(g["s_exact"][o], g["T_exact"][o], "k-", lw=0.8, label="adiabatic Zeldovich")
+    zoom = 3.0 * widest if widest > 0 else 0.05 * res["wavelength"]
+    for row, axes in enumerate(grid):
+        axes[0].set_ylabel("peculiar velocity along k [km/s]")
+        axes[1].set_ylabel("gas density / mean")
+        axes[2].set_ylabel("gas temperature [K]")
+        for ax in axes:
+            ax.set_xlabel("distance from the pancake [Mpc/h]")
+            if row == 1:
+                ax.set_xlim(-zoom, zoom)
+        axes[0].legend(fontsize=7)
+        axes[1].legend(fontsize=7)
     fig.suptitle(f"Zeldovich pancake at a / a_c = {res['a_over_ac']:.3f}")
     fig.tight_layout()
     out = args.out or str(pathlib.Path(args.snapshots[0]).with_suffix(".png"))

@@ -113,6 +113,22 @@ def test_pancake_1d_matches_zeldovich(pancake_1d):
     assert gas["temperature"][gas["away"]].max() < 0.02
 
 
+def test_pancake_1d_in_other_units(tmp_path, pancake_1d):
+    # kpc/h and m/s instead of Mpc/h and km/s: the same run, scaled
+    run("pancake_1d.toml", tmp_path, cosmology={"z_end": Z_09, "outputs": 1, "length_unit": "kpc",
+                                                "velocity_unit": "m/s", "mass_unit": "1e10 Msun"},
+        initial_conditions={"box_length": 5.0e6})
+    other = load(tmp_path / "snapshot_0001.hdf5")
+    a, b = compare(pancake_1d), compare(other)
+    for name in ("gas", "dark matter"):
+        assert np.allclose(b[name]["s"], 1e3 * a[name]["s"], rtol=0, atol=1e-9 * 5e6)
+        assert np.allclose(b[name]["v"], 1e3 * a[name]["v"], rtol=1e-9, atol=1e-9 * np.abs(b[name]["v"]).max())
+    assert np.allclose(b["gas"]["T"], a["gas"]["T"], rtol=1e-9)
+    # the snapshot's unit lengths are the run's: 1 kpc and 1 m/s in cgs
+    assert other.units["length"].to("cm").value == pytest.approx(3.0856775814913673e21, rel=1e-12)
+    assert other.units["velocity"].to("cm/s").value == pytest.approx(100.0, rel=1e-12)
+
+
 @pytest.mark.parametrize("alpha", [0.5, 2.0])
 def test_pancake_1d_in_other_powers_of_a(tmp_path, alpha, pancake_1d):
     run("pancake_1d.toml", tmp_path, cosmology={"z_end": Z_09, "outputs": 1, "alpha": alpha},
@@ -193,7 +209,7 @@ def test_pancake_1d_after_the_caustic(post_caustic):
         assert outside.sum() > 10 and dm["position"][outside].max() < 1e-3     # measured 3e-7
         beyond = np.abs(gas["s"]) > right + 3 * spacing
         assert gas["position"][beyond].max() < 1e-3                            # measured 2e-6
-    # the shocks move outward (measured 74.5 -> 83.1 Mpc/h between a = 1.125 and 1.25 a_c)
+    # the shocks move outward (measured 33.3 -> 70.1 Mpc/h between a = 1.125 and 1.25 a_c)
     assert fronts[1] > fronts[0]
 
 
@@ -260,7 +276,7 @@ def test_cosmological_snapshot_header_and_readers(pancake_2d):
 
     ds = load_yt(pancake_2d.path)    # Omega_Lambda = 0: plain yt.load would take it for z = 0
     assert ds.cosmological_simulation and ds.current_redshift == pytest.approx(Z_09, rel=1e-10)
-    assert float(ds.domain_width[1].to("Mpccm/h")) == pytest.approx(5000.0, rel=1e-10)
+    assert float(ds.domain_width[1].to("Mpccm/h")) == pytest.approx(5000.0, rel=1e-8)   # yt's pc: 1.7e-10 off
     order = np.argsort(np.asarray(ds.r["PartType0", "ParticleIDs"]))
     v_yt = ds.r["PartType0", "particle_velocity_y"].to("km/s").v[order]
     by_id = np.argsort(gas["ParticleIDs"])
@@ -281,6 +297,8 @@ def test_cosmological_snapshot_header_and_readers(pancake_2d):
     ({"cosmology": {"model": "open"}}, r"cosmology.model = 'open' is not allowed"),
     ({"physics": {"gravity": "tree"}}, r"physics.gravity = 'tree'"),
     ({"hydro": {"eos": "isothermal"}}, r"the gas is adiabatic, hydro.eos = 'ideal'"),
+    ({"cosmology": {"length_unit": "km/s"}}, r"cosmology.length_unit = 'km/s' is not an astropy unit of length"),
+    ({"cosmology": {"mass_unit": "parsec"}}, r"cosmology.mass_unit = 'parsec' is not an astropy unit of mass"),
 ])
 def test_bad_cosmological_scenes(edit, message):
     with pytest.raises(SceneError, match=message):

@@ -142,6 +142,9 @@ SCHEMA = {
         "alpha": Field("float", 1.0, above=0.0, doc="the time variable is a^alpha (Owen et al.)"),
         "outputs": Field("int", 10, minimum=1, doc="snapshots after the initial one, evenly in a^alpha"),
         "max_dln_a": Field("float", 0.02, above=0.0, doc="longest step in ln a"),
+        "length_unit": Field("str", "Mpc", doc="code length: this astropy unit / h, comoving"),
+        "mass_unit": Field("str", "1e10 Msun", doc="code mass: this astropy unit / h"),
+        "velocity_unit": Field("str", "km/s", doc="code velocity: this astropy unit"),
     },
     "run": {
         "end_time": Field("float", 0.0, minimum=0.0, doc="required unless cosmology.enabled"),
@@ -291,10 +294,20 @@ def _cosmological(scene, source):
     tau_end = a1 ** alpha - a0 ** alpha
     scene["run"]["end_time"] = tau_end
     scene["run"]["output_interval"] = tau_end / cosmo["outputs"]
-    units = scene["units"]
-    from treesph.integrate.cosmology import UNIT_LENGTH_CM, UNIT_MASS_G, UNIT_VELOCITY_CM_S
+    import astropy.units as u
 
-    units.update(length_in_cm=UNIT_LENGTH_CM, mass_in_g=UNIT_MASS_G, velocity_in_cm_per_s=UNIT_VELOCITY_CM_S)
+    from treesph.integrate.cosmology import CodeUnits
+
+    for key, kind in (("length_unit", u.m), ("mass_unit", u.kg), ("velocity_unit", u.m / u.s)):
+        try:
+            ok = u.Unit(cosmo[key]).is_equivalent(kind)
+        except (ValueError, TypeError):
+            ok = False
+        if not ok:
+            raise SceneError(f"{source}: cosmology.{key} = {cosmo[key]!r} is not an astropy unit of "
+                             f"{kind.physical_type} (e.g. {'Mpc' if kind is u.m else '1e10 Msun' if kind is u.kg else 'km/s'})")
+    code = CodeUnits.from_scene(cosmo)
+    scene["units"].update(length_in_cm=code.length_cm, mass_in_g=code.mass_g, velocity_in_cm_per_s=code.velocity_cm_s)
     if cosmo["model"] == "eds" and (cosmo["omega_matter"] != 1.0 or cosmo["omega_lambda"] != 0.0):
         raise SceneError(f"{source}: cosmology.model = 'eds' has omega_matter = 1, omega_lambda = 0; got "
                          f"{cosmo['omega_matter']}, {cosmo['omega_lambda']}")

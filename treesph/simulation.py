@@ -29,7 +29,7 @@ from treesph.hydro.scheme import SPHScheme
 from treesph.integrate.drift import drift_and_predict
 from treesph.integrate.timesteps import limit_bins
 from treesph.io.snapshot import GAS_FIELDS, Snapshot, write_snapshot
-from treesph.integrate.cosmology import G_CODE
+from treesph.integrate.cosmology import CodeUnits
 from treesph.particles import GAS, ParticleSet
 from treesph.tree.api import DEFAULT_LEAF_SIZE, DEFAULT_GRAVITY_GROUP, SPLINE_SUPPORT_PER_EPS, _root_box
 from treesph.tree.hot import HashedOctTree
@@ -170,7 +170,7 @@ class Simulation:
         if not cosmo.get("enabled"):
             return Timeline()
         return CosmologicalTimeline(make_background(cosmo), 1.0 / (1.0 + cosmo["z_start"]),
-                                    1.0 / (1.0 + cosmo["z_end"]), cosmo["alpha"])
+                                    1.0 / (1.0 + cosmo["z_end"]), cosmo["alpha"], units=CodeUnits.from_scene(cosmo))
 
     def _tau(self, ticks):
         return np.asarray(ticks, dtype=np.float64) * self.tick
@@ -368,7 +368,7 @@ class Simulation:
         if self.gravity in ("pm", "treepm"):
             from treesph.gravity.periodic import PeriodicGravity
 
-            G = G_CODE if self.timeline.cosmological else g["G"]
+            G = self.timeline.units.G if self.timeline.cosmological else g["G"]
             solver = PeriodicGravity(self.dim, self.periods, G, g["mesh"] or None, self.comm, method=self.gravity,
                                      split_cells=g["split"], cut=g["cut"], criterion=g["criterion"],
                                      theta=g["theta"], tolerance=g["tolerance"], softening=g["softening"],
@@ -743,7 +743,8 @@ class Simulation:
             cosmology = {"a": a, "omega0": background.Om0, "omega_lambda": background.Ode0,
                          "hubble_param": background.h,
                          "age_gyr": float(background.age(1.0 / a - 1.0).to("Gyr").value),
-                         "gamma": self.scene["hydro"]["gamma"], "mu": self.scene["initial_conditions"].get("mu", 1.0)}
+                         "gamma": self.scene["hydro"]["gamma"], "mu": self.scene["initial_conditions"].get("mu", 1.0),
+                         "units": self.timeline.units}
         if self.rank == 0:
             write_snapshot(path, whole, time=self.time, scene=self.scene, units=units, support=support,
                            periods=self.periods, state=state, cosmology=cosmology)

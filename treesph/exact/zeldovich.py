@@ -82,18 +82,23 @@ class PlaneWaves:
         return np.abs(phase) > edge + margin
 
 
-def shock_fronts(s, entropy, jump=1e3):
+def shock_fronts(s, entropy, jump=1e3, drop=1e-3):
     """The two accretion shocks of a pancake: (left, right) positions along the wave.
 
     s: (N,) distance from the pancake's plane in (-lambda/2, lambda/2];
-    entropy: P / rho^gamma (any constant units).  A particle is shocked when its
+    entropy: P / rho^gamma (any constant units).  Shocks exist when the highest
     entropy exceeds the median far from the pancake (|s| > lambda/4) by
-    `jump`; the fronts are the outermost shocked particles on either side
-    (None where there are none)."""
+    `jump`; the fronts are the outermost particles on either side whose
+    entropy is within `drop` of the highest (ahead of them, an artificial
+    viscosity's pre-heating of the converging flow rises far less).  Returns
+    (None, None) without shocks."""
     s = np.asarray(s, dtype=np.float64)
     entropy = np.asarray(entropy, dtype=np.float64)
     far = np.abs(s) > 0.5 * np.abs(s).max()
-    hot = entropy > jump * np.median(entropy[far])
+    peak = entropy.max()
+    if not peak > jump * np.median(entropy[far]):
+        return None, None
+    hot = entropy > drop * peak
     left = float(s[hot & (s <= 0)].min()) if np.any(hot & (s <= 0)) else None
     right = float(s[hot & (s >= 0)].max()) if np.any(hot & (s >= 0)) else None
     return left, right
@@ -107,6 +112,9 @@ def multistream_region(q, s):
     along the wave, both relative to the pancake's plane."""
     order = np.argsort(q)
     q, s = np.asarray(q)[order], np.asarray(s)[order]
+    # unwrap the positions about the Lagrangian ones: a sheet at the far edge may sit on either side
+    span = q.max() - q.min() + (q[1] - q[0] if len(q) > 1 else 0.0)
+    s = q + ((s - q + 0.5 * span) % span - 0.5 * span)
     rank_by_position = np.empty(len(s), dtype=np.int64)
     rank_by_position[np.argsort(s, kind="stable")] = np.arange(len(s))
     crossed = rank_by_position != np.arange(len(s))
@@ -128,7 +136,7 @@ def snapshot_errors(snap, margin_spacings=3.0):
     density and temperature (relative errors) and `away`: whose physical flow
     still diverges by `margin_spacings` particle spacings in the wave's phase
     (a kernel's reach from where viscosity can act)."""
-    from treesph.integrate.cosmology import CosmologicalTimeline, make_background
+    from treesph.integrate.cosmology import CodeUnits, CosmologicalTimeline, make_background
     from treesph.scenes.lattice import cubic
 
     scene = snap.scene
@@ -139,7 +147,7 @@ def snapshot_errors(snap, margin_spacings=3.0):
     pancake = PlaneWaves(background, [L] * dim, [(w["mode"], w["z_caustic"], w.get("phase", 0.0))
                                                  for w in ic["waves"]])
     a0 = 1.0 / (1.0 + cosmo["z_start"])
-    timeline = CosmologicalTimeline(background, a0, a, cosmo["alpha"])
+    timeline = CosmologicalTimeline(background, a0, a, cosmo["alpha"], units=CodeUnits.from_scene(cosmo))
     hubble = timeline.hubble(timeline.tau_of_a(a))
     k = pancake.k[0] if pancake.k else 2.0 * np.pi / L * np.eye(dim)[0]    # no wave: the box along x
     khat = k / np.linalg.norm(k)

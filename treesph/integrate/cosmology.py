@@ -1,8 +1,11 @@
 """Comoving integration: the background from astropy.cosmology, the drift and kick factors,
 linear growth, and GADGET's code units.
 
-Units of cosmological runs are GADGET's: comoving Mpc/h, km/s, 1e10 Msun/h
-(so H0 = 100 and yt and pynbody read the snapshots as they read GADGET's).
+Units of cosmological runs are h-scaled as GADGET's: by default comoving
+Mpc/h, km/s and 1e10 Msun/h (so H0 = 100 and G = 43.0092), or any length,
+velocity and mass unit astropy parses (`CodeUnits`; scene keys
+cosmology.length_unit, velocity_unit, mass_unit); the snapshots record them
+(Parameters/UnitLength_in_cm etc., in cm, g and cm/s without the 1/h).
 Positions are comoving, velocities canonical momenta per unit mass
 p = a^2 dx/dt (Springel 2005), so
 
@@ -22,14 +25,50 @@ import numpy as np
 from astropy import constants as const
 from astropy import cosmology as acosmo
 
-#: G in (Mpc/h) (km/s)^2 / (1e10 Msun/h): h cancels
-G_CODE = float(const.G.to(u.Mpc * u.km ** 2 / u.s ** 2 / u.Msun).value * 1e10)
-H0_CODE = 100.0            # km/s per Mpc/h
-UNIT_LENGTH_CM = float((1 * u.Mpc).to(u.cm).value)
-UNIT_MASS_G = float((1e10 * u.Msun).to(u.g).value)
-UNIT_VELOCITY_CM_S = 1e5
 PROTON_MASS_G = float(const.m_p.to(u.g).value)
 BOLTZMANN_ERG_K = float(const.k_B.to(u.erg / u.K).value)
+
+
+class CodeUnits:
+    """h-scaled code units of a comoving run: lengths in `length`/h, masses in `mass`/h,
+    velocities in `velocity` (astropy unit strings, e.g. "Mpc", "kpc", "1e10 Msun", "km/s").
+
+    G and H0 (= 100 h km/s/Mpc, i.e. 100 km/s per Mpc/h) in these units: the
+    factors of h cancel in G and give H0 without h."""
+
+    def __init__(self, length="Mpc", mass="1e10 Msun", velocity="km/s"):
+        self.names = {"length": length, "mass": mass, "velocity": velocity}
+        self.length = u.Quantity(1.0, u.Unit(length))
+        self.mass = u.Quantity(1.0, u.Unit(mass))
+        self.velocity = u.Quantity(1.0, u.Unit(velocity))
+        self.length_cm = float(self.length.to(u.cm).value)
+        self.mass_g = float(self.mass.to(u.g).value)
+        self.velocity_cm_s = float(self.velocity.to(u.cm / u.s).value)
+        self.G = float((const.G * self.mass / (self.length * self.velocity ** 2)).decompose().value)
+        self.H0 = float((100.0 * u.km / u.s / u.Mpc * self.length / self.velocity).decompose().value)
+
+    @classmethod
+    def from_scene(cls, cosmology_section):
+        c = cosmology_section
+        return cls(c.get("length_unit", "Mpc"), c.get("mass_unit", "1e10 Msun"), c.get("velocity_unit", "km/s"))
+
+    def temperature(self, u_code, gamma, mu=1.0):
+        """Kelvin from the specific internal energy in code units: T = (gamma - 1) mu m_p u / k_B."""
+        return (gamma - 1.0) * mu * PROTON_MASS_G * (np.asarray(u_code) * self.velocity_cm_s ** 2) / BOLTZMANN_ERG_K
+
+    def internal_energy(self, temperature_k, gamma, mu=1.0):
+        return (np.asarray(temperature_k) * BOLTZMANN_ERG_K / ((gamma - 1.0) * mu * PROTON_MASS_G)
+                / self.velocity_cm_s ** 2)
+
+    def mean_matter_density(self, background):
+        """Comoving mean matter density, 3 Om H0^2 / (8 pi G), in code units."""
+        return background.Om0 * 3.0 * self.H0 ** 2 / (8.0 * math.pi * self.G)
+
+
+#: GADGET's units (the default)
+GADGET_UNITS = CodeUnits()
+G_CODE = GADGET_UNITS.G
+H0_CODE = GADGET_UNITS.H0
 
 
 def make_background(section):
@@ -73,14 +112,15 @@ class CosmologicalTimeline(Timeline):
 
     cosmological = True
 
-    def __init__(self, background, a_start, a_end, alpha=1.0, samples=20001):
+    def __init__(self, background, a_start, a_end, alpha=1.0, samples=20001, units=GADGET_UNITS):
         self.background = background
+        self.units = units
         self.alpha = float(alpha)
         self.a_start, self.a_end = float(a_start), float(a_end)
         # a little beyond both ends so interpolation never extrapolates
         ln_a = np.linspace(math.log(a_start) - 0.01, math.log(a_end) + 0.01, samples)
         a = np.exp(ln_a)
-        H = H0_CODE * background.efunc(1.0 / a - 1.0)        # km/s per Mpc/h
+        H = units.H0 * background.efunc(1.0 / a - 1.0)        # code units (km/s per Mpc/h by default)
         self._ln_a = ln_a
         self._H = H
         # dt = d ln a / H; cumulative integrals (trapezoid on a fine grid: relative errors ~1e-9)
@@ -143,16 +183,16 @@ def growth_factor(background, a):
     return np.array(out_d), np.array(out_f)
 
 
-def temperature(u_code, gamma, mu=1.0):
-    """Kelvin from specific internal energy in (km/s)^2: T = (gamma - 1) mu m_p u / k_B."""
-    return (gamma - 1.0) * mu * PROTON_MASS_G * (np.asarray(u_code) * 1e10) / BOLTZMANN_ERG_K
+def temperature(u_code, gamma, mu=1.0, units=GADGET_UNITS):
+    """Kelvin from specific internal energy in code units ((km/s)^2 by default)."""
+    return units.temperature(u_code, gamma, mu)
 
 
-def internal_energy(temperature_k, gamma, mu=1.0):
-    """(km/s)^2 from kelvin."""
-    return np.asarray(temperature_k) * BOLTZMANN_ERG_K / ((gamma - 1.0) * mu * PROTON_MASS_G) / 1e10
+def internal_energy(temperature_k, gamma, mu=1.0, units=GADGET_UNITS):
+    """Code units ((km/s)^2 by default) from kelvin."""
+    return units.internal_energy(temperature_k, gamma, mu)
 
 
-def mean_matter_density(background):
-    """Comoving mean matter density in (1e10 Msun/h) / (Mpc/h)^3."""
-    return background.Om0 * 3.0 * H0_CODE ** 2 / (8.0 * math.pi * G_CODE)
+def mean_matter_density(background, units=GADGET_UNITS):
+    """Comoving mean matter density ((1e10 Msun/h) / (Mpc/h)^3 by default)."""
+    return units.mean_matter_density(background)

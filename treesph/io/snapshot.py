@@ -149,10 +149,8 @@ def write_snapshot(path, particles, *, time, scene, units, support, periods, sta
             if kind == 0:
                 group.create_dataset("SmoothingLength", data=support * particles.h[rows])
                 if cosmology is not None:
-                    from treesph.integrate.cosmology import temperature
-
-                    group.create_dataset("Temperature", data=temperature(particles.u[rows], cosmology["gamma"],
-                                                                          cosmology["mu"]))
+                    group.create_dataset("Temperature", data=cosmology["units"].temperature(
+                        particles.u[rows], cosmology["gamma"], cosmology["mu"]))
         params = f.create_group("Parameters")
         for key, value in _flatten(scene).items():
             params.attrs[key] = _attr(value)
@@ -278,9 +276,11 @@ def load_yt(path):
         params = f["Parameters"].attrs
         comoving = bool(params.get("ComovingIntegrationOn", 0))
         if comoving:
-            # GADGET's cosmological units: comoving Mpc/h, 1e10 Msun/h, and km/s given as
-            # UnitVelocity so that yt applies GADGET's sqrt(a) to the stored velocities
-            unit_base = {"length": (1.0, "Mpccm/h"), "mass": (1e10, "Msun/h"), "UnitVelocity_in_cm_per_s": 1e5}
+            # GADGET's convention: comoving length / h, mass / h, and velocities with sqrt(a)
+            # (yt adds the cm, h and sqrt(a) factors to these cgs numbers for a cosmological file)
+            unit_base = {"UnitLength_in_cm": float(params["UnitLength_in_cm"]),
+                         "UnitMass_in_g": float(params["UnitMass_in_g"]),
+                         "UnitVelocity_in_cm_per_s": float(params["UnitVelocity_in_cm_per_s"])}
         else:
             unit_base = {"length": (float(params["UnitLength_in_cm"]), "cm"),
                          "mass": (float(params["UnitMass_in_g"]), "g"),

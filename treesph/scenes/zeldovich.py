@@ -17,14 +17,13 @@ import numpy as np
 
 from treesph.config import Field, SceneError
 from treesph.exact.zeldovich import PlaneWaves
-from treesph.integrate.cosmology import (CosmologicalTimeline, H0_CODE, growth_factor, internal_energy,
-                                         make_background, mean_matter_density)
+from treesph.integrate.cosmology import CodeUnits, CosmologicalTimeline, growth_factor, make_background
 from treesph.particles import DARK_MATTER, GAS, ParticleSet
 from treesph.scenes.lattice import cubic
 
 PARAMETERS = {
     "n_per_axis": Field("int", 64, minimum=2, doc="particles per axis of each species"),
-    "box_length": Field("float", 10.0, above=0.0, doc="comoving Mpc/h, every axis"),
+    "box_length": Field("float", 10.0, above=0.0, doc="comoving, code units (Mpc/h by default), every axis"),
     "waves": Field("list", [], doc="plane waves: [{mode = [0, 1], z_caustic = 249.0, phase = 0.0}, ...]; "
                                    "none and delta_rms = 0: an unperturbed lattice"),
     "spectrum_slope": Field("float", -4.0, doc="random field: P(k) ~ k^n"),
@@ -87,11 +86,12 @@ def build(scene):
     box = np.full(dim, L)
     background = make_background(cosmo)
     a0 = 1.0 / (1.0 + cosmo["z_start"])
-    timeline = CosmologicalTimeline(background, a0, 1.0 / (1.0 + cosmo["z_end"]), cosmo["alpha"])
+    units = CodeUnits.from_scene(cosmo)
+    timeline = CosmologicalTimeline(background, a0, 1.0 / (1.0 + cosmo["z_end"]), cosmo["alpha"], units=units)
     hubble = timeline.hubble(0.0)
     waves = [(w["mode"], w["z_caustic"], w.get("phase", 0.0)) for w in ic["waves"]]
     pancake = PlaneWaves(background, box, waves) if waves else None
-    rho_bar = mean_matter_density(background)
+    rho_bar = units.mean_matter_density(background)
     volume = L ** dim
     fb = cosmo["omega_baryon"] / cosmo["omega_matter"]
     species = []
@@ -124,11 +124,11 @@ def build(scene):
         block.rho[:] = fraction * rho_bar * overdensity
         block.h[:] = scene["hydro"]["eta"] * (block.mass / block.rho) ** (1.0 / dim)
         if ptype == GAS:
-            block.u[:] = internal_energy(ic["temperature"] * overdensity ** (2.0 / 3.0), gamma, ic["mu"])
+            block.u[:] = units.internal_energy(ic["temperature"] * overdensity ** (2.0 / 3.0), gamma, ic["mu"])
         blocks.append(block)
     particles = ParticleSet.from_fields({name: np.concatenate([getattr(b, name) for b in blocks])
                                          for name in blocks[0].fields()}, dim)
     particles.ids[:] = np.arange(particles.n)
     info = {"pancake": pancake, "a_start": a0, "temperature": ic["temperature"], "rho_bar": rho_bar,
-            "hubble0": H0_CODE}
+            "hubble0": units.H0}
     return particles, box, info
