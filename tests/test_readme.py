@@ -16,3 +16,13 @@ def test_ci_runs_the_readme_install_and_test_commands():
     assert commands[-1] == "pytest"
     ci = (ROOT / ".ci" / "run").read_text().splitlines()
     assert commands[0] in ci and commands[-1] in ci
+
+
+def test_every_scene_file_loads_and_is_documented():
+    from treesph.config import load_scene
+
+    text = (ROOT / "README.md").read_text()
+    for path in sorted((ROOT / "runs").glob("*.toml")):
+        scene = load_scene(path)          # raises SceneError on any bad key or value
+        assert scene["scene"]["dimension"] in (1, 2, 3)
+        assert f"runs/{path.name}" in text, f"{path.name} is not in the README"
