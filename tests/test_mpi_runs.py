@@ -112,9 +112,12 @@ def test_a_failing_rank_stops_every_rank(tmp_path):
 def test_pancake_two_ranks_match_one(tmp_path, scene, n):
     # to a = 0.9 a_caustic: exact sheets (1D) or TreePM (2D), gas and dark matter
     z_end = 1.0 / (0.9 * 0.004) - 1.0
-    serial(scene, tmp_path / "one", initial_conditions={"n_per_axis": n}, cosmology={"z_end": z_end, "outputs": 1})
+    # a tight opening tolerance, so the two ranks' different trees approximate alike and the
+    # comparison tests the halos and the mesh to round-off, not the multipole error (3e-3 default)
+    serial(scene, tmp_path / "one", initial_conditions={"n_per_axis": n}, cosmology={"z_end": z_end, "outputs": 1},
+           gravity={"tolerance": 1e-12})
     parallel(scene, tmp_path / "two", [f"initial_conditions.n_per_axis={n}", f"cosmology.z_end={z_end!r}",
-                                       "cosmology.outputs=1"])
+                                       "cosmology.outputs=1", "gravity.tolerance=1e-12"])
     a, b = load(tmp_path / "one" / "snapshot_0001.hdf5"), load(tmp_path / "two" / "snapshot_0001.hdf5")
     for name, raw_a, raw_b in (("gas", a.raw, b.raw), ("dark matter", a.raw_dark_matter, b.raw_dark_matter)):
         oa, ob = np.argsort(raw_a["ParticleIDs"]), np.argsort(raw_b["ParticleIDs"])

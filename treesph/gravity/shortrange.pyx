@@ -119,17 +119,33 @@ cdef inline void _push(Lists* L, double x, double y, double z, double m, double 
     L.n += 1
 
 
+cdef inline void _push_source(Lists* F, Lists* N, bint far, bint framed, const TreeData* t, const double* centre,
+                              const double* x, double m, double h, double index) noexcept nogil:
+    """A source on the far list (Newtonian beyond softening, vectorised loop) or the near list, in
+    the group's frame (the minimum image of x - centre) when `framed`, else as it is."""
+    cdef double r[3]
+    cdef int a
+    for a in range(3):
+        r[a] = min_image(x[a] - centre[a], t.box[a]) if framed else x[a]
+    if far and framed:
+        _push(F, r[0], r[1], r[2], m, 0.0, -1.0)
+    else:
+        _push(N, r[0], r[1], r[2], m, h, index)
+
+
 cdef int _walk_group(const TreeData* t, const double* glo, const double* ghi, double hgroup,
                      const double* support, const double* cell_hmax, const double* rcrit2,
                      int criterion, double tol_abs, double G, int law, double r_cut2, double half_box,
-                     Lists* L, int64_t* n_cells) noexcept nogil:
+                     bint framed, const double* centre, double gap_floor2, Lists* F, Lists* N,
+                     int64_t* n_cells) noexcept nogil:
     cdef int64_t stack[1100]
     cdef int top = 1, o, nchild = 1 << t.dim
     cdef int64_t c, j
-    cdef double r2, r, reach, hsoft, ratio, bound
+    cdef double r2, r, reach, hsoft, ratio, bound, hj
     cdef bint accept
     cdef double gdiag = sqrt((ghi[0] - glo[0]) ** 2 + (ghi[1] - glo[1]) ** 2 + (ghi[2] - glo[2]) ** 2)
-    L.n = 0
+    F.n = 0
+    N.n = 0
     n_cells[0] = 0
     stack[0] = 0
     while top > 0:
@@ -141,8 +157,10 @@ cdef int _walk_group(const TreeData* t, const double* glo, const double* ghi, do
         hsoft = hgroup if hgroup > cell_hmax[c] else cell_hmax[c]
         reach = t.cell_bmax[c] + hsoft
         accept = False
-        # a monopole needs one image of the whole cell for the whole group: far side within L/2
-        if t.cell_childmask[c] != 0 and r2 > reach * reach and sqrt(r2) + t.cell_bmax[c] + gdiag < half_box:
+        # a monopole needs one image of the whole cell for the whole group: far side within L/2;
+        # and clear of the group's box by more than round-off (a one-particle leaf with no
+        # softening has reach 0, and may hold a duplicate of a member)
+        if r2 > reach * reach + gap_floor2 and sqrt(r2) + t.cell_bmax[c] + gdiag < half_box:
             if criterion == 0:
                 accept = r2 > rcrit2[c]
             else:
@@ -156,21 +174,32 @@ cdef int _walk_group(const TreeData* t, const double* glo, const double* ghi, do
                     bound *= 2.0 * r
                 accept = bound <= tol_abs
         if accept:
-            if _reserve(L, L.n + 1) != 0:
+            if _reserve(F, F.n + 1) != 0 or _reserve(N, N.n + 1) != 0:
                 return -1
-            _push(L, t.cell_com[3 * c], t.cell_com[3 * c + 1], t.cell_com[3 * c + 2], t.cell_mass[c], 0.0, -1.0)
+            # 2D's Plummer-like softening never ends: there every source keeps it, on the near list
+            _push_source(F, N, law == 3, framed, t, centre, &t.cell_com[3 * c], t.cell_mass[c], 0.0, -1.0)
             n_cells[0] += 1
         elif t.cell_childmask[c] == 0:
-            if _reserve(L, L.n + t.cell_count[c]) != 0:
+            if _reserve(F, F.n + t.cell_count[c]) != 0 or _reserve(N, N.n + t.cell_count[c]) != 0:
                 return -1
             for j in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
-                _push(L, t.pos[3 * j], t.pos[3 * j + 1], t.pos[3 * j + 2], t.mass[j], support[j], <double>j)
+                hj = support[j] if support[j] > hgroup else hgroup
+                # far: beyond every softening of the group, and clear of its box by more than
+                # round-off (the box's own members sit on its faces; a duplicate may too)
+                _push_source(F, N, law == 3 and point_box_gap2(t, &t.pos[3 * j], glo, ghi) > hj * hj + gap_floor2,
+                             framed, t, centre, &t.pos[3 * j], t.mass[j], support[j], <double>j)
         else:
             for o in range(nchild - 1, -1, -1):
                 if t.cell_childmask[c] & (1 << o):
                     stack[top] = child_cell(t, c, o)
                     top += 1
     return 0
+
+
+cdef extern from "shortrange.h" nogil:
+    void treesph_short_far3(const double* px, const double* py, const double* pz, const double* pm, int64_t n,
+                            double xi, double yi, double zi, double r_cut2, double inv_2rs,
+                            const double* table_f, const double* table_p, double step_inv, double* out)
 
 
 #: intervals of the truncation-factor tables (linear interpolation: relative error ~1e-7)
@@ -210,20 +239,24 @@ cdef inline double _lookup(const double* table, const Tables* T, double arg) noe
     return table[k] + x * (table[k + 1] - table[k])
 
 
-cdef void _evaluate(const TreeData* t, int64_t i, const double* support, const Lists* L, int law,
-                    double r_split, double r_cut2, const Tables* T, double* out) noexcept nogil:
-    """out[0..2] += acceleration, out[3] += potential of particle i, per unit G."""
+cdef void _evaluate(const TreeData* t, int64_t i, const double* xi3, const double* support, const Lists* F,
+                    const Lists* N, int law, double r_split, double r_cut2, const Tables* T,
+                    double* out) noexcept nogil:
+    """out[0..2] += acceleration, out[3] += potential of particle i at xi3 (in the lists' frame), per unit G."""
     cdef int64_t j
-    cdef double xi = t.pos[3 * i], yi = t.pos[3 * i + 1], zi = t.pos[3 * i + 2], hi = support[i]
+    cdef double xi = xi3[0], yi = xi3[1], zi = xi3[2], hi = support[i]
     cdef double dx, dy, dz, r2, hij, f, p, s2, x, eps
     cdef double inv_2rs = 0.5 / r_split, inv_4rs2 = 0.25 / (r_split * r_split)
-    cdef const double* lx = L.data
-    cdef const double* ly = L.data + L.cap
-    cdef const double* lz = L.data + 2 * L.cap
-    cdef const double* lm = L.data + 3 * L.cap
-    cdef const double* lh = L.data + 4 * L.cap
-    cdef const double* li = L.data + 5 * L.cap
-    for j in range(L.n):
+    if F.n > 0:    # 3D only: the spline ends at its support, so far sources are exactly Newtonian
+        treesph_short_far3(F.data, F.data + F.cap, F.data + 2 * F.cap, F.data + 3 * F.cap, F.n, xi, yi, zi,
+                           r_cut2, inv_2rs, T.force, T.potential, T.step_inv, out)
+    cdef const double* lx = N.data
+    cdef const double* ly = N.data + N.cap
+    cdef const double* lz = N.data + 2 * N.cap
+    cdef const double* lm = N.data + 3 * N.cap
+    cdef const double* lh = N.data + 4 * N.cap
+    cdef const double* li = N.data + 5 * N.cap
+    for j in range(N.n):
         if <int64_t>li[j] == i:
             continue
         dx = min_image(lx[j] - xi, t.box[0])
@@ -309,14 +342,19 @@ def short_range_gravity(HashedOctTree tree, support, active, double G, double r_
     T.force = &tf[0]
     T.potential = &tp[0]
     _fill_tables(&T, tree.dim, r_cut / r_split)
-    cdef Lists L
-    L.n = 0
-    L.cap = 0
-    L.data = NULL
+    cdef Lists F, N
+    F.n = N.n = 0
+    F.cap = N.cap = 0
+    F.data = N.data = NULL
+    cdef double centre[3]
+    cdef double xi3[3]
+    cdef bint framed
+    cdef int a3
     cdef int law = tree.dim, status = 0
     cdef int64_t gi, i, ncell
     cdef double hgroup, tol_abs, amin, r_cut2 = r_cut * r_cut
     cdef double half_box = 0.5 * min(t.box[a] for a in range(tree.dim))
+    cdef double gap_floor2 = (1e-12 * 2.0 * half_box) ** 2
     cdef double out[4]
     cdef bint any_active
     with nogil:
@@ -334,8 +372,14 @@ def short_range_gravity(HashedOctTree tree, support, active, double G, double r_
             if not any_active:
                 continue
             tol_abs = tolerance * amin if relative else tolerance
+            # the group's frame: sources as minimum images about its centre, valid for every pair
+            # within r_cut when half the group's extent plus r_cut stays below half the box
+            for a3 in range(3):
+                centre[a3] = 0.5 * (gl[gi, a3] + gh[gi, a3])
+            framed = 0.5 * sqrt((gh[gi, 0] - gl[gi, 0]) ** 2 + (gh[gi, 1] - gl[gi, 1]) ** 2
+                                + (gh[gi, 2] - gl[gi, 2]) ** 2) + r_cut < half_box
             if _walk_group(t, &gl[gi, 0], &gh[gi, 0], hgroup, &h[0], &chm[0], &rc2[0], crit, tol_abs, G, law,
-                           r_cut2, half_box, &L, &ncell) != 0:
+                           r_cut2, half_box, framed, centre, gap_floor2, &F, &N, &ncell) != 0:
                 status = -1
                 break
             for i in range(gs[gi], gs[gi] + gc[gi]):
@@ -345,13 +389,16 @@ def short_range_gravity(HashedOctTree tree, support, active, double G, double r_
                 out[1] = 0.0
                 out[2] = 0.0
                 out[3] = 0.0
-                _evaluate(t, i, &h[0], &L, law, r_split, r_cut2, &T, out)
+                for a3 in range(3):
+                    xi3[a3] = min_image(t.pos[3 * i + a3] - centre[a3], t.box[a3]) if framed else t.pos[3 * i + a3]
+                _evaluate(t, i, xi3, &h[0], &F, &N, law, r_split, r_cut2, &T, out)
                 av[i, 0] = G * out[0]
                 av[i, 1] = G * out[1]
                 av[i, 2] = G * out[2]
                 pv[i] = G * out[3]
-                wv[i] = <double>L.n
-    free(L.data)
+                wv[i] = <double>(F.n + N.n)
+    free(F.data)
+    free(N.data)
     if status != 0:
         raise MemoryError("short-range walk: out of memory for the interaction lists")
     return acc, pot, work
