@@ -22,6 +22,7 @@ MODULES = [
     "treesph.gravity.mesh",
     "treesph.gravity.shortrange",
     "treesph.hydro.sph",
+    "treesph.hydro.asph",
     "treesph.integrate.timesteps",
     "treesph.integrate.drift",
 ]

@@ -48,13 +48,17 @@ def parallel(scene, out, sets=(), restart=None):
     ("sod_3d.toml", ["initial_conditions.n_left=48"], 4),
     ("sedov_3d.toml", ["initial_conditions.n_per_axis=24", "run.output_interval=0.05"], 1),
     ("sedov_gravity_3d.toml", ["initial_conditions.n_per_axis=16", "run.output_interval=0.05"], 1),
+    # ASPH's ellipsoids (halo radius by the longest axis), its shape fields and the suppressed viscosity
+    ("sod_3d.toml", ["initial_conditions.n_left=48", "physics.hydro=asph", "viscosity.suppressed=true"], 4),
 ])
 def test_two_ranks_match_one(tmp_path, scene, sets, last):
     overrides = {}
     for s in sets:
         key, value = s.split("=")
         section, name = key.split(".")
-        overrides.setdefault(section, {})[name] = float(value) if "." in value else int(value)
+        overrides.setdefault(section, {})[name] = (value == "true" if value in ("true", "false") else value
+                                                   if value.isalpha() else float(value) if "." in value
+                                                   else int(value))
     one = serial(scene, tmp_path / "one", **overrides)
     res = parallel(scene, tmp_path / "two", sets)
     assert "on 2 MPI ranks" in res.stdout

@@ -24,7 +24,7 @@ def small_sod(tmp_path, **overrides):
 
 def by_id(particles):
     order = np.argsort(particles.ids)
-    return {field: getattr(particles, field)[order] for field in GAS_FIELDS.values()}
+    return {field: getattr(particles, field)[order] for field in GAS_FIELDS.values() if field in particles.names}
 
 
 def test_round_trip_is_identical(tmp_path):
@@ -35,6 +35,8 @@ def test_round_trip_is_identical(tmp_path):
     snap = load(path)
     state = by_id(sim.particles)
     for dataset, field in GAS_FIELDS.items():
+        if field not in state:
+            continue
         assert np.array_equal(snap.raw[dataset].reshape(state[field].shape), state[field]), dataset
     assert snap.time.value == pytest.approx(0.05)
     assert snap.gas["Density"].unit.is_equivalent("g/cm")  # 1D density: mass per length
@@ -76,9 +78,13 @@ def test_yt_and_pynbody_read_snapshots(tmp_path):
     assert float(snap.properties["time"].in_units("s")) == pytest.approx(0.01, rel=1e-6)
 
 
-def test_restart_is_bit_for_bit(tmp_path):
-    straight = small_sod(tmp_path / "a").run()
-    first = small_sod(tmp_path / "b").run(until=0.1)
+@pytest.mark.parametrize("hydro", ["sph", "asph", "tensor"])
+def test_restart_is_bit_for_bit(tmp_path, hydro):
+    # ASPH and tensor SPH: a 2D tube, whose kernels deform (1D kernels cannot)
+    extra = {} if hydro == "sph" else {"physics": {"hydro": hydro}, "scene": {"dimension": 2},
+                                       "initial_conditions": {"n_left": 40, "transverse_left": 4}}
+    straight = small_sod(tmp_path / "a", **extra).run()
+    first = small_sod(tmp_path / "b", **extra).run(until=0.1)
     assert first.time == pytest.approx(0.1)
     restarted = Simulation.from_snapshot(tmp_path / "b" / "snapshot_0002.hdf5", quiet=True).run()
     assert restarted.time == straight.time

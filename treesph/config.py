@@ -78,7 +78,9 @@ SCHEMA = {
     },
     "initial_conditions": None,   # validated by the scene generator's own schema
     "physics": {
-        "hydro": Field("str", "sph", allowed=["sph", "none"]),
+        "hydro": Field("str", "sph", allowed=["sph", "asph", "tensor", "none"],
+                       doc="sph: isotropic kernels; asph: Owen et al.'s anisotropic H tensor; tensor: Benz's "
+                           "tensor SPH (see [asph])"),
         "gravity": Field("str", "none", allowed=["none", "tree", "direct", "treepm", "pm"],
                          doc="tree/direct: open boundaries; treepm (tree + mesh) or pm (mesh alone): "
                              "periodic boxes (1D: exact sheets for both)"),
@@ -99,6 +101,13 @@ SCHEMA = {
         "list_margin": Field("float", 0.1, above=0.0, maximum=1.0,
                              doc="neighbour lists reach (1 + margin) R h, so h may grow in the iteration"),
     },
+    "asph": {
+        "axis_ratio_min": Field("float", 0.01, above=0.0, maximum=1.0,
+                                doc="asph/tensor: smallest allowed ratio of the ellipsoid's shortest to longest axis"),
+        "relaxation": Field("float", 0.1, minimum=0.0,
+                            doc="asph: rate (per signal crossing of h) at which the shape relaxes toward "
+                                "isotropic normalised neighbour directions; 0 = deformation only"),
+    },
     "viscosity": {
         "alpha": Field("float", 1.0, minimum=0.0, doc="constant alpha, or the initial alpha of a switch"),
         "switch": Field("str", "none", allowed=["none", "balsara", "morris_monaghan"]),
@@ -106,6 +115,12 @@ SCHEMA = {
         "alpha_min": Field("float", 0.1, minimum=0.0),
         "alpha_max": Field("float", 2.0, above=0.0),
         "decay": Field("float", 0.1, above=0.0, doc="Morris & Monaghan: tau = h / (decay * c)"),
+        "suppressed": Field("bool", False, doc="asph/tensor: Owen's pair-wise closing-time suppression"),
+        "closing_momentum": Field("float", 1.5, minimum=1.0,
+                                  doc="suppressed: viscous force only for pairs closing this many times faster "
+                                      "than the resolved (linear) flow predicts"),
+        "closing_energy": Field("float", 3.0, minimum=1.0,
+                                doc="suppressed: viscous heating only for pairs closing this many times faster"),
     },
     "conductivity": {
         "alpha": Field("float", 0.0, minimum=0.0, doc="Price (2008) artificial conductivity; 0 = off"),
@@ -329,6 +344,12 @@ def _cross_checks(scene):
                          f"{g['cut'] * g['split']:g} cells must be below half the mesh; allowed: mesh > "
                          f"{2 * g['cut'] * g['split']:g}")
     visc = scene["viscosity"]
+    if visc["suppressed"] and phys["hydro"] not in ("asph", "tensor"):
+        raise SceneError(f"viscosity.suppressed = true needs physics.hydro = 'asph' or 'tensor' (the criterion "
+                         f"reads their velocity gradients), got physics.hydro = {phys['hydro']!r}")
+    if visc["closing_energy"] < visc["closing_momentum"]:
+        raise SceneError(f"viscosity.closing_energy = {visc['closing_energy']} must be >= "
+                         f"viscosity.closing_momentum = {visc['closing_momentum']} (heating only where the force acts)")
     if visc["alpha_min"] > visc["alpha_max"]:
         raise SceneError(f"viscosity.alpha_min = {visc['alpha_min']} exceeds viscosity.alpha_max = "
                          f"{visc['alpha_max']}")

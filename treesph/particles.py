@@ -43,47 +43,77 @@ FIELDS = {
     "t_end": (0, np.int64),
 }
 
+#: fields only the schemes that need them switch on (a scene models no more than it needs):
+#: ASPH and tensor SPH's kernel shape, a unimodular metric M (3 x 3, row-major, identity on
+#: unused axes; q = sqrt(r^T M r) / h), and what its evolution reads from the density pass
+OPTIONAL_FIELDS = {
+    "shape": (9, np.float64),
+    "velocity_gradient": (9, np.float64),   # dv_a/dx_b, row-major
+    "moment": (9, np.float64),              # the neighbour moment S of treesph/hydro/asph.pyx
+    "stretch": (0, np.float64),             # longest semi-axis / h: 1 / sqrt(smallest eigenvalue of M)
+}
+IDENTITY9 = np.eye(3).ravel()
+
 
 class ParticleSet:
     """The particles of a run.  Attribute access gives the numpy arrays themselves (views)."""
 
-    def __init__(self, n, dim):
+    def __init__(self, n, dim, optional=()):
         if dim not in (1, 2, 3):
             raise ValueError(f"dimension must be 1, 2 or 3, got {dim!r}")
         self.n = int(n)
         self.dim = int(dim)
+        self.names = list(FIELDS)
         for name, (comp, dtype) in FIELDS.items():
             shape = (self.n, comp) if comp else (self.n,)
             setattr(self, name, np.zeros(shape, dtype=dtype))
         self.ids[:] = np.arange(self.n)
         self.balsara[:] = 1.0
         self.omega[:] = 1.0
+        for name in optional:
+            self.enable(name)
+
+    def enable(self, name):
+        """Switch an optional field on (zero; the shape starts as the identity, i.e. SPH)."""
+        if name not in OPTIONAL_FIELDS:
+            raise ValueError(f"unknown optional field {name!r}; allowed: {sorted(OPTIONAL_FIELDS)}")
+        if name in self.names:
+            return
+        comp, dtype = OPTIONAL_FIELDS[name]
+        values = np.zeros((self.n, comp) if comp else (self.n,), dtype=dtype)
+        if name == "shape":
+            values[:] = IDENTITY9
+        elif name == "stretch":
+            values[:] = 1.0
+        setattr(self, name, values)
+        self.names.append(name)
 
     def reorder(self, order):
         """Permute every field by `order` (new position k holds old particle order[k])."""
-        for name in FIELDS:
+        for name in self.names:
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
 
     def fields(self):
-        return {name: getattr(self, name) for name in FIELDS}
+        return {name: getattr(self, name) for name in self.names}
 
     @classmethod
     def from_fields(cls, fields, dim):
-        """A ParticleSet holding the given arrays (any field not given is zero)."""
+        """A ParticleSet holding the given arrays (any field not given is zero; optional
+        fields are on when given)."""
         n = len(fields["ids"])
-        p = cls(n, dim)
+        p = cls(n, dim, optional=[name for name in fields if name in OPTIONAL_FIELDS])
         for name, values in fields.items():
-            if name in FIELDS:
+            if name in p.names:
                 getattr(p, name)[...] = np.asarray(values).reshape(getattr(p, name).shape)
         return p
 
     def subset(self, mask):
-        return ParticleSet.from_fields({name: getattr(self, name)[mask] for name in FIELDS}, self.dim)
+        return ParticleSet.from_fields({name: getattr(self, name)[mask] for name in self.names}, self.dim)
 
     def copy(self):
         other = ParticleSet.__new__(ParticleSet)
-        other.n, other.dim = self.n, self.dim
-        for name in FIELDS:
+        other.n, other.dim, other.names = self.n, self.dim, list(self.names)
+        for name in self.names:
             setattr(other, name, getattr(self, name).copy())
         return other
 

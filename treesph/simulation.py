@@ -56,7 +56,15 @@ class Simulation:
             self.periods[:] = np.inf
         self.box3 = np.zeros(3)
         self.box3[:self.dim] = np.where(np.isfinite(self.periods), self.periods, 0.0)
-        self.hydro = SPHScheme(scene, self.box3) if phys["hydro"] == "sph" else None
+        self.hydro = None
+        if phys["hydro"] == "sph":
+            self.hydro = SPHScheme(scene, self.box3)
+        elif phys["hydro"] in ("asph", "tensor"):
+            from treesph.hydro.anisotropic import ASPHScheme
+
+            self.hydro = ASPHScheme(scene, self.box3, phys["hydro"])
+        if self.hydro is not None:
+            self.hydro.attach(particles)
         self.gravity = phys["gravity"] if phys["gravity"] != "none" else None
         self.timeline = self._make_timeline(scene)
         # comoving runs kick gravity (int dt / a) and hydrodynamics (int dt) separately
@@ -143,7 +151,9 @@ class Simulation:
                 continue
             rows = slice(count * rank // size, count * (rank + 1) // size)
             fields = {field: raw["TreesphMomentum" if dataset == "Velocities" and "TreesphMomentum" in raw
-                                 else dataset][rows] for dataset, field in mapping.items()}
+                                 else dataset][rows] for dataset, field in mapping.items() if dataset in raw}
+            if "shape" in fields:
+                fields["shape"] = np.asarray(fields["shape"]).reshape(-1, 9)
             fields["ptype"] = np.full(rows.stop - rows.start, kind, dtype=np.int8)
             blocks.append(fields)
         p = ParticleSet.from_fields(_merge_blocks(blocks), scene["scene"]["dimension"])
@@ -293,11 +303,11 @@ class Simulation:
         scheme = self.hydro
         dt = self._dtree
         act_local = active.astype(bool)
-        list_radius = scheme.support * p.h * (1.0 + scheme.margin)
+        list_radius = scheme.list_radius(p)
         converged = np.zeros(p.n, dtype=np.uint8)
-        density_fields = ("pos", "vel", "mass", "h", "ids", "ptype")
+        density_fields = ("pos", "vel", "mass", "h", "ids", "ptype") + scheme.density_fields
         force_fields = ("pos", "vel", "mass", "h", "rho", "omega", "pressure", "sound_speed", "u", "alpha",
-                        "balsara", "ids", "ptype")
+                        "balsara", "ids", "ptype") + scheme.force_fields
         mixed = bool(self.comm.allreduce(int(np.any(p.ptype != GAS))))
         for attempt in range(20):
             halo = Halo(self.comm, self._tree, dt.groups, list_radius, act_local)
@@ -315,6 +325,8 @@ class Simulation:
             for name in ("h", "rho", "omega", "div_v", "neighbours"):
                 getattr(p, name)[done] = getattr(view, name)[local_pos][done]
             p.curl_v[done] = view.curl_v[local_pos][done]
+            for name in scheme.density_results:
+                getattr(p, name)[done] = getattr(view, name)[local_pos][done]
             converged = conv[local_pos]
             if int(self.comm.allreduce(int(need))) == 0:
                 break
@@ -354,6 +366,9 @@ class Simulation:
                             ("du_dt", ()), ("curl_v", (3,)), ("acc", (3,))):
             if not hasattr(view, name):
                 setattr(view, name, np.zeros((n_all,) + shape))
+        for name in self.hydro.density_results:
+            if not hasattr(view, name):
+                setattr(view, name, np.zeros((n_all, 9)))
         if "rho" not in names:
             # the density pass starts from the last density (it is only a guess for h)
             view.rho[:] = np.concatenate([p.rho, np.ones(len(ghosts["ids"]))])[order]
@@ -610,7 +625,9 @@ class Simulation:
         p.u[active] = p.u_half[active] * self._cooling(0.5 * (t_b + t_e), t_e) + p.du_dt[active] * kh
         if self.hydro is not None:
             dt = self.timeline.kick_hydro(self._tau(t_b), self._tau(t_e))  # physical time of the step
-            self.hydro.update_alpha(p, active, dt)
+            drift = (self.timeline.drift(self._tau(t_b), self._tau(t_e)) if self.timeline.cosmological
+                     else self._tau(t_e) - self._tau(t_b))
+            self.hydro.end_step(p, active, dt, drift)
 
     def _print(self, text):
         if not self.quiet and self.rank == 0:

@@ -53,6 +53,23 @@ class SPHScheme:
         self.list_rebuilds = 0
         self.timings = {"neighbour search": 0.0, "density": 0.0, "forces": 0.0}
 
+    #: fields beyond SPH's that the scheme's halos carry (density, force pass) and returns
+    density_fields = ()
+    density_results = ()
+    force_fields = ()
+
+    def attach(self, p):
+        """Switch on the optional particle fields the scheme needs (SPH: none)."""
+
+    def list_radius(self, p):
+        """Neighbour-list radius of every particle: the support R h plus the margin."""
+        return self.support * p.h * (1.0 + self.margin)
+
+    def end_step(self, p, active, dt, drift):
+        """State updates at the end of the active particles' steps (dt physical; drift: the
+        comoving drift factor, dt outside cosmology)."""
+        self.update_alpha(p, active, dt)
+
     def initialise(self, p):
         p.alpha[:] = self.alpha0 if self.switch != "morris_monaghan" else max(self.alpha0, self.alpha_min)
         self.update_eos(p)
@@ -64,7 +81,7 @@ class SPHScheme:
     def compute(self, p, tree, active):
         """Density, pressure and forces of the active particles (arrays in key order)."""
         act = active.view(np.uint8) if active.dtype == bool else active.astype(np.uint8)
-        list_radius = self.support * p.h * (1.0 + self.margin)
+        list_radius = self.list_radius(p)
         converged = np.zeros(p.n, dtype=np.uint8)
         for attempt in range(20):
             if self.density(p, tree, act, list_radius, converged) == 0:

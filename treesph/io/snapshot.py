@@ -13,7 +13,10 @@ Layout (what yt's GadgetHDF5Dataset and pynbody's GadgetHDFSnap expect):
   the Price 2012 convention, support = R h), Acceleration, InternalEnergyRate,
   GradHTerm, SoundSpeed, VelocityDivergence, VelocityCurl, ViscosityAlpha,
   BalsaraFactor, SignalVelocity, NumberOfNeighbours, Potential, TimeBin,
-  StepBegin, StepEnd.
+  StepBegin, StepEnd.  ASPH and tensor SPH add SmoothingTensor (N x d x d,
+  the ellipsoid of support radii R h M^(-1/2): its eigenvectors are the
+  kernel's axes, its eigenvalues the support along them) and SmoothingMetric
+  (N x 3 x 3, the unimodular metric M itself, for exact restarts).
 * ``Parameters`` attributes: the whole scene (flattened ``section.key``, and
   as JSON), and the units UnitLength_in_cm, UnitMass_in_g,
   UnitVelocity_in_cm_per_s, as GADGET-4 stores them (no ``Units`` group:
@@ -56,6 +59,7 @@ GAS_FIELDS = {
     "TimeBin": "bin",
     "StepBegin": "t_begin",
     "StepEnd": "t_end",
+    "SmoothingMetric": "shape",        # asph/tensor only: the unimodular metric M (N x 3 x 3)
 }
 
 
@@ -82,6 +86,15 @@ def _attr(value):
 DM_FIELDS = {k: v for k, v in GAS_FIELDS.items()
              if k in ("Coordinates", "Velocities", "Masses", "ParticleIDs", "Acceleration", "Potential", "TimeBin",
                       "StepBegin", "StepEnd")}
+
+
+def smoothing_tensor(metric, support_radius, dim):
+    """(N, d, d) ellipsoid of support radii R h M^(-1/2), whose eigenvalues are the kernel's
+    semi-axes (SmoothingLength times the identity for an isotropic kernel); metric (N, 9)."""
+    blocks = np.asarray(metric).reshape(-1, 3, 3)[:, :dim, :dim]
+    mu, vec = np.linalg.eigh(blocks)
+    axes = support_radius[:, None] / np.sqrt(mu)
+    return np.einsum("nij,nj,nkj->nik", vec, axes, vec)
 
 
 def write_snapshot(path, particles, *, time, scene, units, support, periods, state, cosmology=None):
@@ -141,13 +154,20 @@ def write_snapshot(path, particles, *, time, scene, units, support, periods, sta
                 continue
             group = f.create_group(f"PartType{kind}")
             for dataset, field in fields.items():
+                if field not in particles.names:
+                    continue
                 values = getattr(particles, field)[rows]
+                if field == "shape":
+                    values = values.reshape(-1, 3, 3)
                 if dataset == "Velocities" and cosmology is not None:
                     group.create_dataset("TreesphMomentum", data=values)
                     values = values / float(cosmology["a"]) ** 1.5
                 group.create_dataset(dataset, data=values)
             if kind == 0:
                 group.create_dataset("SmoothingLength", data=support * particles.h[rows])
+                if "shape" in particles.names:
+                    group.create_dataset("SmoothingTensor", data=smoothing_tensor(
+                        particles.shape[rows], support * particles.h[rows], dim))
                 if cosmology is not None:
                     group.create_dataset("Temperature", data=cosmology["units"].temperature(
                         particles.u[rows], cosmology["gamma"], cosmology["mu"]))
@@ -206,7 +226,7 @@ class Snapshot:
         field_units = {
             "Coordinates": L, "Velocities": V, "Masses": M, "InternalEnergy": V ** 2,
             "Density": M / L ** d, "Pressure": M * V ** 2 / L ** d, "SmoothingLength": L,
-            "SmoothingLengthH": L, "Acceleration": V / T, "InternalEnergyRate": V ** 2 / T,
+            "SmoothingLengthH": L, "SmoothingTensor": L, "Acceleration": V / T, "InternalEnergyRate": V ** 2 / T,
             "SoundSpeed": V, "VelocityDivergence": 1 / T, "VelocityCurl": 1 / T, "SignalVelocity": V,
             "Potential": V ** 2,
         }

@@ -4,11 +4,12 @@
 * ``check(scene)``: cross-checks against the rest of the scene (SceneError),
 * ``build(scene)``: (ParticleSet, periods (d,) with inf on open axes, info dict).
 """
-from treesph.scenes import noh, sedov, shocktube, zeldovich
+from treesph.scenes import noh, sedov, shocktube, vortex, zeldovich
 
 GENERATORS = {
     "shocktube": shocktube,
     "sedov": sedov,
     "noh": noh,
     "zeldovich": zeldovich,
+    "vortex": vortex,
 }

@@ -1,0 +1,82 @@
+"""A rotating gas ring: the Gresho-Chan vortex (Gresho & Chan 1990; Liska & Wendroff 2003) cut
+out of its box, the 2D angular-momentum bench of ASPH and tensor SPH.
+
+A lattice of uniform density rho = 1 inside r < outer_radius about (0.5, 0.5),
+open boundaries (a periodic box would exchange angular momentum with its
+images, so only an isolated body has a conserved L_z), azimuthal velocity
+    v_phi = 5 r (r < 0.2),  2 - 5 r (0.2 <= r < 0.4),  0 beyond,
+and the pressure that balances the centrifugal force, dP/dr = rho v_phi^2 / r:
+    P = P0 + 12.5 r^2                              (r < 0.2)
+    P = P0 + 4 + 12.5 r^2 - 20 r + 4 ln(5 r)       (0.2 <= r < 0.4)
+    P = P0 + 4 ln 2 - 2                            (r >= 0.4)
+with P0 = 5 (Mach ~ 0.34 at the peak).  Inside, the steady vortex: the ring at
+r = 0.2 turns once in 2 pi 0.2 / 1 = 1.2566 time units (`info["orbit"]`);
+the free edge expands, and its rarefaction reaches the ring after about
+(outer_radius - 0.4) / c.  Angular momentum about the centre of mass is
+conserved by the equations whatever the edge does: SPH's radial pair forces
+conserve it to the integrator's accuracy, ASPH's are not radial.
+"""
+import numpy as np
+
+from treesph.config import Field, SceneError
+from treesph.scenes.lattice import cubic, gas
+
+PARAMETERS = {
+    "n_per_axis": Field("int", 64, minimum=8, doc="lattice points across the box"),
+    "background_pressure": Field("float", 5.0, above=0.0, doc="P0"),
+    "outer_radius": Field("float", 0.5, above=0.4, doc="the gas fills r < outer_radius"),
+}
+
+ORBIT = 2.0 * np.pi * 0.2
+
+
+def check(scene):
+    if scene["scene"]["dimension"] != 2:
+        raise SceneError(f"initial_conditions = 'vortex' is a 2D scene, got scene.dimension = "
+                         f"{scene['scene']['dimension']}")
+    if scene["physics"]["boundary"] != "open":
+        raise SceneError("initial_conditions = 'vortex' needs physics.boundary = 'open' (an isolated ring "
+                         f"conserves angular momentum), got {scene['physics']['boundary']!r}")
+    if scene["hydro"]["eos"] != "ideal":
+        raise SceneError(f"initial_conditions = 'vortex' needs hydro.eos = 'ideal', got {scene['hydro']['eos']!r}")
+
+
+def profile(r, p0):
+    """(v_phi, P) of the vortex at radius r."""
+    r = np.asarray(r, dtype=np.float64)
+    inner, ring = r < 0.2, (r >= 0.2) & (r < 0.4)
+    v = np.where(inner, 5.0 * r, np.where(ring, 2.0 - 5.0 * r, 0.0))
+    with np.errstate(divide="ignore"):
+        p_ring = p0 + 4.0 + 12.5 * r ** 2 - 20.0 * r + 4.0 * np.log(5.0 * np.maximum(r, 1e-300))
+    P = np.where(inner, p0 + 12.5 * r ** 2, np.where(ring, p_ring, p0 + 4.0 * np.log(2.0) - 2.0))
+    return v, P
+
+
+def angular_momentum(pos, vel, mass):
+    """L_z about the centre of mass (the ring's total momentum is zero, so any origin gives it)."""
+    mass = np.asarray(mass)
+    d = np.asarray(pos)[:, :2] - np.sum(mass[:, None] * np.asarray(pos)[:, :2], axis=0) / mass.sum()
+    return float(np.sum(mass * (d[:, 0] * vel[:, 1] - d[:, 1] * vel[:, 0])))
+
+
+def build(scene):
+    ic = scene["initial_conditions"]
+    n = ic["n_per_axis"]
+    gamma = scene["hydro"]["gamma"]
+    pos = cubic([n, n], [1.0 / n] * 2, [0.0, 0.0])
+    keep = np.hypot(pos[:, 0] - 0.5, pos[:, 1] - 0.5) < ic["outer_radius"]
+    if 2.0 * ic["outer_radius"] > 1.0:
+        # a larger disc: the same spacing, more cells
+        m = int(np.ceil(2.0 * ic["outer_radius"] * n))
+        pos = cubic([m, m], [1.0 / n] * 2, [0.5 - 0.5 * m / n] * 2)
+        keep = np.hypot(pos[:, 0] - 0.5, pos[:, 1] - 0.5) < ic["outer_radius"]
+    pos = pos[keep]
+    d = pos - 0.5
+    r = np.hypot(d[:, 0], d[:, 1])
+    v, P = profile(r, ic["background_pressure"])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ephi = np.where(r[:, None] > 0, np.stack([-d[:, 1], d[:, 0]], 1) / r[:, None], 0.0)
+    velocity = v[:, None] * ephi
+    u = P / ((gamma - 1.0) * 1.0)
+    particles = gas(pos, 1.0 / n ** 2, 1.0, u, 2, scene["hydro"]["eta"], velocity)
+    return particles, np.array([np.inf, np.inf]), {"orbit": ORBIT, "centre": (0.5, 0.5)}
