@@ -44,6 +44,7 @@ from libc.stdint cimport int64_t, int32_t, uint8_t
 from libc.math cimport sqrt, fabs
 
 from treesph.hydro.kernels cimport kernel_f, kernel_norm, kernel_support
+from treesph.hydro.smoothing cimport h_step, pow_int
 
 cnp.import_array()
 
@@ -60,12 +61,6 @@ cdef inline double _min_image(double dx, double L) noexcept nogil:
     return dx
 
 
-cdef inline double _pow_int(double x, int d) noexcept nogil:
-    if d == 1:
-        return x
-    if d == 2:
-        return x * x
-    return x * x * x
 
 
 cdef inline double _metric_apply(const double* M, double x, double y, double z, double* out) noexcept nogil:
@@ -95,7 +90,7 @@ cdef void _solve_gradient(const double* D, double* K, int dim, double scale, dou
     for a in range(9):
         V[a] = 0.0
         inv[a] = 0.0
-    if not (fabs(_det(K, dim)) >= 1e-2 * fabs(_pow_int(scale, dim))):
+    if not (fabs(_det(K, dim)) >= 1e-2 * fabs(pow_int(scale, dim))):
         for a in range(9):
             K[a] = scale if a % 4 == 0 else 0.0
     if dim == 1:
@@ -147,7 +142,7 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
     cdef Py_ssize_t n = pos.shape[0], i
     cdef int64_t k, j
     cdef int it, a, b
-    cdef double hi, lo, hh, rs, drs, rh, F, dF, hnew, dx, dy, dz, q2, sq, q, f, df
+    cdef double hi, lo, hh, rs, drs, hnew, dx, dy, dz, q2, sq, q, f, df
     cdef double inv_h, inv_hd, fac, dvx, dvy, dvz, gx, gy, gz, dv, cx, cy, cz, count, wsum
     cdef double Mr[3]
     cdef double D[9]
@@ -159,7 +154,6 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
     cdef double g3[3]
     cdef const double* Mi
     cdef double Lx = box[0], Ly = box[1], Lz = box[2]
-    cdef double grow = 2.0 ** (1.0 / dim)
     cdef int64_t need_longer = 0
     cdef bint done
     if metric.shape[0] != n or metric.shape[1] != 9 or stretch.shape[0] != n:
@@ -177,7 +171,7 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
                 if R * hh * stretch[i] > list_radius[i]:
                     break
                 inv_h = 1.0 / hh
-                inv_hd = _pow_int(inv_h, dim)
+                inv_hd = pow_int(inv_h, dim)
                 kernel_f(kind, dim, 0.0, &f, &df)
                 rs = mass[i] * sigma * inv_hd * f
                 drs = -mass[i] * sigma * inv_hd * inv_h * dim * f
@@ -232,16 +226,7 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
                                 K[3 * a + b] += d3[a] * g3[b]
                                 S[3 * a + b] += f * d3[a] * d3[b] / q2
                         wsum += f
-                rh = mass[i] * _pow_int(eta * inv_h, dim)
-                F = rs - rh
-                dF = drs + dim * rh * inv_h
-                if F < 0.0:
-                    lo = hh
-                else:
-                    hi = hh
-                hnew = hh - F / dF if dF > 0.0 else -1.0
-                if not (hnew > lo and hnew < hi):
-                    hnew = hh * grow if hi >= 1e300 else 0.5 * (lo + hi)
+                hnew = h_step(hh, rs, drs, mass[i], eta, dim, &lo, &hi)
                 if fabs(hnew - hh) < tolerance * hh:
                     done = True
                     break
@@ -334,11 +319,11 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
                 if q2i < R * R * h[i] * h[i]:
                     sq = sqrt(q2i)
                     kernel_f(kind, dim, sq * inv_hi, &f, &df)
-                    fi = sigma * _pow_int(inv_hi, dim) * inv_hi * df / sq
+                    fi = sigma * pow_int(inv_hi, dim) * inv_hi * df / sq
                 if q2j < R * R * h[j] * h[j]:
                     sq = sqrt(q2j)
                     kernel_f(kind, dim, sq * inv_hj, &f, &df)
-                    fj = sigma * _pow_int(inv_hj, dim) * inv_hj * df / sq
+                    fj = sigma * pow_int(inv_hj, dim) * inv_hj * df / sq
                 if fi == 0.0 and fj == 0.0:
                     continue
                 for a in range(3):

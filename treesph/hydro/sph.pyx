@@ -30,6 +30,7 @@ from libc.stdint cimport int64_t, int32_t, uint8_t
 from libc.math cimport sqrt, fabs
 
 from treesph.hydro.kernels cimport kernel_f, kernel_norm, kernel_support
+from treesph.hydro.smoothing cimport h_step, pow_int
 
 cnp.import_array()
 
@@ -68,12 +69,6 @@ cdef inline double _min_image(double dx, double L) noexcept nogil:
     return dx
 
 
-cdef inline double _pow_int(double x, int d) noexcept nogil:
-    if d == 1:
-        return x
-    if d == 2:
-        return x * x
-    return x * x * x
 
 
 def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1] mass,
@@ -97,10 +92,9 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
     cdef Py_ssize_t n = pos.shape[0], i
     cdef int64_t k, j
     cdef int it
-    cdef double hi, lo, hh, Hs, H2, rs, drs, rh, F, dF, hnew, dx, dy, dz, r2, r, q, f, df, w, dwdh
+    cdef double hi, lo, hh, Hs, H2, rs, drs, hnew, dx, dy, dz, r2, r, q, f, df, w, dwdh
     cdef double inv_h, inv_hd, norm_d, fac, dvx, dvy, dvz, gx, gy, gz, dv, cx, cy, cz, count
     cdef double Lx = box[0], Ly = box[1], Lz = box[2]
-    cdef double grow = 2.0 ** (1.0 / dim)
     cdef int64_t need_longer = 0
     cdef bint done
     with nogil:
@@ -119,7 +113,7 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
                 # tolerance, h and these sums are kept together (Price 2012, sec. 2.3)
                 H2 = Hs * Hs
                 inv_h = 1.0 / hh
-                inv_hd = _pow_int(inv_h, dim)
+                inv_hd = pow_int(inv_h, dim)
                 kernel_f(kind, dim, 0.0, &f, &df)
                 rs = mass[i] * sigma * inv_hd * f
                 drs = -mass[i] * sigma * inv_hd * inv_h * dim * f
@@ -156,16 +150,7 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
                         cx += dvy * gz - dvz * gy
                         cy += dvz * gx - dvx * gz
                         cz += dvx * gy - dvy * gx
-                rh = mass[i] * _pow_int(eta * inv_h, dim)
-                F = rs - rh
-                dF = drs + dim * rh * inv_h
-                if F < 0.0:
-                    lo = hh
-                else:
-                    hi = hh
-                hnew = hh - F / dF if dF > 0.0 else -1.0
-                if not (hnew > lo and hnew < hi):
-                    hnew = hh * grow if hi >= 1e300 else 0.5 * (lo + hi)
+                hnew = h_step(hh, rs, drs, mass[i], eta, dim, &lo, &hi)
                 if fabs(hnew - hh) < tolerance * hh:
                     done = True
                     break
@@ -255,12 +240,12 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
                 dWi = 0.0
                 if r < Hi:
                     kernel_f(kind, dim, r * inv_hi, &f, &df)
-                    dWi = sigma * _pow_int(inv_hi, dim) * inv_hi * df
+                    dWi = sigma * pow_int(inv_hi, dim) * inv_hi * df
                 dWj = 0.0
                 if r < Hj:
                     inv_hj = 1.0 / h[j]
                     kernel_f(kind, dim, r * inv_hj, &f, &df)
-                    dWj = sigma * _pow_int(inv_hj, dim) * inv_hj * df
+                    dWj = sigma * pow_int(inv_hj, dim) * inv_hj * df
                 dWbar = 0.5 * (dWi + dWj)
                 vx = vel[i, 0] - vel[j, 0]
                 vy = vel[i, 1] - vel[j, 1]
