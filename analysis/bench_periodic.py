@@ -25,6 +25,7 @@ METHODS = [
     ("TreePM, TSC interlaced, tol 1e-2", dict(method="treepm", tolerance=1e-2)),
     ("TreePM, TSC interlaced, tol 1e-3", dict(method="treepm", tolerance=1e-3)),
     ("TreePM, TSC interlaced, tol 1e-4", dict(method="treepm", tolerance=1e-4)),
+    ("TreePM, TSC interlaced, tol 1e-5", dict(method="treepm", tolerance=1e-5)),
     ("TreePM, TSC interlaced, r_s = 2 cells", dict(method="treepm", tolerance=1e-4, split_cells=2.0)),
     ("TreePM, CIC (GADGET-2's mesh), cut 4.5 r_s", dict(method="treepm", tolerance=1e-4, assignment="cic",
                                                         interlace=False, cut=4.5)),

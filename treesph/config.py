@@ -137,6 +137,14 @@ SCHEMA = {
         "softening": Field("float", 0.0, minimum=0.0, doc="Plummer-equivalent eps"),
         "G": Field("float", 1.0, above=0.0),
     },
+    "external": {
+        "kind": Field("str", "none", allowed=["none", "point_mass", "paczynski_wiita"],
+                      doc="a black hole outside the particle set (treesph/gravity/external.py)"),
+        "mass": Field("float", 1.0, above=0.0, doc="its mass, code units"),
+        "position": Field("list", [0.0, 0.0, 0.0], doc="where it sits (fixed)"),
+        "accretion_radius": Field("float", 0.0, minimum=0.0,
+                                  doc="particles closer than this are removed and counted; 0 = none"),
+    },
     "integrator": {
         "timestep": Field("str", "individual", allowed=["individual", "global"]),
         "courant": Field("float", 0.3, above=0.0, maximum=1.0),
@@ -330,8 +338,9 @@ def _cosmological(scene, source):
 
 def _cross_checks(scene):
     phys = scene["physics"]
-    if phys["hydro"] == "none" and phys["gravity"] == "none":
-        raise SceneError("physics.hydro = 'none' and physics.gravity = 'none': nothing to integrate")
+    if phys["hydro"] == "none" and phys["gravity"] == "none" and scene["external"]["kind"] == "none":
+        raise SceneError("physics.hydro = 'none', physics.gravity = 'none' and external.kind = 'none': "
+                         "nothing to integrate")
     if phys["boundary"] == "periodic" and phys["gravity"] in ("tree", "direct"):
         raise SceneError(f"physics.gravity = {phys['gravity']!r} with physics.boundary = 'periodic': the tree "
                          "and direct summation are for open boundaries; allowed with periodic: 'treepm', 'pm', "
@@ -343,6 +352,16 @@ def _cross_checks(scene):
         raise SceneError(f"gravity.mesh = {g['mesh']}: the short-range reach gravity.cut * gravity.split = "
                          f"{g['cut'] * g['split']:g} cells must be below half the mesh; allowed: mesh > "
                          f"{2 * g['cut'] * g['split']:g}")
+    ext = scene["external"]
+    if ext["kind"] != "none":
+        if phys["boundary"] != "open":
+            raise SceneError(f"external.kind = {ext['kind']!r} needs physics.boundary = 'open', got "
+                             f"{phys['boundary']!r}")
+        if scene["cosmology"]["enabled"]:
+            raise SceneError(f"external.kind = {ext['kind']!r} is for Newtonian runs; cosmology.enabled = true")
+        position = ext["position"]
+        if len(position) != 3 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in position):
+            raise SceneError(f"external.position = {position!r} must be three numbers")
     visc = scene["viscosity"]
     if visc["suppressed"] and phys["hydro"] not in ("asph", "tensor"):
         raise SceneError(f"viscosity.suppressed = true needs physics.hydro = 'asph' or 'tensor' (the criterion "

@@ -66,6 +66,11 @@ class Simulation:
         if self.hydro is not None:
             self.hydro.attach(particles)
         self.gravity = phys["gravity"] if phys["gravity"] != "none" else None
+        self.external = None
+        if scene["external"]["kind"] != "none":
+            from treesph.gravity.external import ExternalPotential
+
+            self.external = ExternalPotential(scene)
         self.timeline = self._make_timeline(scene)
         # comoving runs kick gravity (int dt / a) and hydrodynamics (int dt) separately
         self.split_gravity = self.timeline.cosmological
@@ -167,6 +172,9 @@ class Simulation:
         sim = cls(scene, p, periods, time_ticks=int(h["treesph_time_ticks"]),
                   output_number=int(h["treesph_output_number"]) + 1, step_number=int(h["treesph_step"]),
                   reference=reference, restarted=True, quiet=quiet, comm=comm)
+        if sim.external is not None and snap.black_hole:
+            sim.external.accreted_mass = float(snap.black_hole["AccretedMass"][0])
+            sim.external.accreted_count = int(snap.black_hole["AccretedParticles"][0])
         if not math.isclose(sim.tick, float(h["treesph_tick"]), rel_tol=1e-15):
             raise ValueError("the output interval or max time step changed since the snapshot was written; "
                              "a restart must keep the timeline (run.output_interval, integrator.max_timestep)")
@@ -291,6 +299,9 @@ class Simulation:
             t0 = wallclock.perf_counter()
             self._gravity(tree, active, reference)
             self.timings["gravity"] += wallclock.perf_counter() - t0
+        if self.external is not None:
+            acc, _ = self.external.field(p.pos[active])
+            p.acc[active] += acc
         self.updates += int(active.sum())
         self._check_finite(active)
         return active
@@ -491,10 +502,18 @@ class Simulation:
         soft = SPLINE_SUPPORT_PER_EPS * self.scene["gravity"]["softening"]
         # without hydro the length of the acceleration criterion is the softening, else a
         # twentieth of the mean spacing (periodic mesh gravity has no softening)
-        fallback = soft if soft > 0 else (0.05 * spacing if np.isfinite(spacing) else 1e-300)
+        fallback = soft if soft > 0 else (0.05 * spacing if np.isfinite(spacing) else 0.0)
         length = np.where(gas, p.h[active] if self.hydro is not None else fallback, fallback) * a
-        with np.errstate(divide="ignore"):
-            dt = np.minimum(dt, integ["acceleration_factor"] * np.sqrt(length / amag))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dt = np.where(length > 0, np.minimum(dt, integ["acceleration_factor"] * np.sqrt(length / amag)), dt)
+            if fallback == 0.0 and (self.gravity is not None or self.external is not None):
+                # unsoftened gravity in open space has no length: eta sqrt(|phi|) / |a|, which is
+                # eta T / 2 pi on a Kepler orbit (phi, a of the particle itself)
+                phi = p.potential[active] if self.gravity is not None else np.zeros(int(active.sum()))
+                if self.external is not None:
+                    phi = phi + self.external.field(p.pos[active])[1]
+                by_potential = integ["acceleration_factor"] * np.sqrt(np.abs(phi)) / amag
+                dt = np.where(gas & (self.hydro is not None), dt, np.minimum(dt, by_potential))
         # to the time variable (tau = a^alpha in comoving runs), capped at dt_max and the expansion limit
         dt = dt * self.timeline.dtau_dt(tau)
         if self.timeline.cosmological:
@@ -662,6 +681,8 @@ class Simulation:
         dt = (t_next - self.time_ticks) * self.tick
         self.time_ticks = t_next
         self.step_number += 1
+        if self.external is not None:
+            p = self._accrete()
         active = p.t_end == t_next
         # drift everyone; predict v and u of everyone, rho and h of the inactive, at the new time
         drift = float(self.timeline.drift(self._tau(t_next) - dt, self._tau(t_next)))
@@ -684,6 +705,25 @@ class Simulation:
             self._output()
         self._kick_open(active)
         self._progress()
+
+    def _accrete(self):
+        """Remove the particles inside the black hole's accretion radius (collective)."""
+        p = self.particles
+        inside = self.external.inside(p.pos)
+        mass, count = float(p.mass[inside].sum()), int(inside.sum())
+        if self.comm is not None:
+            mass, count = self.comm.allreduce(mass, op=_mpi_sum()), self.comm.allreduce(count, op=_mpi_sum())
+        if count == 0:
+            return p
+        self.external.accreted_mass += mass
+        self.external.accreted_count += count
+        if inside.any():
+            self.particles = p.subset(~inside)
+        # the particle set changed: a new tree (and new lists) next
+        self._tree = None
+        if self.hydro is not None:
+            self.hydro.offsets = None
+        return self.particles
 
     def run(self, until=None):
         """Run to `until` (default: run.end_time); returns self."""
@@ -708,6 +748,8 @@ class Simulation:
         e = np.sum(p.mass * (0.5 * np.einsum("ij,ij->i", p.vel, p.vel) + p.u))
         if self.gravity is not None:
             e += 0.5 * np.sum(p.mass * p.potential)
+        if self.external is not None:
+            e += self.external.potential_energy(p.pos, p.mass)
         return float(self._sum(e))
 
     def total_momentum(self):
@@ -764,7 +806,8 @@ class Simulation:
                          "units": self.timeline.units}
         if self.rank == 0:
             write_snapshot(path, whole, time=self.time, scene=self.scene, units=units, support=support,
-                           periods=self.periods, state=state, cosmology=cosmology)
+                           periods=self.periods, state=state, cosmology=cosmology,
+                           black_hole=self.external.record() if self.external is not None else None)
         if self.comm is not None:
             self.comm.Barrier()  # the file is complete before anyone reports or restarts from it
         self.output_number += 1

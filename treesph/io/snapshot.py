@@ -97,7 +97,8 @@ def smoothing_tensor(metric, support_radius, dim):
     return np.einsum("nij,nj,nkj->nik", vec, axes, vec)
 
 
-def write_snapshot(path, particles, *, time, scene, units, support, periods, state, cosmology=None):
+def write_snapshot(path, particles, *, time, scene, units, support, periods, state, cosmology=None,
+                   black_hole=None):
     """Write `particles` (a ParticleSet) to `path` atomically.
 
     support: kernel support in units of h; periods: (d,) box lengths, inf on
@@ -106,7 +107,10 @@ def write_snapshot(path, particles, *, time, scene, units, support, periods, sta
     omega_lambda, hubble_param, age_gyr, gamma, mu for a comoving run (GADGET's
     conventions: Time = a, comoving coordinates, velocities sqrt(a) dx/dt =
     p / a^(3/2) for canonical momenta p; treesph keeps p itself in
-    TreesphMomentum for restarts; gas Temperature in kelvin).
+    TreesphMomentum for restarts; gas Temperature in kelvin); black_hole: None,
+    or the record of an external potential's black hole, written as PartType5
+    (Coordinates, Velocities, Masses, BH_Mass, AccretedMass, AccretedParticles,
+    ParticleIDs; one row).
     """
     path = pathlib.Path(path)
     tmp = path.with_name("." + path.name + ".tmp")
@@ -121,6 +125,8 @@ def write_snapshot(path, particles, *, time, scene, units, support, periods, sta
         counts = np.zeros(6, dtype=np.int64)
         for kind, rows, _ in groups:
             counts[kind] = rows.size
+        if black_hole is not None:
+            counts[5] = 1
         header.attrs["NumPart_ThisFile"] = counts.astype(np.int32)
         header.attrs["NumPart_Total"] = (counts % 2 ** 32).astype(np.uint32)
         header.attrs["NumPart_Total_HighWord"] = (counts // 2 ** 32).astype(np.uint32)
@@ -171,6 +177,11 @@ def write_snapshot(path, particles, *, time, scene, units, support, periods, sta
                 if cosmology is not None:
                     group.create_dataset("Temperature", data=cosmology["units"].temperature(
                         particles.u[rows], cosmology["gamma"], cosmology["mu"]))
+        if black_hole is not None:
+            group = f.create_group("PartType5")
+            for name, value in black_hole.items():
+                value = np.asarray(value)
+                group.create_dataset(name, data=value.reshape((1,) + value.shape))
         params = f.create_group("Parameters")
         for key, value in _flatten(scene).items():
             params.attrs[key] = _attr(value)
@@ -205,10 +216,10 @@ class Snapshot:
             self.scene = json.loads(_decode(params["scene_json"]))
             self.unit_values = {k: float(params[k]) for k in
                                 ("UnitLength_in_cm", "UnitMass_in_g", "UnitVelocity_in_cm_per_s")}
-        chunks = {0: {}, 1: {}}
+        chunks = {0: {}, 1: {}, 5: {}}
         for part in parts:
             with h5py.File(part, "r") as f:
-                for kind in (0, 1):
+                for kind in (0, 1, 5):
                     if f"PartType{kind}" not in f:
                         continue
                     for name in f[f"PartType{kind}"]:
@@ -216,6 +227,8 @@ class Snapshot:
         #: gas fields (numpy); dark matter in `raw_dark_matter`
         self.raw = {name: np.concatenate(values) for name, values in chunks[0].items()}
         self.raw_dark_matter = {name: np.concatenate(values) for name, values in chunks[1].items()}
+        #: the black hole of an [external] potential (PartType5, one row), or {}
+        self.black_hole = {name: np.concatenate(values) for name, values in chunks[5].items()}
         self.dim = int(self.header["Dimension"])
         L = self.unit_values["UnitLength_in_cm"] * u.cm
         M = self.unit_values["UnitMass_in_g"] * u.g

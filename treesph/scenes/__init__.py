@@ -4,7 +4,7 @@
 * ``check(scene)``: cross-checks against the rest of the scene (SceneError),
 * ``build(scene)``: (ParticleSet, periods (d,) with inf on open axes, info dict).
 """
-from treesph.scenes import noh, sedov, shocktube, vortex, zeldovich
+from treesph.scenes import nbody, noh, sedov, shocktube, vortex, zeldovich
 
 GENERATORS = {
     "shocktube": shocktube,
@@ -12,4 +12,5 @@ GENERATORS = {
     "noh": noh,
     "zeldovich": zeldovich,
     "vortex": vortex,
+    "nbody": nbody,
 }

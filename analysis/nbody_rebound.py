@@ -1,0 +1,126 @@
+"""treesph's gravity and block-step leapfrog against REBOUND's IAS15 on the same initial states.
+
+    python analysis/nbody_rebound.py [--scenes runs/triple_nbody.toml runs/plummer_nbody.toml]
+                                     [--samples 64] [--out analysis/out]
+
+For each scene: treesph with direct summation (and, for the Plummer sphere,
+the tree at its scene's opening angle), REBOUND IAS15 with direct gravity and
+no softening (the scenes have none), the same particles in Cartesian form.
+At `--samples` synchronisation times: the relative energy error of each code
+and the largest position difference between treesph and REBOUND in units of
+the system's size (the outer semi-major axis, or the Plummer virial radius);
+the time until which they agree to 1e-6.  The Plummer sphere runs with 256
+particles at acceleration_factor 5e-4 for a quarter crossing time (it has no
+softening, so close encounters need short steps).  Writes nbody_rebound.json and .png.
+"""
+import argparse
+import json
+import os
+import pathlib
+import time
+
+import numpy as np
+
+from treesph.simulation import Simulation
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def compare(scene_path, sets=(), samples=64, end=None, outdir="/tmp/treesph_nbody"):
+    """Energy errors and position differences of treesph against REBOUND at `samples` times."""
+    import rebound
+
+    probe = Simulation.from_scene(scene_path, sets=list(sets), quiet=True, run={"output_dir": outdir})
+    end = end or probe.scene["run"]["end_time"]
+    interval = end / samples
+    sim = Simulation.from_scene(scene_path, sets=list(sets), quiet=True,
+                                run={"output_dir": outdir, "end_time": end, "output_interval": interval})
+    p = sim.particles
+    order = np.argsort(p.ids)
+    reb = rebound.Simulation()
+    reb.G = sim.scene["gravity"]["G"]
+    reb.integrator = "ias15"
+    for k in order:
+        reb.add(m=p.mass[k], x=p.pos[k, 0], y=p.pos[k, 1], z=p.pos[k, 2],
+                vx=p.vel[k, 0], vy=p.vel[k, 1], vz=p.vel[k, 2])
+    e0_reb = reb.energy()
+    ic = sim.scene["initial_conditions"]
+    size = ic["outer_a"] if ic["model"] == "triple" else 1.0
+    rows = []
+    wall_treesph = wall_reb = 0.0
+    for k in range(1, samples + 1):
+        t = k * interval
+        t0 = time.perf_counter()
+        sim.run(until=t)
+        wall_treesph += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        reb.integrate(t, exact_finish_time=1)
+        wall_reb += time.perf_counter() - t0
+        q = sim.particles
+        mine = q.pos[np.argsort(q.ids)]
+        theirs = np.array([[s.x, s.y, s.z] for s in reb.particles])
+        rows.append({"t": t, "energy_treesph": sim.conservation()[0], "energy_rebound": (reb.energy() - e0_reb) / abs(e0_reb),
+                     "position_difference": float(np.abs(mine - theirs).max() / size)})
+    diff = np.array([r["position_difference"] for r in rows])
+    bad = np.flatnonzero(diff > 1e-6)
+    agree = rows[bad[0] - 1]["t"] if bad.size and bad[0] > 0 else (0.0 if bad.size else rows[-1]["t"])
+    return {"scene": str(scene_path), "sets": list(sets), "gravity": sim.scene["gravity"], "steps": sim.step_number,
+            "wall_treesph_s": wall_treesph, "wall_rebound_s": wall_reb, "agree_1e-6_until": agree, "rows": rows,
+            "info": {k: float(v) if isinstance(v, (float, np.floating)) else v for k, v in sim.info.items()}}
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scenes", nargs="+", default=[str(ROOT / "runs" / "triple_nbody.toml"),
+                                                         str(ROOT / "runs" / "plummer_nbody.toml")])
+    parser.add_argument("--samples", type=int, default=64)
+    parser.add_argument("--out", default=str(ROOT / "analysis" / "out"))
+    args = parser.parse_args()
+    os.makedirs(args.out, exist_ok=True)
+    results = []
+    for scene in args.scenes:
+        end = None
+        variants = [["physics.gravity=direct"]]
+        if "plummer" in scene:
+            # unsoftened: close encounters need short steps; a quarter crossing time
+            common = ["initial_conditions.n_particles=256", "integrator.acceleration_factor=0.0005"]
+            variants = [["physics.gravity=direct", *common], ["physics.gravity=tree", *common]]
+            end = 0.707107
+        for sets in variants:
+            r = compare(scene, sets, args.samples, end=end)
+            results.append(r)
+            last = r["rows"][-1]
+            print(f"{pathlib.Path(scene).name:20s} {sets[0]:24s} {r['steps']:7d} steps, treesph {r['wall_treesph_s']:6.1f} s, "
+                  f"REBOUND {r['wall_rebound_s']:6.1f} s | agree to 1e-6 until t = {r['agree_1e-6_until']:.4g} | "
+                  f"at t = {last['t']:.4g}: dE/E treesph {last['energy_treesph']:.2e}, REBOUND "
+                  f"{last['energy_rebound']:.2e}, position difference {last['position_difference']:.2e}", flush=True)
+    with open(os.path.join(args.out, "nbody_rebound.json"), "w") as f:
+        json.dump(results, f, indent=1, default=float)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+    for r in results:
+        label = f"{pathlib.Path(r['scene']).stem} ({r['sets'][0].split('=')[1]})"
+        t = [x["t"] for x in r["rows"]]
+        line, = axes[0].semilogy(t, [max(abs(x["energy_treesph"]), 1e-17) for x in r["rows"]], label=f"treesph, {label}")
+        axes[0].semilogy(t, [max(abs(x["energy_rebound"]), 1e-17) for x in r["rows"]], ":", color=line.get_color(),
+                         label=f"REBOUND IAS15, {label}")
+        axes[1].semilogy(t, [max(x["position_difference"], 1e-17) for x in r["rows"]], color=line.get_color(), label=label)
+    axes[1].axhline(1e-6, color="k", lw=0.8, ls="--")
+    axes[0].set_ylabel("|relative energy error|")
+    axes[1].set_ylabel("max |x_treesph - x_REBOUND| / system size")
+    for ax in axes:
+        ax.set_xlabel("time (G = 1 units)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    png = os.path.join(args.out, "nbody_rebound.png")
+    fig.savefig(png, dpi=110)
+    print(f"chart: {png}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,63 @@
+"""External potentials: a black hole that is not a particle of the run.
+
+`[external] kind = "point_mass"` is Newton's -G M / r about `position`;
+`"paczynski_wiita"` is Paczyński & Wiita's (1980) -G M / (r - r_s), r_s =
+2 G M / c^2 (c in code units from astropy and the run's [units]), which puts
+the innermost stable circular orbit at 3 r_s as in Schwarzschild's metric.
+Particles closer than `accretion_radius` are removed and counted (mass and
+number) in the black hole's record, which every snapshot carries as its
+PartType5 particle.  Whole-array numpy: one evaluation per active set.
+"""
+import numpy as np
+
+#: the black hole's particle ID in snapshots (no gas or dark matter particle gets it)
+BLACK_HOLE_ID = -1
+
+
+class ExternalPotential:
+    def __init__(self, scene):
+        ext = scene["external"]
+        self.kind = ext["kind"]
+        self.mass = float(ext["mass"])
+        self.G = float(scene["gravity"]["G"])
+        self.position = np.zeros(3)
+        self.position[:len(ext["position"])] = ext["position"]
+        self.accretion_radius = float(ext["accretion_radius"])
+        units = scene["units"]
+        from astropy.constants import c
+
+        self.speed_of_light = float(c.cgs.value) / units["velocity_in_cm_per_s"]
+        self.schwarzschild_radius = (2.0 * self.G * self.mass / self.speed_of_light ** 2
+                                     if self.kind == "paczynski_wiita" else 0.0)
+        #: what has fallen in: mass and particle count (restarts read them from PartType5)
+        self.accreted_mass = 0.0
+        self.accreted_count = 0
+
+    def field(self, pos3):
+        """(n, 3) accelerations and (n,) potentials at positions pos3 (n, 3)."""
+        d = np.asarray(pos3, dtype=np.float64) - self.position
+        r = np.sqrt(np.einsum("ij,ij->i", d, d))
+        gm = self.G * (self.mass + self.accreted_mass)     # the hole keeps what it swallows
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # -d phi/dr = -G M / (r - r_s)^2 along d / r (point mass: r_s = 0)
+            gap = r - self.schwarzschild_radius
+            acc = -(gm / (gap * gap * r))[:, None] * d
+            pot = -gm / gap
+        return acc, pot
+
+    def potential_energy(self, pos3, mass):
+        return float(np.sum(mass * self.field(pos3)[1])) if len(mass) else 0.0
+
+    def inside(self, pos3):
+        """Mask of the particles within the accretion radius (or inside r_s, where PW is singular)."""
+        d = np.asarray(pos3, dtype=np.float64) - self.position
+        r2 = np.einsum("ij,ij->i", d, d)
+        edge = max(self.accretion_radius, self.schwarzschild_radius)
+        return r2 < edge * edge if edge > 0.0 else np.zeros(len(r2), dtype=bool)
+
+    def record(self):
+        """The black hole as snapshots store it (PartType5)."""
+        return {"Coordinates": self.position.copy(), "Velocities": np.zeros(3),
+                "Masses": self.mass + self.accreted_mass, "BH_Mass": self.mass + self.accreted_mass,
+                "AccretedMass": self.accreted_mass, "AccretedParticles": self.accreted_count,
+                "ParticleIDs": BLACK_HOLE_ID}
