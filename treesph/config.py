@@ -145,6 +145,13 @@ SCHEMA = {
         "accretion_radius": Field("float", 0.0, minimum=0.0,
                                   doc="particles closer than this are removed and counted; 0 = none"),
     },
+    "relaxation": {
+        "enabled": Field("bool", False, doc="damp velocities toward equilibrium (e.g. a star before an encounter)"),
+        "damping_time": Field("float", 0.0, minimum=0.0,
+                              doc="e-folding time of the damping, code units; 0 = 0.1 x the scene's dynamical time"),
+        "stop_ratio": Field("float", 1e-7, above=0.0,
+                            doc="stop at the first output with E_kin / |E_grav| below this"),
+    },
     "integrator": {
         "timestep": Field("str", "individual", allowed=["individual", "global"]),
         "courant": Field("float", 0.3, above=0.0, maximum=1.0),

@@ -103,6 +103,14 @@ class Simulation:
             from treesph.parallel.decomposition import Domains
 
             self.domains = Domains(self.size)
+        relax = scene["relaxation"]
+        self.damping_time = 0.0
+        self.relaxed = False
+        if relax["enabled"]:
+            self.damping_time = relax["damping_time"] or 0.1 * float(self.info.get("dynamical_time", 0.0))
+            if not self.damping_time > 0:
+                raise ValueError("relaxation.damping_time = 0 needs a scene with a dynamical time (e.g. 'star'); "
+                                 "give relaxation.damping_time > 0")
         self.timings = {"tree": 0.0, "hydro": 0.0, "gravity": 0.0, "integrate": 0.0, "output": 0.0}
         self.updates = 0
 
@@ -642,6 +650,9 @@ class Simulation:
         if self.split_gravity:
             p.vel[active] += p.acc_grav[active] * kg[:, None]
         p.u[active] = p.u_half[active] * self._cooling(0.5 * (t_b + t_e), t_e) + p.du_dt[active] * kh
+        if self.damping_time:
+            # relaxation: v decays as exp(-t / tau) on top of the forces (not a physical run)
+            p.vel[active] *= np.exp(-(self._tau(t_e) - self._tau(t_b)) / self.damping_time)[:, None]
         if self.hydro is not None:
             dt = self.timeline.kick_hydro(self._tau(t_b), self._tau(t_e))  # physical time of the step
             drift = (self.timeline.drift(self._tau(t_b), self._tau(t_e)) if self.timeline.cosmological
@@ -730,7 +741,7 @@ class Simulation:
         if not self._initialised:
             self._initialise()
         end = self.end_ticks if until is None else min(self.end_ticks, int(round(until / self.tick)))
-        while self.time_ticks < end:
+        while self.time_ticks < end and not self.relaxed:
             self.step()
         if not self.quiet:
             self._summary()
@@ -751,6 +762,16 @@ class Simulation:
         if self.external is not None:
             e += self.external.potential_energy(p.pos, p.mass)
         return float(self._sum(e))
+
+    def virial_ratio(self):
+        """E_kin / |E_grav| (self-gravity and any external potential; collective)."""
+        p = self.particles
+        kinetic = float(self._sum(0.5 * np.sum(p.mass * np.einsum("ij,ij->i", p.vel, p.vel))))
+        grav = 0.5 * np.sum(p.mass * p.potential) if self.gravity is not None else 0.0
+        if self.external is not None:
+            grav += self.external.potential_energy(p.pos, p.mass)
+        grav = float(self._sum(grav))
+        return kinetic / abs(grav) if grav != 0.0 else float("inf")
 
     def total_momentum(self):
         p = self.particles
@@ -812,6 +833,11 @@ class Simulation:
             self.comm.Barrier()  # the file is complete before anyone reports or restarts from it
         self.output_number += 1
         self.timings["output"] += wallclock.perf_counter() - t0
+        if self.damping_time:
+            ratio = self.virial_ratio()
+            # a star placed at rest starts with E_kin = 0: judge only after a damping time
+            self.relaxed = self.time >= self.damping_time and ratio < self.scene["relaxation"]["stop_ratio"]
+            self._print(f"relaxation: E_kin / |E_grav| = {ratio:.3g}" + (" - relaxed" if self.relaxed else ""))
         if not self.quiet:
             de, dp = self.conservation()
             lo, hi = self._bin_range()

@@ -1,0 +1,79 @@
+"""Polytropic stars: the Lane-Emden solution, the stretch-mapped star and its relaxation."""
+import pathlib
+
+import numpy as np
+import pytest
+
+from treesph.exact.lane_emden import Polytrope, solve
+from treesph.simulation import Simulation
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("n,xi1,omega", [(1.5, 3.65375, 2.71406), (3.0, 6.89685, 2.01824),
+                                         (1.0, np.pi, np.pi), (0.0, np.sqrt(6.0), 2 * np.sqrt(6.0))])
+def test_lane_emden_surface(n, xi1, omega):
+    xi, theta, dtheta = solve(n)
+    # tables (Chandrasekhar 1939) to their 6 digits; n = 0 and 1 are exact (sqrt 6, pi)
+    tol = 1e-8 if n in (0.0, 1.0) else 5e-6
+    assert xi[-1] == pytest.approx(xi1, abs=tol * xi1)
+    assert -xi[-1] ** 2 * dtheta[-1] == pytest.approx(omega, rel=2e-5 if tol > 1e-8 else 1e-7)
+
+
+def test_lane_emden_against_scipy():
+    from scipy.integrate import solve_ivp
+
+    n = 1.5
+    xi, theta, _ = solve(n)
+    x0 = 1e-4
+    ref = solve_ivp(lambda x, y: [y[1], -np.clip(y[0], 0, None) ** n - 2 * y[1] / x], (x0, 3.6),
+                    [1 - x0 ** 2 / 6, -x0 / 3], rtol=1e-12, atol=1e-14, dense_output=True)
+    grid = np.linspace(0.5, 3.6, 20)
+    assert np.abs(np.interp(grid, xi, theta) - ref.sol(grid)[0]).max() < 1e-7
+
+
+def test_polytrope_mass_and_hydrostatic_balance():
+    star = Polytrope(3.0, 2.0, 1.5, G=1.0)
+    r = np.linspace(0, star.radius, 20001)
+    mass = np.trapezoid(4 * np.pi * r ** 2 * star.density(r), r)
+    assert mass == pytest.approx(2.0, rel=1e-5)
+    # dP/dr = -G M(r) rho / r^2 inside
+    for x in (0.2, 0.5, 0.8):
+        rr, dr = x * star.radius, 1e-5
+        dPdr = (star.pressure(rr + dr) - star.pressure(rr - dr)) / (2 * dr)
+        assert dPdr == pytest.approx(-star.G * star.enclosed_mass(rr) * star.density(rr) / rr ** 2, rel=1e-3)
+
+
+def test_stretch_mapped_star_follows_lane_emden(tmp_path):
+    sim = Simulation.from_scene(ROOT / "runs" / "star_relax.toml", sets=["initial_conditions.n_particles=2000"],
+                                quiet=True, run={"output_dir": str(tmp_path)})
+    sim._initialise()
+    p, star = sim.particles, sim.info["polytrope"]
+    r = np.linalg.norm(p.pos, axis=1)
+    order = np.argsort(r)
+    fraction = (np.arange(p.n) + 0.5) / p.n
+    # the map is exact: the k-th particle out encloses (k + 1/2) / N of the mass
+    assert np.abs(star.enclosed_mass(r[order]) / star.mass - fraction).max() < 1e-12
+    # SPH's density of the mapped lattice, 10-80% of the mass: measured median 0.988, range 0.886-1.071
+    ratio = p.rho[order] / star.density(r[order])
+    middle = (fraction > 0.1) & (fraction < 0.8)
+    assert np.median(ratio[middle]) == pytest.approx(1.0, abs=0.03)
+    assert 0.8 < ratio[middle].min() and ratio[middle].max() < 1.15
+    # gravitational energy against -3/(5 - n) G M^2 / R: measured -0.8504 for -0.8571
+    assert 0.5 * np.sum(p.mass * p.potential) == pytest.approx(star.binding_energy, rel=0.02)
+
+
+def test_relaxation_settles_a_small_star(tmp_path):
+    sim = Simulation.from_scene(ROOT / "runs" / "star_relax.toml",
+                                sets=["initial_conditions.n_particles=1000", "run.end_time=4.0",
+                                      "relaxation.stop_ratio=1e-5"], quiet=True, run={"output_dir": str(tmp_path)})
+    sim.run()
+    p, star = sim.particles, sim.info["polytrope"]
+    assert sim.virial_ratio() < 1e-4
+    com = np.sum(p.mass[:, None] * p.pos, axis=0) / p.mass.sum()
+    r = np.sort(np.linalg.norm(p.pos - com, axis=1))
+    fraction = (np.arange(p.n) + 0.5) / p.n
+    middle = (fraction > 0.1) & (fraction < 0.9)
+    # the relaxed star keeps the polytrope's mass-radius relation over 10-90% of its mass: measured
+    # 5.2% at most with 1000 particles (virial ratio 1.1e-5 at t = 4 t_dyn)
+    assert np.abs(r[middle] / star.radius_of_mass(fraction[middle]) - 1.0).max() < 0.08
