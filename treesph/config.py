@@ -156,6 +156,8 @@ SCHEMA = {
         "timestep": Field("str", "individual", allowed=["individual", "global"]),
         "courant": Field("float", 0.3, above=0.0, maximum=1.0),
         "acceleration_factor": Field("float", 0.25, above=0.0),
+        "orbit_factor": Field("float", 1e-3, above=0.0,
+                              doc="with an external potential: dt <= this x sqrt(r^3 / (G M_hole))"),
         "max_timestep": Field("float", 0.0, minimum=0.0, doc="0 = the output interval"),
         "max_bins": Field("int", 40, minimum=1, maximum=50),
         "limiter": Field("bool", True, doc="Saitoh & Makino (2009): neighbours' steps differ by <= 4x"),
@@ -183,6 +185,8 @@ SCHEMA = {
         "progress_interval": Field("float", 5.0, above=0.0, doc="seconds between progress lines"),
     },
     "units": {
+        "system": Field("str", "custom", allowed=["custom", "solar"],
+                        doc="solar: solar masses and radii with G = 1 (astropy constants); custom: the three below"),
         "length_in_cm": Field("float", 1.0, above=0.0),
         "mass_in_g": Field("float", 1.0, above=0.0),
         "velocity_in_cm_per_s": Field("float", 1.0, above=0.0),
@@ -285,6 +289,8 @@ def validate_scene(raw, source="scene", default_name="scene"):
         scene["hydro"]["eta"] = DEFAULT_ETA[scene["hydro"]["kernel"]]
     run = scene["run"]
     cosmo = scene["cosmology"]
+    if scene["units"]["system"] == "solar":
+        _solar_units(scene, source)
     if cosmo["enabled"]:
         _cosmological(scene, source)
     elif run["end_time"] <= 0.0:
@@ -341,6 +347,21 @@ def _cosmological(scene, source):
     if cosmo["model"] == "eds" and (cosmo["omega_matter"] != 1.0 or cosmo["omega_lambda"] != 0.0):
         raise SceneError(f"{source}: cosmology.model = 'eds' has omega_matter = 1, omega_lambda = 0; got "
                          f"{cosmo['omega_matter']}, {cosmo['omega_lambda']}")
+
+
+def _solar_units(scene, source):
+    """Solar masses, solar radii and G = 1: the velocity unit is sqrt(G M_sun / R_sun) (437 km/s),
+    the time unit sqrt(R_sun^3 / (G M_sun)) (1593 s), from astropy's constants."""
+    from astropy import constants
+
+    if scene["gravity"]["G"] != 1.0:
+        raise SceneError(f"{source}: units.system = 'solar' has G = 1; got gravity.G = {scene['gravity']['G']}")
+    if scene["cosmology"]["enabled"]:
+        raise SceneError(f"{source}: units.system = 'solar' is for Newtonian runs; cosmology.enabled = true")
+    length = constants.R_sun.cgs.value
+    mass = constants.M_sun.cgs.value
+    scene["units"].update(length_in_cm=length, mass_in_g=mass,
+                          velocity_in_cm_per_s=(constants.G.cgs.value * mass / length) ** 0.5)
 
 
 def _cross_checks(scene):

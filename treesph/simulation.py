@@ -522,6 +522,12 @@ class Simulation:
                     phi = phi + self.external.field(p.pos[active])[1]
                 by_potential = integ["acceleration_factor"] * np.sqrt(np.abs(phi)) / amag
                 dt = np.where(gas & (self.hydro is not None), dt, np.minimum(dt, by_potential))
+        if self.external is not None:
+            # the orbit about the hole: leapfrog's energy error is ~ (omega dt)^2 of the orbital
+            # energy, which dwarfs a star's binding energy near pericentre
+            d = p.pos[active] - self.external.position
+            r3 = np.einsum("ij,ij->i", d, d) ** 1.5
+            dt = np.minimum(dt, integ["orbit_factor"] * np.sqrt(r3 / (self.external.G * self.external.mass)))
         # to the time variable (tau = a^alpha in comoving runs), capped at dt_max and the expansion limit
         dt = dt * self.timeline.dtau_dt(tau)
         if self.timeline.cosmological:
@@ -854,7 +860,7 @@ class Simulation:
     def _errors(self, de, dp):
         # the energy of a comoving run is not conserved (no Layzer-Irvine term is tracked)
         parts = [] if self.timeline.cosmological else [f"dE/E = {de:.2e}"]
-        if dp is not None:
+        if dp is not None and self.external is None:   # an external potential takes momentum
             parts.append(f"dp = {dp:.2e}")
         return ", ".join(parts)
 

@@ -45,6 +45,7 @@ from libc.math cimport sqrt, fabs
 
 from treesph.hydro.kernels cimport kernel_f, kernel_norm, kernel_support
 from treesph.hydro.smoothing cimport h_step, pow_int
+from treesph.tree.hot cimport min_image
 
 cnp.import_array()
 
@@ -52,13 +53,6 @@ KERNELS = {"m4": 0, "m6": 1, "wendland_c2": 2, "wendland_c4": 3, "wendland_c6": 
 SYMMETRISATIONS = {"variational": 0, "standard": 1, "owen": 2}
 
 
-cdef inline double _min_image(double dx, double L) noexcept nogil:
-    if L > 0.0:
-        if dx > 0.5 * L:
-            dx -= L
-        elif dx < -0.5 * L:
-            dx += L
-    return dx
 
 
 
@@ -187,9 +181,9 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
                     S[a] = 0.0
                 for k in range(offsets[i], offsets[i + 1]):
                     j = index[k]
-                    dx = _min_image(pos[i, 0] - pos[j, 0], Lx)
-                    dy = _min_image(pos[i, 1] - pos[j, 1], Ly)
-                    dz = _min_image(pos[i, 2] - pos[j, 2], Lz)
+                    dx = min_image(pos[i, 0] - pos[j, 0], Lx)
+                    dy = min_image(pos[i, 1] - pos[j, 1], Ly)
+                    dz = min_image(pos[i, 2] - pos[j, 2], Lz)
                     q2 = _metric_apply(Mi, dx, dy, dz, Mr)
                     if q2 >= R * R * hh * hh:
                         continue
@@ -304,9 +298,9 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
                 j = index[k]
                 if j == i:
                     continue
-                dx = _min_image(pos[i, 0] - pos[j, 0], Lx)
-                dy = _min_image(pos[i, 1] - pos[j, 1], Ly)
-                dz = _min_image(pos[i, 2] - pos[j, 2], Lz)
+                dx = min_image(pos[i, 0] - pos[j, 0], Lx)
+                dy = min_image(pos[i, 1] - pos[j, 1], Ly)
+                dz = min_image(pos[i, 2] - pos[j, 2], Lz)
                 r2 = dx * dx + dy * dy + dz * dz
                 if r2 == 0.0:
                     continue

@@ -31,6 +31,7 @@ from libc.math cimport sqrt, fabs
 
 from treesph.hydro.kernels cimport kernel_f, kernel_norm, kernel_support
 from treesph.hydro.smoothing cimport h_step, pow_int
+from treesph.tree.hot cimport min_image
 
 cnp.import_array()
 
@@ -60,13 +61,6 @@ def evaluate_kernel(str kernel, int dim, q, double h=1.0):
     return w, dw
 
 
-cdef inline double _min_image(double dx, double L) noexcept nogil:
-    if L > 0.0:
-        if dx > 0.5 * L:
-            dx -= L
-        elif dx < -0.5 * L:
-            dx += L
-    return dx
 
 
 
@@ -124,9 +118,9 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
                 count = 0.0
                 for k in range(offsets[i], offsets[i + 1]):
                     j = index[k]
-                    dx = _min_image(pos[i, 0] - pos[j, 0], Lx)
-                    dy = _min_image(pos[i, 1] - pos[j, 1], Ly)
-                    dz = _min_image(pos[i, 2] - pos[j, 2], Lz)
+                    dx = min_image(pos[i, 0] - pos[j, 0], Lx)
+                    dy = min_image(pos[i, 1] - pos[j, 1], Ly)
+                    dz = min_image(pos[i, 2] - pos[j, 2], Lz)
                     r2 = dx * dx + dy * dy + dz * dz
                     if r2 >= H2:
                         continue
@@ -225,9 +219,9 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
                 if j == i:
                     continue
                 Hj = R * h[j]
-                dx = _min_image(pos[i, 0] - pos[j, 0], Lx)
-                dy = _min_image(pos[i, 1] - pos[j, 1], Ly)
-                dz = _min_image(pos[i, 2] - pos[j, 2], Lz)
+                dx = min_image(pos[i, 0] - pos[j, 0], Lx)
+                dy = min_image(pos[i, 1] - pos[j, 1], Ly)
+                dz = min_image(pos[i, 2] - pos[j, 2], Lz)
                 r2 = dx * dx + dy * dy + dz * dz
                 Hmax = Hi if Hi > Hj else Hj
                 if r2 >= Hmax * Hmax or r2 == 0.0:

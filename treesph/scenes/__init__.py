@@ -4,7 +4,7 @@
 * ``check(scene)``: cross-checks against the rest of the scene (SceneError),
 * ``build(scene)``: (ParticleSet, periods (d,) with inf on open axes, info dict).
 """
-from treesph.scenes import nbody, noh, sedov, shocktube, star, vortex, zeldovich
+from treesph.scenes import nbody, noh, sedov, shocktube, star, tde, vortex, zeldovich
 
 GENERATORS = {
     "shocktube": shocktube,
@@ -14,4 +14,5 @@ GENERATORS = {
     "vortex": vortex,
     "nbody": nbody,
     "star": star,
+    "tde": tde,
 }

@@ -1,0 +1,235 @@
+"""What a tidal-disruption run produced, from its snapshots alone.
+
+    python analysis/tde.py OUTDIR [--out analysis/out]           # one run (e.g. treesph run runs/tde.toml)
+    python analysis/tde.py --scan [--betas 0.6 0.8 1 1.5 2 3] [--polytropes 1.5 3] [--n 1000]
+
+For one run: against time, the star's energies in its centre-of-mass frame
+(kinetic, gravitational, thermal, total; disruption = the first snapshot where
+the total turns positive, as Sponholz defines it), its central density and the
+principal axes of its inertia tensor (Sponholz's plots), the self-bound remnant
+and the mass bound to the hole; at the last snapshot the debris energy
+distribution dM/deps against the frozen-in width Delta E = G M_bh R_* / r_t^2,
+and the fallback rate Mdot(t) by two routes: Kepler's third law from each
+particle's energy, and REBOUND (IAS15) integrating the bound debris as test
+particles about the hole until each returns to pericentre; the late-time slope
+of Mdot against -5/3.  With --scan: Delta M / M against beta for each polytrope
+(gamma = 5/3 for n = 1.5, 4/3 for n = 3) and the critical beta of full
+disruption (remnant below 1% of the star), against Guillochon & Ramirez-Ruiz
+(2013): 0.9 and 1.85.  Writes tde.json and tde.png (or tde_scan.*).
+"""
+import argparse
+import json
+import os
+import pathlib
+import time
+
+import numpy as np
+
+from treesph.io import load
+from treesph.scenes import tde
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def star_state(snap):
+    """Energies of the gas in its own centre-of-mass frame, central density, inertia axes."""
+    g = snap.raw
+    m, x, v, u, phi = (np.asarray(g[k], dtype=np.float64)
+                       for k in ("Masses", "Coordinates", "Velocities", "InternalEnergy", "Potential"))
+    bound, xc, vc = tde.remnant(snap)
+    sel = bound if bound.sum() > 0.01 * len(m) else np.ones(len(m), dtype=bool)
+    xc = np.sum(m[sel, None] * x[sel], axis=0) / m[sel].sum()
+    vc = np.sum(m[sel, None] * v[sel], axis=0) / m[sel].sum()
+    kinetic = 0.5 * np.sum(m * np.einsum("ij,ij->i", v - vc, v - vc))
+    grav = 0.5 * np.sum(m * phi)
+    thermal = np.sum(m * u)
+    d = x[sel] - xc
+    inertia = np.einsum("n,ni,nj->ij", m[sel], d, d) / m[sel].sum()
+    axes = np.sqrt(np.sort(np.linalg.eigvalsh(inertia))[::-1])
+    rho = np.sort(np.asarray(g["Density"]))[::-1]
+    eps = tde.orbital_energies(snap)
+    return {"t": float(snap.header["Time"]), "kinetic": kinetic, "gravitational": grav, "thermal": thermal,
+            "total": kinetic + grav + thermal, "central_density": float(np.mean(rho[:max(1, len(rho) // 100)])),
+            "axes": axes.tolist(), "remnant_fraction": float(m[bound].sum() / m.sum()),
+            "bound_to_hole": float(m[eps < 0].sum() / m.sum()),
+            "accreted": float(np.asarray(snap.black_hole["AccretedMass"]).ravel()[0])}
+
+
+def rebound_returns(snap, samples=200):
+    """Times at which REBOUND (IAS15) brings each bound debris particle of `snap` back to
+    pericentre: the first sign change of r . v from - to + (apocentre passed), one small
+    simulation per particle (a shared one would step everyone at the smallest pericentre's
+    pace), sampled on a geometric grid to 1.5x the particle's Keplerian return time."""
+    import rebound
+
+    g = snap.raw
+    bh = snap.black_hole
+    GM = float(np.asarray(bh["BH_Mass"]).ravel()[0]) * snap.scene["gravity"]["G"]
+    x0 = np.asarray(bh["Coordinates"]).reshape(3)
+    eps = tde.orbital_energies(snap)
+    idx = np.flatnonzero(eps < 0)
+    returned = np.full(len(idx), np.nan)
+    t0 = float(snap.header["Time"])
+    for k, i in enumerate(idx):
+        r, v = g["Coordinates"][i] - x0, g["Velocities"][i]
+        period = 2.0 * np.pi * GM * (-2.0 * eps[i]) ** -1.5
+        sim = rebound.Simulation()
+        sim.integrator = "ias15"
+        sim.add(m=GM)
+        sim.add(m=0.0, x=r[0], y=r[1], z=r[2], vx=v[0], vy=v[1], vz=v[2])
+        q = sim.particles[1]
+        previous, t_prev, apocentre = float(np.dot(r, v)), 0.0, float(np.dot(r, v)) < 0
+        for t in np.geomspace(1e-3 * period, 1.5 * period, samples):
+            sim.integrate(t, exact_finish_time=1)
+            now = q.x * q.vx + q.y * q.vy + q.z * q.vz
+            if not apocentre and now < 0:
+                apocentre = True
+            elif apocentre and previous < 0 <= now:
+                returned[k] = t0 + t_prev + previous / (previous - now) * (t - t_prev)
+                break
+            previous, t_prev = now, t
+    return returned, idx
+
+
+def one_run(outdir, out):
+    snaps = sorted(pathlib.Path(outdir).glob("snapshot_*.hdf5"))
+    if not snaps:
+        raise SystemExit(f"no snapshots in {outdir}")
+    first = load(snaps[0])
+    scene = first.scene
+    ic = scene["initial_conditions"]
+    G, M_bh = scene["gravity"]["G"], scene["external"]["mass"]
+    r_t = ic["star_radius"] * (M_bh / ic["star_mass"]) ** (1.0 / 3.0)
+    _, _, t_peri = tde.orbit_state(G * M_bh, r_t / ic["beta"], ic["eccentricity"], ic["start_distance"] * r_t)
+    states = [star_state(load(s)) for s in snaps]
+    disrupted = next((s["t"] for s in states if s["total"] > 0), None)
+    last = load(snaps[-1])
+    eps = tde.orbital_energies(last)
+    m = np.asarray(last.raw["Masses"])
+    dE = G * M_bh * ic["star_radius"] / r_t ** 2
+    spread = float(np.std(eps))
+    # fallback: Kepler's third law from each bound particle's energy (time since pericentre)
+    t_kep, mdot_kep = tde.fallback_rate(eps, m, G * M_bh)
+    late = t_kep > 3 * t_kep[np.argmax(mdot_kep)]
+    slope = float(np.polyfit(np.log(t_kep[late & (mdot_kep > 0)]), np.log(mdot_kep[late & (mdot_kep > 0)]), 1)[0]) \
+        if np.count_nonzero(late & (mdot_kep > 0)) > 3 else float("nan")
+    # REBOUND: the bound debris as test particles, their actual returns to pericentre
+    t0 = time.perf_counter()
+    returned, idx = rebound_returns(last)
+    wall_reb = time.perf_counter() - t0
+    kepler_return = t_peri + 2 * np.pi * G * M_bh * (-2 * eps[idx]) ** -1.5
+    ok = np.isfinite(returned)
+    agreement = float(np.median(np.abs((returned[ok] - t_peri) / (kepler_return[ok] - t_peri) - 1.0))) if ok.any() \
+        else float("nan")
+    result = {"run": str(outdir), "beta": ic["beta"], "n": ic["polytropic_index"], "particles": len(m),
+              "pericentre_time": t_peri, "disruption_time": disrupted, "states": states,
+              "mass_lost": 1.0 - states[-1]["remnant_fraction"], "bound_to_hole": states[-1]["bound_to_hole"],
+              "energy_spread": spread, "frozen_in_spread": dE, "spread_over_frozen_in": spread / dE,
+              "fallback_slope": slope, "rebound_returned": int(ok.sum()), "rebound_bound": int(len(idx)),
+              "rebound_vs_kepler_median": agreement, "wall_rebound_s": wall_reb}
+    print(f"{outdir}: beta = {ic['beta']}, n = {ic['polytropic_index']}, {len(m)} particles, pericentre at "
+          f"t = {t_peri:.3g}; disrupted (E > 0) at t = {disrupted}; Delta M / M = {result['mass_lost']:.3f}, bound to "
+          f"the hole {result['bound_to_hole']:.3f}; dM/deps width (std) {spread:.3g} = {spread / dE:.2f} Delta E; "
+          f"fallback slope {slope:.2f} (-5/3); REBOUND returns of {ok.sum()}/{len(idx)} bound particles agree with "
+          f"Kepler to {agreement:.2e} (median) in {wall_reb:.1f} s", flush=True)
+    os.makedirs(out, exist_ok=True)
+    with open(os.path.join(out, "tde.json"), "w") as f:
+        json.dump(result, f, indent=1, default=float)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(2, 2, figsize=(11, 8))
+    t = [s["t"] for s in states]
+    for key in ("kinetic", "gravitational", "thermal", "total"):
+        ax[0, 0].plot(t, [s[key] for s in states], label=key)
+    ax[0, 0].axvline(t_peri, color="k", ls=":", lw=0.8)
+    ax[0, 0].set_title("star's energies (its centre-of-mass frame)", fontsize=9)
+    ax[0, 0].legend(fontsize=8)
+    ax[0, 1].semilogy(t, [s["central_density"] for s in states], label="central density")
+    for k in range(3):
+        ax[0, 1].semilogy(t, [s["axes"][k] for s in states], label=f"inertia axis {k + 1}")
+    ax[0, 1].axvline(t_peri, color="k", ls=":", lw=0.8)
+    ax[0, 1].legend(fontsize=8)
+    ax[0, 1].set_title("central density and principal axes", fontsize=9)
+    for a in (ax[0, 0], ax[0, 1]):
+        a.set_xlabel("time")
+    ax[1, 0].hist(eps / dE, bins=60, weights=m, histtype="step")
+    ax[1, 0].axvline(-1, color="k", ls=":")
+    ax[1, 0].axvline(1, color="k", ls=":")
+    ax[1, 0].set_xlabel("specific orbital energy / (G M_bh R_* / r_t^2)")
+    ax[1, 0].set_ylabel("dM")
+    ax[1, 0].set_title("debris energies at the last snapshot", fontsize=9)
+    ax[1, 1].loglog(t_kep, mdot_kep, label="Kepler from dM/deps")
+    if ok.any():
+        edges = np.geomspace(np.nanmin(returned[ok] - t_peri), np.nanmax(returned[ok] - t_peri), 41)
+        counts, _ = np.histogram(returned[ok] - t_peri, bins=edges, weights=m[idx][ok])
+        ax[1, 1].loglog(np.sqrt(edges[1:] * edges[:-1]), counts / np.diff(edges), "o", ms=3, label="REBOUND returns")
+    tt = t_kep[late] if late.any() else t_kep
+    ax[1, 1].loglog(tt, mdot_kep[late][0] * (tt / tt[0]) ** (-5 / 3) if late.any() else tt * np.nan, "k--",
+                    label="t^-5/3")
+    ax[1, 1].set_xlabel("time since pericentre")
+    ax[1, 1].set_ylabel("Mdot")
+    ax[1, 1].legend(fontsize=8)
+    fig.tight_layout()
+    png = os.path.join(out, "tde.png")
+    fig.savefig(png, dpi=110)
+    print(f"chart: {png}")
+    return result
+
+
+def scan(betas, polytropes, n, out):
+    from treesph.simulation import Simulation
+
+    rows = []
+    for index in polytropes:
+        gamma = 1.0 + 1.0 / index
+        for beta in betas:
+            r_t = 100.0
+            t_peri = tde.orbit_state(1e6, r_t / beta, 1.0, 3.0 * r_t)[2]
+            end = float(np.ceil(t_peri + 10.0))
+            outdir = pathlib.Path(out) / f"scan_n{index}_b{beta}"
+            sets = [f"initial_conditions.polytropic_index={index}", f"hydro.gamma={gamma!r}",
+                    f"initial_conditions.beta={beta}", f"initial_conditions.n_particles={n}",
+                    f"run.end_time={end}", "run.output_interval=1.0"]
+            t0 = time.perf_counter()
+            Simulation.from_scene(ROOT / "runs" / "tde.toml", sets=sets, quiet=True,
+                                  run={"output_dir": str(outdir)}).run()
+            wall = time.perf_counter() - t0
+            snap = load(sorted(outdir.glob("snapshot_*.hdf5"))[-1])
+            bound, _, _ = tde.remnant(snap)
+            m = snap.raw["Masses"]
+            lost = 1.0 - m[bound].sum() / m.sum()
+            rows.append({"n": index, "beta": beta, "mass_lost": float(lost), "wall_s": wall})
+            print(f"n = {index}, beta = {beta}: Delta M / M = {lost:.3f} ({wall:.0f} s)", flush=True)
+    critical = {}
+    for index in polytropes:
+        full = [r["beta"] for r in rows if r["n"] == index and r["mass_lost"] > 0.99]
+        critical[index] = min(full) if full else None
+    print(f"critical beta (Delta M / M > 0.99): {critical}  (Guillochon & Ramirez-Ruiz 2013: 0.9 for n = 1.5, "
+          f"1.85 for n = 3)")
+    with open(os.path.join(out, "tde_scan.json"), "w") as f:
+        json.dump({"rows": rows, "critical_beta": critical}, f, indent=1)
+    return rows
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("outdir", nargs="?")
+    parser.add_argument("--scan", action="store_true")
+    parser.add_argument("--betas", type=float, nargs="+", default=[0.6, 0.8, 1.0, 1.5, 2.0, 3.0])
+    parser.add_argument("--polytropes", type=float, nargs="+", default=[1.5, 3.0])
+    parser.add_argument("--n", type=int, default=1000)
+    parser.add_argument("--out", default=str(ROOT / "analysis" / "out"))
+    args = parser.parse_args()
+    if args.scan:
+        scan(args.betas, args.polytropes, args.n, args.out)
+    elif args.outdir:
+        one_run(args.outdir, args.out)
+    else:
+        parser.error("give a run's output directory, or --scan")
+
+
+if __name__ == "__main__":
+    main()

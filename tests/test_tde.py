@@ -1,0 +1,110 @@
+"""Tidal disruptions at low resolution: the orbit against REBOUND, a full disruption at beta = 3,
+a distant passage at beta = 0.3 (gamma = 5/3)."""
+import pathlib
+
+import numpy as np
+import pytest
+
+from treesph.config import SceneError, load_scene
+from treesph.io import load
+from treesph.scenes import tde
+from treesph.simulation import Simulation
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return str(tmp_path_factory.mktemp("stars"))
+
+
+def encounter(tmp_path, cache, beta, start, end, interval, *sets):
+    return Simulation.from_scene(ROOT / "runs" / "tde.toml", quiet=True,
+                                 sets=["initial_conditions.n_particles=500", f"initial_conditions.beta={beta}",
+                                       f"initial_conditions.start_distance={start}", f"initial_conditions.star_cache={cache}",
+                                       "initial_conditions.relax_time=4.0", f"run.end_time={end}",
+                                       f"run.output_interval={interval}", *sets],
+                                 run={"output_dir": str(tmp_path)})
+
+
+def test_orbit_placement_matches_rebound():
+    import rebound
+
+    GM, r_p = 1e6, 100.0
+    pos, vel, t_peri = tde.orbit_state(GM, r_p, 1.0, 300.0)
+    assert np.linalg.norm(pos) == pytest.approx(300.0)
+    assert 0.5 * vel @ vel - GM / 300.0 == pytest.approx(0.0, abs=1e-9 * GM / 300.0)     # parabolic
+    sim = rebound.Simulation()
+    sim.integrator = "ias15"
+    sim.add(m=GM)
+    sim.add(m=0.0, x=pos[0], y=pos[1], z=pos[2], vx=vel[0], vy=vel[1], vz=vel[2])
+    sim.integrate(t_peri, exact_finish_time=1)
+    q = sim.particles[1]
+    # Barker's equation puts pericentre (r_p, 0) at t_peri
+    assert np.hypot(q.x - r_p, q.y) < 1e-8 * r_p
+    pos, vel, t_e = tde.orbit_state(GM, r_p, 0.5, 250.0)
+    sim = rebound.Simulation()
+    sim.add(m=GM)
+    sim.add(m=0.0, x=pos[0], y=pos[1], vx=vel[0], vy=vel[1])
+    sim.integrate(t_e, exact_finish_time=1)
+    assert np.hypot(sim.particles[1].x - r_p, sim.particles[1].y) < 1e-8 * r_p
+
+
+def test_centre_of_mass_follows_rebound_before_pericentre(tmp_path, cache):
+    import rebound
+
+    sim = encounter(tmp_path, cache, 1.0, 3.0, 3.0, 0.5)
+    p = sim.particles
+    x0 = np.sum(p.mass[:, None] * p.pos, axis=0) / p.mass.sum()
+    v0 = np.sum(p.mass[:, None] * p.vel, axis=0) / p.mass.sum()
+    reb = rebound.Simulation()
+    reb.integrator = "ias15"
+    reb.add(m=1e6)
+    reb.add(m=0.0, x=x0[0], y=x0[1], z=x0[2], vx=v0[0], vy=v0[1], vz=v0[2])
+    sim.run()
+    worst = 0.0
+    for k in range(1, 7):       # t = 0.5 ... 3.0, pericentre at 3.33
+        snap = load(tmp_path / f"snapshot_{k:04d}.hdf5")
+        m, x = snap.raw["Masses"], snap.raw["Coordinates"]
+        com = np.sum(m[:, None] * x, axis=0) / m.sum()
+        reb.integrate(float(snap.header["Time"]), exact_finish_time=1)
+        q = reb.particles[1]
+        worst = max(worst, np.linalg.norm(com - [q.x, q.y, q.z]) / np.linalg.norm(com))
+    # tidal forces on an extended star move its centre of mass off the point-mass orbit at
+    # order (R/r)^2; measured 1.4e-7 of the distance at t = 0.5 growing to 6.4e-6 at 0.9 t_peri
+    assert worst < 5e-5, worst
+
+
+def test_full_disruption_at_beta_3(tmp_path, cache):
+    sim = encounter(tmp_path, cache, 3.0, 3.0, 6.0, 1.0, "integrator.orbit_factor=0.003").run()
+    snap = load(tmp_path / "snapshot_0006.hdf5")
+    bound, _, _ = tde.remnant(snap)
+    m = snap.raw["Masses"]
+    eps = tde.orbital_energies(snap)
+    # the star is gone: its peak density fell 150x (1.25 -> 0.0084 at 2.7 t_dyn after pericentre);
+    # what the bound-set iteration still finds (14% at 500 particles) is a loose, marginally
+    # self-bound piece of the stream, not a star; about half the debris is bound to the hole
+    assert snap.raw["Density"].max() < 0.02 * load(tmp_path / "snapshot_0000.hdf5").raw["Density"].max()
+    assert m[bound].sum() / m.sum() < 0.25
+    assert m[eps < 0].sum() / m.sum() == pytest.approx(0.5, abs=0.1)
+    assert sim.info["pericentre"] == pytest.approx(100.0 / 3.0)
+
+
+def test_distant_passage_at_beta_0_3_leaves_the_star(tmp_path, cache):
+    sim = encounter(tmp_path, cache, 0.3, 5.0, 10.0, 1.0).run()
+    assert sim.info["pericentre_time"] < 8.0
+    snap = load(tmp_path / "snapshot_0010.hdf5")
+    bound, _, _ = tde.remnant(snap)
+    m = snap.raw["Masses"]
+    assert m[bound].sum() / m.sum() > 0.95
+
+
+def test_tde_scene_errors_name_the_key():
+    with pytest.raises(SceneError, match="external.kind"):
+        load_scene(ROOT / "runs" / "tde.toml", sets=["external.kind=none"])
+    with pytest.raises(SceneError, match="start_distance = 2.0 r_t must lie outside the pericentre"):
+        load_scene(ROOT / "runs" / "tde.toml", sets=["initial_conditions.beta=0.3", "initial_conditions.start_distance=2.0"])
+    with pytest.raises(SceneError, match="hydro.gamma"):
+        load_scene(ROOT / "runs" / "tde.toml", sets=["initial_conditions.polytropic_index=3"])
+    with pytest.raises(SceneError, match="units.system = 'solar' has G = 1"):
+        load_scene(ROOT / "runs" / "tde.toml", sets=["gravity.G=2.0"])

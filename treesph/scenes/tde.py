@@ -1,0 +1,214 @@
+"""A tidal disruption: a relaxed polytropic star on a parabolic (or elliptic) orbit about a
+black hole, the [external] potential of the scene (Benz & Fulbright's and Sponholz's scene).
+
+The star is the last snapshot of a relaxation run of the 'star' scene with this
+scene's hydro, gravity and viscosity settings (velocity damping until
+E_kin / |E_grav| < `relax_stop_ratio` or `relax_time` dynamical times), cached
+under `star_cache` by its parameters, so a beta scan relaxes once.  Its centre
+of mass is placed analytically on the orbit of pericentre r_p = r_t / beta,
+r_t = R_* (M_bh / M_*)^(1/3), at distance `start_distance` r_t on the way in:
+r = p / (1 + e cos f), p = r_p (1 + e), v = sqrt(G M_bh / p) (-sin f, e + cos f)
+(the hole is fixed, so the orbit is about G M_bh alone).  info["pericentre_time"]
+is when the centre of mass would reach pericentre (Barker's equation for e = 1,
+Kepler's for e < 1).
+"""
+import hashlib
+import json
+import os
+import pathlib
+import shutil
+import tempfile
+
+import numpy as np
+
+from treesph.config import Field, SceneError
+from treesph.exact.lane_emden import Polytrope
+from treesph.particles import GAS, ParticleSet
+
+PARAMETERS = {
+    "polytropic_index": Field("float", 1.5, minimum=0.0, maximum=4.9),
+    "star_mass": Field("float", 1.0, above=0.0),
+    "star_radius": Field("float", 1.0, above=0.0),
+    "n_particles": Field("int", 2000, minimum=100),
+    "beta": Field("float", 1.0, above=0.0, doc="penetration factor r_t / r_p"),
+    "eccentricity": Field("float", 1.0, minimum=0.0, maximum=1.0),
+    "start_distance": Field("float", 3.0, above=1.0, doc="initial distance of the star's centre, in r_t"),
+    "relax_time": Field("float", 10.0, above=0.0, doc="longest relaxation, in dynamical times"),
+    "relax_stop_ratio": Field("float", 1e-5, above=0.0),
+    "star_cache": Field("str", "out/stars", doc="where relaxed stars are kept"),
+}
+
+
+def check(scene):
+    if scene["scene"]["dimension"] != 3:
+        raise SceneError(f"initial_conditions = 'tde' is 3D, got scene.dimension = {scene['scene']['dimension']}")
+    if scene["external"]["kind"] == "none":
+        raise SceneError("initial_conditions = 'tde' needs a black hole: set external.kind = 'point_mass' or "
+                         "'paczynski_wiita' and external.mass")
+    if scene["physics"]["gravity"] != "tree" or scene["physics"]["hydro"] == "none":
+        raise SceneError(f"initial_conditions = 'tde' needs physics.gravity = 'tree' and hydro, got "
+                         f"{scene['physics']['gravity']!r}, {scene['physics']['hydro']!r}")
+    ic = scene["initial_conditions"]
+    n = ic["polytropic_index"]
+    if n <= 0 or abs(scene["hydro"]["gamma"] - (1.0 + 1.0 / n)) > 1e-9:
+        raise SceneError(f"hydro.gamma = {scene['hydro']['gamma']} must be 1 + 1/n = {1 + 1 / n if n else 'inf'} "
+                         f"for initial_conditions.polytropic_index = {n}")
+    if not ic["start_distance"] * ic["beta"] > 1.0:
+        raise SceneError(f"initial_conditions.start_distance = {ic['start_distance']} r_t must lie outside the "
+                         f"pericentre r_t / beta = {1.0 / ic['beta']:.4g} r_t")
+    e = ic["eccentricity"]
+    if e < 1.0:
+        r_t = ic["star_radius"] * (scene["external"]["mass"] / ic["star_mass"]) ** (1.0 / 3.0)
+        apo = r_t / ic["beta"] * (1.0 + e) / (1.0 - e)
+        if ic["start_distance"] * r_t > apo:
+            raise SceneError(f"initial_conditions.start_distance = {ic['start_distance']} r_t lies beyond the "
+                             f"orbit's apocentre ({apo / r_t:.3g} r_t)")
+
+
+def star_scene(scene):
+    """The relaxation scene of this encounter's star (the cache key is its JSON)."""
+    ic = scene["initial_conditions"]
+    return {
+        "scene": {"dimension": 3, "initial_conditions": "star", "name": "star"},
+        "initial_conditions": {"polytropic_index": ic["polytropic_index"], "mass": ic["star_mass"],
+                               "radius": ic["star_radius"], "n_particles": ic["n_particles"]},
+        "physics": {"hydro": scene["physics"]["hydro"], "gravity": "tree", "boundary": "open"},
+        "hydro": {k: v for k, v in scene["hydro"].items()},
+        "viscosity": dict(scene["viscosity"]),
+        "asph": dict(scene["asph"]),
+        "gravity": dict(scene["gravity"]),
+        "units": {k: v for k, v in scene["units"].items() if k == "system"} if scene["units"]["system"] == "solar"
+        else dict(scene["units"]),
+        "relaxation": {"enabled": True, "stop_ratio": ic["relax_stop_ratio"]},
+        "integrator": {"timestep": "global"},
+        "run": {"end_time": ic["relax_time"] * float(np.sqrt(ic["star_radius"] ** 3
+                                                              / (scene["gravity"]["G"] * ic["star_mass"]))),
+                "output_interval": 0.5 * float(np.sqrt(ic["star_radius"] ** 3
+                                                        / (scene["gravity"]["G"] * ic["star_mass"])))},
+    }
+
+
+def relaxed_star(scene):
+    """Path of the relaxed star's snapshot, relaxing (and caching) it if needed."""
+    from treesph.config import validate_scene
+    from treesph.simulation import Simulation
+
+    raw = star_scene(scene)
+    key = hashlib.sha1(json.dumps(raw, sort_keys=True, default=str).encode()).hexdigest()[:12]
+    cache = pathlib.Path(scene["initial_conditions"]["star_cache"])
+    path = cache / f"star_{key}.hdf5"
+    if path.exists():
+        return path
+    cache.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=cache) as tmp:
+        raw["run"]["output_dir"] = tmp
+        sim = Simulation.from_config(validate_scene(raw, "relaxation of the star"), quiet=True)
+        sim.run()
+        last = sorted(pathlib.Path(tmp).glob("snapshot_*.hdf5"))[-1]
+        staged = pathlib.Path(tmp) / "relaxed.hdf5"
+        shutil.copyfile(last, staged)
+        os.replace(staged, path)          # atomic: a concurrent builder finds a whole file or none
+    return path
+
+
+def orbit_state(GM, r_p, e, r0):
+    """Position, velocity (in the orbital plane x-y) at distance r0 on the way in, and the time
+    to pericentre."""
+    p = r_p * (1.0 + e)
+    cos_f = (p / r0 - 1.0) / e if e > 0 else 1.0
+    f = -np.arccos(np.clip(cos_f, -1.0, 1.0))
+    pos = r0 * np.array([np.cos(f), np.sin(f), 0.0])
+    vel = np.sqrt(GM / p) * np.array([-np.sin(f), e + np.cos(f), 0.0])
+    if e == 1.0:
+        D = np.tan(0.5 * abs(f))
+        t_peri = 0.5 * np.sqrt(p ** 3 / GM) * (D + D ** 3 / 3.0)
+    else:
+        a = r_p / (1.0 - e)
+        E = 2.0 * np.arctan(np.sqrt((1.0 - e) / (1.0 + e)) * np.tan(0.5 * abs(f)))
+        t_peri = np.sqrt(a ** 3 / GM) * (E - e * np.sin(E))
+    return pos, vel, float(t_peri)
+
+
+def build(scene):
+    from treesph.io import load
+
+    ic = scene["initial_conditions"]
+    snap = load(relaxed_star(scene))
+    raw = snap.raw
+    n = len(raw["ParticleIDs"])
+    p = ParticleSet(n, 3)
+    p.ptype[:] = GAS
+    for dataset, field in (("Coordinates", "pos"), ("Velocities", "vel"), ("Masses", "mass"),
+                           ("InternalEnergy", "u"), ("SmoothingLengthH", "h"), ("Density", "rho")):
+        getattr(p, field)[:] = raw[dataset]
+    p.ids[:] = np.asarray(raw["ParticleIDs"])
+    p.pos -= np.sum(p.mass[:, None] * p.pos, axis=0) / p.mass.sum()
+    p.vel -= np.sum(p.mass[:, None] * p.vel, axis=0) / p.mass.sum()
+    M_bh = scene["external"]["mass"]
+    G = scene["gravity"]["G"]
+    r_t = ic["star_radius"] * (M_bh / ic["star_mass"]) ** (1.0 / 3.0)
+    r_p = r_t / ic["beta"]
+    pos, vel, t_peri = orbit_state(G * M_bh, r_p, ic["eccentricity"], ic["start_distance"] * r_t)
+    p.pos += pos + np.asarray(scene["external"]["position"], dtype=np.float64)
+    p.vel += vel
+    star = Polytrope(ic["polytropic_index"], ic["star_mass"], ic["star_radius"], G)
+    info = {"tidal_radius": r_t, "pericentre": r_p, "pericentre_time": t_peri, "polytrope": star,
+            "dynamical_time": star.dynamical_time, "orbit_start": (pos, vel),
+            "energy_spread": G * M_bh * ic["star_radius"] / r_t ** 2, "relaxed_star": str(relaxed_star(scene))}
+    return p, np.full(3, np.inf), info
+
+
+# -- diagnostics of a snapshot ----------------------------------------------------------------
+def remnant(snap, iterations=50):
+    """The self-bound remnant of the star: mask, centre of mass and velocity.
+
+    Iterates bound = 1/2 |v - v_c|^2 + phi_bound < 0, phi_bound the potential of the
+    currently bound particles alone (the tree with the others' masses set to zero, so
+    particles may rejoin), v_c their mean velocity; starts from the snapshot's full
+    self-gravity potential."""
+    from treesph.tree.api import Tree
+
+    g = snap.raw
+    x, v, m, phi = (np.asarray(g[k], dtype=np.float64) for k in ("Coordinates", "Velocities", "Masses", "Potential"))
+    gravity = snap.scene["gravity"]
+    bound = np.ones(len(m), dtype=bool)
+    for _ in range(iterations):
+        if not bound.any():
+            break
+        vc = np.sum(m[bound, None] * v[bound], axis=0) / m[bound].sum()
+        new = 0.5 * np.einsum("ij,ij->i", v - vc, v - vc) + phi < 0.0
+        if np.array_equal(new, bound):
+            break
+        bound = new
+        if bound.any():
+            _, phi = Tree(x, m * bound).gravity(theta=0.5, softening=gravity["softening"], G=gravity["G"])
+    if not bound.any():
+        return bound, None, None
+    xc = np.sum(m[bound, None] * x[bound], axis=0) / m[bound].sum()
+    vc = np.sum(m[bound, None] * v[bound], axis=0) / m[bound].sum()
+    return bound, xc, vc
+
+
+def orbital_energies(snap):
+    """Specific orbital energy of every gas particle about the hole, eps = v^2/2 - G M / r
+    (the hole's velocity is zero: it is fixed)."""
+    g = snap.raw
+    scene = snap.scene
+    bh = snap.black_hole
+    GM = scene["gravity"]["G"] * float(np.asarray(bh["BH_Mass"]).ravel()[0])
+    d = np.asarray(g["Coordinates"]) - np.asarray(bh["Coordinates"]).reshape(3)
+    r = np.linalg.norm(d, axis=1)
+    v = np.asarray(g["Velocities"])
+    return 0.5 * np.einsum("ij,ij->i", v, v) - GM / r
+
+
+def fallback_rate(eps, mass, GM, bins=60):
+    """Mdot(t) of the bound debris from dM/deps and Kepler's third law: a particle of energy
+    eps < 0 returns to pericentre after t = 2 pi G M (-2 eps)^(-3/2) (counted from pericentre).
+    Returns (t, Mdot) at the bin centres."""
+    bound = eps < 0
+    t = 2.0 * np.pi * GM * (-2.0 * eps[bound]) ** -1.5
+    edges = np.geomspace(t.min(), t.max(), bins + 1)
+    counts, _ = np.histogram(t, bins=edges, weights=mass[bound])
+    centres = np.sqrt(edges[1:] * edges[:-1])
+    return centres, counts / np.diff(edges)
