@@ -13,9 +13,9 @@ and the fallback rate Mdot(t) by two routes: Kepler's third law from each
 particle's energy, and REBOUND (IAS15) integrating the bound debris as test
 particles about the hole until each returns to pericentre; the late-time slope
 of Mdot against -5/3.  With --scan: Delta M / M against beta for each polytrope
-(gamma = 5/3 for n = 1.5, 4/3 for n = 3) and the critical beta of full
+(n = 1.5 and n = 3 structures) and the critical beta of full
 disruption (remnant below 1% of the star), against Guillochon & Ramirez-Ruiz
-(2013): 0.9 and 1.85.  Writes tde.json and tde.png (or tde_scan.*).
+(2013): 0.9 and 1.85; both structures evolve with gamma = 5/3 gas, as theirs.  Writes tde.json and tde.png (or tde_scan.*).
 """
 import argparse
 import json
@@ -184,7 +184,7 @@ def scan(betas, polytropes, n, out):
 
     rows = []
     for index in polytropes:
-        gamma = 1.0 + 1.0 / index
+        gamma = 5.0 / 3.0          # the gas of both structures, as Guillochon & Ramirez-Ruiz (2013)
         for beta in betas:
             r_t = 100.0
             t_peri = tde.orbit_state(1e6, r_t / beta, 1.0, 3.0 * r_t)[2]

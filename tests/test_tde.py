@@ -104,7 +104,7 @@ def test_tde_scene_errors_name_the_key():
         load_scene(ROOT / "runs" / "tde.toml", sets=["external.kind=none"])
     with pytest.raises(SceneError, match="start_distance = 2.0 r_t must lie outside the pericentre"):
         load_scene(ROOT / "runs" / "tde.toml", sets=["initial_conditions.beta=0.3", "initial_conditions.start_distance=2.0"])
-    with pytest.raises(SceneError, match="hydro.gamma"):
-        load_scene(ROOT / "runs" / "tde.toml", sets=["initial_conditions.polytropic_index=3"])
+    with pytest.raises(SceneError, match="hydro.eos"):
+        load_scene(ROOT / "runs" / "tde.toml", sets=["hydro.eos=isothermal"])
     with pytest.raises(SceneError, match="units.system = 'solar' has G = 1"):
         load_scene(ROOT / "runs" / "tde.toml", sets=["gravity.G=2.0"])

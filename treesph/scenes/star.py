@@ -3,9 +3,12 @@
 Equal-mass particles: the lattice points inside the unit sphere, each moved
 radially so the mass fraction it enclosed in the uniform sphere, (r0/R)^3, is
 the polytrope's enclosed mass fraction at its new radius (Herant 1994's
-stretch map); internal energy from the polytrope's pressure, u = n K rho^(1/n)
-(adiabatic index gamma = 1 + 1/n, which hydro.gamma must equal); at rest at
-the origin.  A lattice is not hydrostatic SPH: run it with [relaxation] on
+stretch map); internal energy from the polytrope's pressure, u = K rho^(1/n) /
+(gamma - 1) with the gas's own hydro.gamma, which need not be 1 + 1/n: an
+n = 3 structure evolved with gamma = 5/3 is the usual proxy for a
+main-sequence star (as in Guillochon & Ramirez-Ruiz 2013's "4/3 polytrope"),
+whereas a gamma = 4/3 gas star has zero total energy and is only neutrally
+stable; at rest at the origin.  A lattice is not hydrostatic SPH: run it with [relaxation] on
 (velocity damping until E_kin / |E_grav| falls below the stop ratio) and start
 encounters from the relaxed snapshot (`initial_conditions = "snapshot"`).
 """
@@ -30,10 +33,10 @@ def check(scene):
     if scene["physics"]["boundary"] != "open":
         raise SceneError(f"initial_conditions = 'star' needs physics.boundary = 'open', got "
                          f"{scene['physics']['boundary']!r}")
-    gamma = 1.0 + 1.0 / ic["polytropic_index"] if ic["polytropic_index"] > 0 else None
-    if scene["physics"]["hydro"] != "none" and (gamma is None or abs(scene["hydro"]["gamma"] - gamma) > 1e-9):
-        raise SceneError(f"hydro.gamma = {scene['hydro']['gamma']} must be 1 + 1/n = {gamma} for "
-                         f"initial_conditions.polytropic_index = {ic['polytropic_index']} (an adiabatic polytrope)")
+    if scene["hydro"]["eos"] != "ideal":
+        raise SceneError(f"initial_conditions = 'star' needs hydro.eos = 'ideal', got {scene['hydro']['eos']!r}")
+    if ic["polytropic_index"] <= 0.0:
+        raise SceneError(f"initial_conditions.polytropic_index = {ic['polytropic_index']}: a gas star needs n > 0")
 
 
 def build(scene):
@@ -55,7 +58,7 @@ def build(scene):
     with np.errstate(invalid="ignore", divide="ignore"):
         pos = np.where(r0[:, None] > 0, pos * (r / r0)[:, None], 0.0)
     rho = star.density(r)
-    u = star.n * star.K * rho ** (1.0 / star.n)
+    u = star.K * rho ** (1.0 / star.n) / (scene["hydro"]["gamma"] - 1.0)
     particles = gas(pos, star.mass / n, rho, u, 3, scene["hydro"]["eta"])
     info = {"polytrope": star, "dynamical_time": star.dynamical_time, "central_density": star.rho_c}
     return particles, np.full(3, np.inf), info

@@ -49,10 +49,9 @@ def check(scene):
         raise SceneError(f"initial_conditions = 'tde' needs physics.gravity = 'tree' and hydro, got "
                          f"{scene['physics']['gravity']!r}, {scene['physics']['hydro']!r}")
     ic = scene["initial_conditions"]
-    n = ic["polytropic_index"]
-    if n <= 0 or abs(scene["hydro"]["gamma"] - (1.0 + 1.0 / n)) > 1e-9:
-        raise SceneError(f"hydro.gamma = {scene['hydro']['gamma']} must be 1 + 1/n = {1 + 1 / n if n else 'inf'} "
-                         f"for initial_conditions.polytropic_index = {n}")
+    if ic["polytropic_index"] <= 0.0 or scene["hydro"]["eos"] != "ideal":
+        raise SceneError(f"initial_conditions = 'tde' needs initial_conditions.polytropic_index > 0 (got "
+                         f"{ic['polytropic_index']}) and hydro.eos = 'ideal' (got {scene['hydro']['eos']!r})")
     if not ic["start_distance"] * ic["beta"] > 1.0:
         raise SceneError(f"initial_conditions.start_distance = {ic['start_distance']} r_t must lie outside the "
                          f"pericentre r_t / beta = {1.0 / ic['beta']:.4g} r_t")
