@@ -134,3 +134,20 @@ def test_pancake_two_ranks_match_one(tmp_path, scene, n):
                 y = x + ((y - x + 0.5 * box) % box - 0.5 * box)
             # measured: <= 2e-14 (the mesh and the neighbour sums add in a different order)
             assert np.abs(x - y).max() <= 1e-10 * np.abs(x).max(), (name, field)
+
+
+def test_tidal_disruption_two_ranks_match_one(tmp_path):
+    # the external hole's field and time step, and the cached star read by both runs
+    sets = ["initial_conditions.n_particles=500", "run.end_time=1.0", "run.output_interval=0.5",
+            f"initial_conditions.star_cache={tmp_path / 'stars'}", "initial_conditions.relax_time=2.0"]
+    one = Simulation.from_scene(RUNS / "tde.toml", sets=sets, quiet=True, run={"output_dir": str(tmp_path / "one")})
+    one.run()
+    parallel("tde.toml", tmp_path / "two", sets)
+    a = by_id(load(tmp_path / "one" / "snapshot_0002.hdf5"))
+    b = by_id(load(tmp_path / "two" / "snapshot_0002.hdf5"))
+    diff = max_relative_difference(a, b)
+    assert a["StepEnd"].tolist() == b["StepEnd"].tolist()
+    for name in PRIMARY:
+        assert diff[name] < 1e-10, (name, diff[name])
+    bh_a, bh_b = load(tmp_path / "one" / "snapshot_0002.hdf5").black_hole, load(tmp_path / "two" / "snapshot_0002.hdf5").black_hole
+    assert bh_a["BH_Mass"][0] == bh_b["BH_Mass"][0]
