@@ -2,6 +2,7 @@
 
     python analysis/tde.py OUTDIR [--out analysis/out]           # one run (e.g. treesph run runs/tde.toml)
     python analysis/tde.py --scan [--betas 0.6 0.8 1 1.5 2 3] [--polytropes 1.5 3] [--n 1000]
+    python analysis/tde.py --resolution 500 1000 2000 4000
 
 For one run: against time, the star's energies in its centre-of-mass frame
 (kinetic, gravitational, thermal, total; disruption = the first snapshot where
@@ -14,8 +15,11 @@ particle's energy, and REBOUND (IAS15) integrating the bound debris as test
 particles about the hole until each returns to pericentre; the late-time slope
 of Mdot against -5/3.  With --scan: Delta M / M against beta for each polytrope
 (n = 1.5 and n = 3 structures) and the critical beta of full
-disruption (remnant below 1% of the star), against Guillochon & Ramirez-Ruiz
-(2013): 0.9 and 1.85; both structures evolve with gamma = 5/3 gas, as theirs.  Writes tde.json and tde.png (or tde_scan.*).
+disruption (no core: the self-bound remnant's peak density below
+tde.CORE_DENSITY_FRACTION = 2% of the star's initial central density), against Guillochon & Ramirez-Ruiz
+(2013): 0.9 and 1.85; both structures evolve with gamma = 5/3 gas, as theirs.
+With --resolution: Delta M / M and the dM/deps width at beta = 1 against N and
+wall time (tde_resolution.json, .png).  Writes tde.json and tde.png (or tde_scan.*).
 """
 import argparse
 import json
@@ -194,23 +198,83 @@ def scan(betas, polytropes, n, out):
                     f"initial_conditions.beta={beta}", f"initial_conditions.n_particles={n}",
                     f"run.end_time={end}", "run.output_interval=1.0"]
             t0 = time.perf_counter()
-            Simulation.from_scene(ROOT / "runs" / "tde.toml", sets=sets, quiet=True,
-                                  run={"output_dir": str(outdir)}).run()
+            final = outdir / f"snapshot_{int(end):04d}.hdf5"
+            if not final.exists():          # a finished run in `out` is reused
+                Simulation.from_scene(ROOT / "runs" / "tde.toml", sets=sets, quiet=True,
+                                      run={"output_dir": str(outdir)}).run()
             wall = time.perf_counter() - t0
-            snap = load(sorted(outdir.glob("snapshot_*.hdf5"))[-1])
-            bound, _, _ = tde.remnant(snap)
-            m = snap.raw["Masses"]
-            lost = 1.0 - m[bound].sum() / m.sum()
-            rows.append({"n": index, "beta": beta, "mass_lost": float(lost), "wall_s": wall})
-            print(f"n = {index}, beta = {beta}: Delta M / M = {lost:.3f} ({wall:.0f} s)", flush=True)
+            initial = load(outdir / "snapshot_0000.hdf5").raw["Density"]
+            rho_c = float(np.mean(np.sort(initial)[::-1][:10]))
+            core, bound_fraction, peak = tde.surviving_core(load(final), rho_c)
+            lost = 1.0 - bound_fraction if core else 1.0
+            rows.append({"n": index, "beta": beta, "mass_lost": float(lost), "bound_set": bound_fraction,
+                         "core_peak_density": peak, "core": bool(core), "wall_s": wall})
+            print(f"n = {index}, beta = {beta}: Delta M / M = {lost:.3f} (bound set {bound_fraction:.3f}, its peak "
+                  f"density {peak:.3g} of the star's: {'a core' if core else 'no core'}; {wall:.0f} s)", flush=True)
     critical = {}
     for index in polytropes:
-        full = [r["beta"] for r in rows if r["n"] == index and r["mass_lost"] > 0.99]
-        critical[index] = min(full) if full else None
-    print(f"critical beta (Delta M / M > 0.99): {critical}  (Guillochon & Ramirez-Ruiz 2013: 0.9 for n = 1.5, "
-          f"1.85 for n = 3)")
+        mine = sorted((r for r in rows if r["n"] == index), key=lambda r: r["beta"])
+        last_core = max((r["beta"] for r in mine if r["core"]), default=None)
+        first_full = min((r["beta"] for r in mine if not r["core"] and (last_core is None or r["beta"] > last_core)),
+                         default=None)
+        critical[index] = (last_core, first_full)
+    print(f"critical beta bracket (last beta with a core, first without): {critical}  (Guillochon & "
+          f"Ramirez-Ruiz 2013: 0.9 for n = 1.5, 1.85 for n = 3)")
     with open(os.path.join(out, "tde_scan.json"), "w") as f:
         json.dump({"rows": rows, "critical_beta": critical}, f, indent=1)
+    return rows
+
+
+def resolution(sizes, out, beta=1.0):
+    """Delta M / M and the dM/deps width at beta (n = 1.5) against N and wall time (relaxation included)."""
+    from treesph.simulation import Simulation
+
+    rows = []
+    t_peri = tde.orbit_state(1e6, 100.0 / beta, 1.0, 300.0)[2]
+    end = float(np.ceil(t_peri + 10.0))
+    for n in sizes:
+        outdir = pathlib.Path(out) / f"resolution_{n}"
+        final = outdir / f"snapshot_{int(end):04d}.hdf5"
+        t0 = time.perf_counter()
+        if not final.exists():
+            Simulation.from_scene(ROOT / "runs" / "tde.toml", quiet=True,
+                                  sets=[f"initial_conditions.n_particles={n}", f"initial_conditions.beta={beta}",
+                                        f"run.end_time={end}", "run.output_interval=1.0",
+                                        f"initial_conditions.star_cache={pathlib.Path(out) / 'stars'}"],
+                                  run={"output_dir": str(outdir)}).run()
+        wall = time.perf_counter() - t0
+        snap = load(final)
+        rho_c = float(np.mean(np.sort(load(outdir / "snapshot_0000.hdf5").raw["Density"])[::-1][:10]))
+        core, bound_fraction, peak = tde.surviving_core(snap, rho_c)
+        ic = snap.scene["initial_conditions"]
+        r_t = ic["star_radius"] * (snap.scene["external"]["mass"] / ic["star_mass"]) ** (1 / 3)
+        dE = snap.scene["external"]["mass"] * ic["star_radius"] / r_t ** 2
+        width = float(np.std(tde.orbital_energies(snap)) / dE)
+        rows.append({"n": n, "particles": len(snap.raw["Masses"]), "wall_s": wall,
+                     "mass_lost": 1.0 - bound_fraction if core else 1.0, "core_peak_density": peak,
+                     "width_over_frozen_in": width})
+        print(f"N = {rows[-1]['particles']:6d}: Delta M / M = {rows[-1]['mass_lost']:.3f} (core peak {peak:.3g}), "
+              f"dM/deps std {width:.3f} Delta E, {wall:.0f} s", flush=True)
+    with open(os.path.join(out, "tde_resolution.json"), "w") as f:
+        json.dump(rows, f, indent=1)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    for k, (key, label) in enumerate((("mass_lost", "Delta M / M"), ("width_over_frozen_in", "dM/deps std / Delta E"))):
+        ax[k].semilogx([r["wall_s"] for r in rows], [r[key] for r in rows], "o-")
+        for r in rows:
+            ax[k].annotate(str(r["particles"]), (r["wall_s"], r[key]), fontsize=7)
+        ax[k].set_xlabel("wall-clock time [s] (relaxation + encounter), one core")
+        ax[k].set_ylabel(label)
+        ax[k].grid(alpha=0.3)
+    fig.suptitle(f"tidal disruption, n = 1.5, beta = {beta}: resolution study", fontsize=9)
+    fig.tight_layout()
+    png = os.path.join(out, "tde_resolution.png")
+    fig.savefig(png, dpi=110)
+    print(f"chart: {png}")
     return rows
 
 
@@ -221,9 +285,12 @@ def main():
     parser.add_argument("--betas", type=float, nargs="+", default=[0.6, 0.8, 1.0, 1.5, 2.0, 3.0])
     parser.add_argument("--polytropes", type=float, nargs="+", default=[1.5, 3.0])
     parser.add_argument("--n", type=int, default=1000)
+    parser.add_argument("--resolution", type=int, nargs="*", help="particle numbers of a beta = 1 resolution study")
     parser.add_argument("--out", default=str(ROOT / "analysis" / "out"))
     args = parser.parse_args()
-    if args.scan:
+    if args.resolution:
+        resolution(args.resolution, args.out)
+    elif args.scan:
         scan(args.betas, args.polytropes, args.n, args.out)
     elif args.outdir:
         one_run(args.outdir, args.out)

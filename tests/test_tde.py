@@ -86,6 +86,8 @@ def test_full_disruption_at_beta_3(tmp_path, cache):
     # self-bound piece of the stream, not a star; about half the debris is bound to the hole
     assert snap.raw["Density"].max() < 0.02 * load(tmp_path / "snapshot_0000.hdf5").raw["Density"].max()
     assert m[bound].sum() / m.sum() < 0.25
+    core, _, _ = tde.surviving_core(snap, load(tmp_path / "snapshot_0000.hdf5").raw["Density"].max())
+    assert not core
     assert m[eps < 0].sum() / m.sum() == pytest.approx(0.5, abs=0.1)
     assert sim.info["pericentre"] == pytest.approx(100.0 / 3.0)
 
@@ -94,9 +96,8 @@ def test_distant_passage_at_beta_0_3_leaves_the_star(tmp_path, cache):
     sim = encounter(tmp_path, cache, 0.3, 5.0, 10.0, 1.0).run()
     assert sim.info["pericentre_time"] < 8.0
     snap = load(tmp_path / "snapshot_0010.hdf5")
-    bound, _, _ = tde.remnant(snap)
-    m = snap.raw["Masses"]
-    assert m[bound].sum() / m.sum() > 0.95
+    core, bound_fraction, _ = tde.surviving_core(snap, load(tmp_path / "snapshot_0000.hdf5").raw["Density"].max())
+    assert core and bound_fraction > 0.95
 
 
 def test_tde_scene_errors_name_the_key():

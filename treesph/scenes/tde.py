@@ -211,3 +211,18 @@ def fallback_rate(eps, mass, GM, bins=60):
     counts, _ = np.histogram(t, bins=edges, weights=mass[bound])
     centres = np.sqrt(edges[1:] * edges[:-1])
     return centres, counts / np.diff(edges)
+
+
+#: a remnant is a star only while its peak density is at least this fraction of the star's
+#: initial central density (measured 10 time units after pericentre at 1000 particles: surviving
+#: cores keep >= 4%, marginally self-bound stream pieces <= 1.5%)
+CORE_DENSITY_FRACTION = 0.02
+
+
+def surviving_core(snap, initial_central_density, fraction=CORE_DENSITY_FRACTION):
+    """(core survives, remnant mass fraction, the bound set's peak density over the initial one)."""
+    bound, _, _ = remnant(snap)
+    m = np.asarray(snap.raw["Masses"])
+    peak = float(np.asarray(snap.raw["Density"])[bound].max()) if bound.any() else 0.0
+    ratio = peak / initial_central_density
+    return ratio >= fraction, float(m[bound].sum() / m.sum()), ratio
