@@ -78,11 +78,15 @@ def test_yt_and_pynbody_read_snapshots(tmp_path):
     assert float(snap.properties["time"].in_units("s")) == pytest.approx(0.01, rel=1e-6)
 
 
-@pytest.mark.parametrize("hydro", ["sph", "asph", "tensor"])
+@pytest.mark.parametrize("hydro", ["sph", "asph", "tensor", "suppressed"])
 def test_restart_is_bit_for_bit(tmp_path, hydro):
-    # ASPH and tensor SPH: a 2D tube, whose kernels deform (1D kernels cannot)
-    extra = {} if hydro == "sph" else {"physics": {"hydro": hydro}, "scene": {"dimension": 2},
+    # ASPH and tensor SPH: a 2D tube, whose kernels deform (1D kernels cannot); the suppressed
+    # viscosity reads the neighbours' velocity gradients, which the snapshot must carry
+    extra = {} if hydro == "sph" else {"physics": {"hydro": "asph" if hydro == "suppressed" else hydro},
+                                       "scene": {"dimension": 2},
                                        "initial_conditions": {"n_left": 40, "transverse_left": 4}}
+    if hydro == "suppressed":
+        extra["viscosity"] = {"suppressed": True}
     straight = small_sod(tmp_path / "a", **extra).run()
     first = small_sod(tmp_path / "b", **extra).run(until=0.1)
     assert first.time == pytest.approx(0.1)

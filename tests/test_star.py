@@ -77,3 +77,6 @@ def test_relaxation_settles_a_small_star(tmp_path):
     # the relaxed star keeps the polytrope's mass-radius relation over 10-90% of its mass: measured
     # 5.2% at most with 1000 particles (virial ratio 1.1e-5 at t = 4 t_dyn)
     assert np.abs(r[middle] / star.radius_of_mass(fraction[middle]) - 1.0).max() < 0.08
+    # a relaxation restarts (the snapshot's scene carries the resolved damping time)
+    again = Simulation.from_snapshot(tmp_path / "snapshot_0001.hdf5", quiet=True)
+    assert again.damping_time == pytest.approx(0.1 * star.dynamical_time)

@@ -28,7 +28,7 @@ from treesph.errors import RunError
 from treesph.hydro.scheme import SPHScheme
 from treesph.integrate.drift import drift_and_predict
 from treesph.integrate.timesteps import limit_bins
-from treesph.io.snapshot import GAS_FIELDS, Snapshot, write_snapshot
+from treesph.io.snapshot import GAS_FIELDS, OPTIONAL_DATASETS, Snapshot, write_snapshot
 from treesph.integrate.cosmology import CodeUnits
 from treesph.particles import GAS, ParticleSet
 from treesph.tree.api import DEFAULT_LEAF_SIZE, DEFAULT_GRAVITY_GROUP, SPLINE_SUPPORT_PER_EPS, _root_box
@@ -111,6 +111,7 @@ class Simulation:
             if not self.damping_time > 0:
                 raise ValueError("relaxation.damping_time = 0 needs a scene with a dynamical time (e.g. 'star'); "
                                  "give relaxation.damping_time > 0")
+            relax["damping_time"] = self.damping_time    # resolved, so a restart (no scene info) keeps it
         self.timings = {"tree": 0.0, "hydro": 0.0, "gravity": 0.0, "integrate": 0.0, "output": 0.0}
         self.updates = 0
 
@@ -163,10 +164,14 @@ class Simulation:
             if count == 0:
                 continue
             rows = slice(count * rank // size, count * (rank + 1) // size)
+            missing = [d for d in mapping if d not in raw and d not in OPTIONAL_DATASETS]
+            if missing:
+                raise ValueError(f"{path}: PartType{kind} lacks {', '.join(missing)}, which a restart needs")
             fields = {field: raw["TreesphMomentum" if dataset == "Velocities" and "TreesphMomentum" in raw
                                  else dataset][rows] for dataset, field in mapping.items() if dataset in raw}
-            if "shape" in fields:
-                fields["shape"] = np.asarray(fields["shape"]).reshape(-1, 9)
+            for name in ("shape", "velocity_gradient"):
+                if name in fields:
+                    fields[name] = np.asarray(fields[name]).reshape(-1, 9)
             fields["ptype"] = np.full(rows.stop - rows.start, kind, dtype=np.int8)
             blocks.append(fields)
         p = ParticleSet.from_fields(_merge_blocks(blocks), scene["scene"]["dimension"])
@@ -527,13 +532,17 @@ class Simulation:
             # energy, which dwarfs a star's binding energy near pericentre
             d = p.pos[active] - self.external.position
             r3 = np.einsum("ij,ij->i", d, d) ** 1.5
-            dt = np.minimum(dt, integ["orbit_factor"] * np.sqrt(r3 / (self.external.G * self.external.mass)))
+            dt = np.minimum(dt, integ["orbit_factor"] * np.sqrt(r3 / self.external.gm))
         # to the time variable (tau = a^alpha in comoving runs), capped at dt_max and the expansion limit
         dt = dt * self.timeline.dtau_dt(tau)
         if self.timeline.cosmological:
             dt = np.minimum(dt, self.scene["cosmology"]["max_dln_a"] * self.timeline.alpha * a ** self.timeline.alpha)
         dt = np.minimum(dt, self.dt_max)
-        bins = np.ceil(np.log2(self.dt_max / dt) - 1e-12).astype(np.int64)
+        # a zero or NaN step (a particle on the hole, phi = a = 0) is a collapse, not a free pass
+        dt = np.where(dt > 0.0, dt, 0.0)
+        with np.errstate(divide="ignore"):
+            bins = np.where(dt > 0.0, np.ceil(np.log2(self.dt_max / np.where(dt > 0.0, dt, 1.0)) - 1e-12),
+                            self.max_bins + 1).astype(np.int64)
         bins = np.maximum(bins, 0)
         message = None
         if bins.max(initial=0) > self.max_bins:

@@ -33,11 +33,16 @@ class ExternalPotential:
         self.accreted_mass = 0.0
         self.accreted_count = 0
 
+    @property
+    def gm(self):
+        """G times the hole's mass, including what it has swallowed."""
+        return self.G * (self.mass + self.accreted_mass)
+
     def field(self, pos3):
         """(n, 3) accelerations and (n,) potentials at positions pos3 (n, 3)."""
         d = np.asarray(pos3, dtype=np.float64) - self.position
         r = np.sqrt(np.einsum("ij,ij->i", d, d))
-        gm = self.G * (self.mass + self.accreted_mass)     # the hole keeps what it swallows
+        gm = self.gm          # the hole keeps what it swallows
         with np.errstate(divide="ignore", invalid="ignore"):
             # -d phi/dr = -G M / (r - r_s)^2 along d / r (point mass: r_s = 0)
             gap = r - self.schwarzschild_radius

@@ -15,8 +15,9 @@ Layout (what yt's GadgetHDF5Dataset and pynbody's GadgetHDFSnap expect):
   BalsaraFactor, SignalVelocity, NumberOfNeighbours, Potential, TimeBin,
   StepBegin, StepEnd.  ASPH and tensor SPH add SmoothingTensor (N x d x d,
   the ellipsoid of support radii R h M^(-1/2): its eigenvectors are the
-  kernel's axes, its eigenvalues the support along them) and SmoothingMetric
-  (N x 3 x 3, the unimodular metric M itself, for exact restarts).
+  kernel's axes, its eigenvalues the support along them), SmoothingMetric
+  (N x 3 x 3, the unimodular metric M itself) and VelocityGradient (N x 3 x 3,
+  dv_a/dx_b, which the suppressed viscosity reads), for exact restarts.
 * ``Parameters`` attributes: the whole scene (flattened ``section.key``, and
   as JSON), and the units UnitLength_in_cm, UnitMass_in_g,
   UnitVelocity_in_cm_per_s, as GADGET-4 stores them (no ``Units`` group:
@@ -60,7 +61,11 @@ GAS_FIELDS = {
     "StepBegin": "t_begin",
     "StepEnd": "t_end",
     "SmoothingMetric": "shape",        # asph/tensor only: the unimodular metric M (N x 3 x 3)
+    "VelocityGradient": "velocity_gradient",   # asph/tensor only: dv_a/dx_b (N x 3 x 3)
 }
+
+#: datasets only some runs write (a restart without them starts those fields afresh)
+OPTIONAL_DATASETS = ("SmoothingMetric", "VelocityGradient")
 
 
 def _flatten(table, prefix=""):
@@ -163,7 +168,7 @@ def write_snapshot(path, particles, *, time, scene, units, support, periods, sta
                 if field not in particles.names:
                     continue
                 values = getattr(particles, field)[rows]
-                if field == "shape":
+                if field in ("shape", "velocity_gradient"):
                     values = values.reshape(-1, 3, 3)
                 if dataset == "Velocities" and cosmology is not None:
                     group.create_dataset("TreesphMomentum", data=values)
