@@ -22,12 +22,12 @@ the number of particles within r_cut, independent of the box.
 import numpy as np
 cimport numpy as cnp
 from libc.stdint cimport int64_t, uint8_t
-from libc.stdlib cimport malloc, free
-from libc.string cimport memcpy
+from libc.stdlib cimport free
 from libc.math cimport sqrt, exp, erfc, log, fabs, M_PI
 
 from treesph.tree.hot cimport HashedOctTree, TreeData, child_cell, box_gap2, point_box_gap2, min_image
 from treesph.gravity.softening cimport spline_softened
+from treesph.gravity.columns cimport Columns, reserve
 
 cnp.import_array()
 
@@ -80,35 +80,7 @@ def exponential_integral_e1(x):
     return out.reshape(np.shape(x))
 
 
-cdef struct Lists:
-    int64_t n
-    int64_t cap
-    double* data      # columns x, y, z, mass, support, index at data + k * cap
-
-
-cdef int _reserve(Lists* c, int64_t need) noexcept nogil:
-    cdef int64_t cap, k
-    cdef double* fresh
-    if need <= c.cap:
-        return 0
-    cap = 2 * c.cap
-    if cap < need:
-        cap = need
-    if cap < 256:
-        cap = 256
-    fresh = <double*>malloc(6 * cap * sizeof(double))
-    if fresh == NULL:
-        return -1
-    if c.data != NULL:
-        for k in range(6):
-            memcpy(fresh + k * cap, c.data + k * c.cap, c.n * sizeof(double))
-        free(c.data)
-    c.data = fresh
-    c.cap = cap
-    return 0
-
-
-cdef inline void _push(Lists* L, double x, double y, double z, double m, double h, double index) noexcept nogil:
+cdef inline void _push(Columns* L, double x, double y, double z, double m, double h, double index) noexcept nogil:
     cdef int64_t k = L.n
     L.data[k] = x
     L.data[L.cap + k] = y
@@ -119,7 +91,7 @@ cdef inline void _push(Lists* L, double x, double y, double z, double m, double 
     L.n += 1
 
 
-cdef inline void _push_source(Lists* F, Lists* N, bint far, bint framed, const TreeData* t, const double* centre,
+cdef inline void _push_source(Columns* F, Columns* N, bint far, bint framed, const TreeData* t, const double* centre,
                               const double* x, double m, double h, double index) noexcept nogil:
     """A source on the far list (Newtonian beyond softening, vectorised loop) or the near list, in
     the group's frame (the minimum image of x - centre) when `framed`, else as it is."""
@@ -136,7 +108,7 @@ cdef inline void _push_source(Lists* F, Lists* N, bint far, bint framed, const T
 cdef int _walk_group(const TreeData* t, const double* glo, const double* ghi, double hgroup,
                      const double* support, const double* cell_hmax, const double* rcrit2,
                      int criterion, double tol_abs, double G, int law, double r_cut2, double half_box,
-                     bint framed, const double* centre, double gap_floor2, Lists* F, Lists* N,
+                     bint framed, const double* centre, double gap_floor2, Columns* F, Columns* N,
                      int64_t* n_cells) noexcept nogil:
     cdef int64_t stack[1100]
     cdef int top = 1, o, nchild = 1 << t.dim
@@ -174,13 +146,13 @@ cdef int _walk_group(const TreeData* t, const double* glo, const double* ghi, do
                     bound *= 2.0 * r
                 accept = bound <= tol_abs
         if accept:
-            if _reserve(F, F.n + 1) != 0 or _reserve(N, N.n + 1) != 0:
+            if reserve(F, F.n + 1) != 0 or reserve(N, N.n + 1) != 0:
                 return -1
             # 2D's Plummer-like softening never ends: there every source keeps it, on the near list
             _push_source(F, N, law == 3, framed, t, centre, &t.cell_com[3 * c], t.cell_mass[c], 0.0, -1.0)
             n_cells[0] += 1
         elif t.cell_childmask[c] == 0:
-            if _reserve(F, F.n + t.cell_count[c]) != 0 or _reserve(N, N.n + t.cell_count[c]) != 0:
+            if reserve(F, F.n + t.cell_count[c]) != 0 or reserve(N, N.n + t.cell_count[c]) != 0:
                 return -1
             for j in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
                 hj = support[j] if support[j] > hgroup else hgroup
@@ -239,8 +211,8 @@ cdef inline double _lookup(const double* table, const Tables* T, double arg) noe
     return table[k] + x * (table[k + 1] - table[k])
 
 
-cdef void _evaluate(const TreeData* t, int64_t i, const double* xi3, const double* support, const Lists* F,
-                    const Lists* N, int law, double r_split, double r_cut2, const Tables* T,
+cdef void _evaluate(const TreeData* t, int64_t i, const double* xi3, const double* support, const Columns* F,
+                    const Columns* N, int law, double r_split, double r_cut2, const Tables* T,
                     double* out) noexcept nogil:
     """out[0..2] += acceleration, out[3] += potential of particle i at xi3 (in the lists' frame), per unit G."""
     cdef int64_t j
@@ -342,7 +314,9 @@ def short_range_gravity(HashedOctTree tree, support, active, double G, double r_
     T.force = &tf[0]
     T.potential = &tp[0]
     _fill_tables(&T, tree.dim, r_cut / r_split)
-    cdef Lists F, N
+    cdef Columns F, N
+    # six columns each: x, y, z, mass, support, index (the far list leaves the last two unused)
+    F.ncol = N.ncol = 6
     F.n = N.n = 0
     F.cap = N.cap = 0
     F.data = N.data = NULL

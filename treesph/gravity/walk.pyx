@@ -25,46 +25,17 @@ so a cell never acts on its own members nor within softening range):
 import numpy as np
 cimport numpy as cnp
 from libc.stdint cimport int64_t, uint8_t, uint64_t
-from libc.stdlib cimport malloc, free
-from libc.string cimport memcpy
+from libc.stdlib cimport free
 from libc.math cimport sqrt
 
 from treesph.tree.hot cimport HashedOctTree, TreeData, child_cell, find_cell, point_box_gap2
 from treesph.gravity.softening cimport spline_softened
 from treesph.tree.keys cimport key_level
+from treesph.gravity.columns cimport Columns, reserve
 
 cnp.import_array()
 
 CRITERIA = {"bh": 0, "sw": 1}
-
-
-cdef struct Columns:
-    int ncol
-    int64_t n
-    int64_t cap
-    double* data      # column k at data + k * cap
-
-
-cdef int _reserve(Columns* c, int64_t need) noexcept nogil:
-    cdef int64_t cap, k
-    cdef double* fresh
-    if need <= c.cap:
-        return 0
-    cap = 2 * c.cap
-    if cap < need:
-        cap = need
-    if cap < 256:
-        cap = 256
-    fresh = <double*>malloc(c.ncol * cap * sizeof(double))
-    if fresh == NULL:
-        return -1
-    if c.data != NULL:
-        for k in range(c.ncol):
-            memcpy(fresh + k * cap, c.data + k * c.cap, c.n * sizeof(double))
-        free(c.data)
-    c.data = fresh
-    c.cap = cap
-    return 0
 
 
 cdef void _cell_support_max(const TreeData* t, const double* support, double* cell_hmax) noexcept nogil:
@@ -131,7 +102,7 @@ cdef int _walk_group(const TreeData* t, const double* glo, const double* ghi, do
         order = _accept(t, c, glo, ghi, hgroup, cell_hmax, rcrit2, criterion, tol_abs, G)
         if order == 1:
             # a monopole is a pseudo-particle beyond every softening length: the Newtonian list
-            if _reserve(P, P.n + 1) != 0:
+            if reserve(P, P.n + 1) != 0:
                 return -1
             k = P.n
             P.data[k] = t.cell_com[3 * c]
@@ -141,7 +112,7 @@ cdef int _walk_group(const TreeData* t, const double* glo, const double* ghi, do
             P.n += 1
             n_monopoles[0] += 1
         elif order == 2:
-            if _reserve(C, C.n + 1) != 0:
+            if reserve(C, C.n + 1) != 0:
                 return -1
             k = C.n
             C.data[k] = t.cell_com[3 * c]
@@ -156,7 +127,7 @@ cdef int _walk_group(const TreeData* t, const double* glo, const double* ghi, do
             # would open it; count the breach (tests demand zero) rather than lose its mass silently
             closed_opened[0] += 1
         elif t.cell_childmask[c] == 0:
-            if _reserve(P, P.n + t.cell_count[c]) != 0 or _reserve(S, S.n + t.cell_count[c]) != 0:
+            if reserve(P, P.n + t.cell_count[c]) != 0 or reserve(S, S.n + t.cell_count[c]) != 0:
                 return -1
             for j in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
                 hj = support[j] if support[j] > hgroup else hgroup
