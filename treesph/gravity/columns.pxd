@@ -1,8 +1,12 @@
 # Growable column-major lists of doubles, the interaction lists of the tree walks
-# (walk.pyx: particles, sources, cells; shortrange.pyx: far and near sources).
+# (walk.pyx: particles, sources, cells; shortrange.pyx: far and near sources).  The columns
+# share one block, so growing copies each column to its new offset; the growth rule is
+# treesph/tree/growable.pxd's.
 from libc.stdint cimport int64_t
 from libc.stdlib cimport malloc, free
 from libc.string cimport memcpy
+
+from treesph.tree.growable cimport grown
 
 
 cdef struct Columns:
@@ -18,11 +22,7 @@ cdef inline int reserve(Columns* c, int64_t need) noexcept nogil:
     cdef double* fresh
     if need <= c.cap:
         return 0
-    cap = 2 * c.cap
-    if cap < need:
-        cap = need
-    if cap < 256:
-        cap = 256
+    cap = grown(c.cap, need)
     fresh = <double*>malloc(c.ncol * cap * sizeof(double))
     if fresh == NULL:
         return -1

@@ -28,7 +28,7 @@ from libc.stdint cimport int64_t, uint8_t, uint64_t
 from libc.stdlib cimport free
 from libc.math cimport sqrt
 
-from treesph.tree.hot cimport HashedOctTree, TreeData, child_cell, find_cell, point_box_gap2
+from treesph.tree.hot cimport HashedOctTree, TreeData, cell_max_sweep, child_cell, point_box_gap2
 from treesph.gravity.softening cimport spline_softened
 from treesph.tree.keys cimport key_level
 from treesph.gravity.columns cimport Columns, reserve
@@ -36,22 +36,6 @@ from treesph.gravity.columns cimport Columns, reserve
 cnp.import_array()
 
 CRITERIA = {"bh": 0, "sw": 1}
-
-
-cdef void _cell_support_max(const TreeData* t, const double* support, double* cell_hmax) noexcept nogil:
-    """Largest softening support in each cell (children before parents in a reverse sweep)."""
-    cdef int64_t c, i, p
-    for c in range(t.n_cells):
-        cell_hmax[c] = 0.0
-    for c in range(t.n_cells - 1, -1, -1):
-        if t.cell_childmask[c] == 0:
-            for i in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
-                if support[i] > cell_hmax[c]:
-                    cell_hmax[c] = support[i]
-        if c > 0:
-            p = find_cell(t, t.cell_key[c] >> t.dim)
-            if cell_hmax[c] > cell_hmax[p]:
-                cell_hmax[p] = cell_hmax[c]
 
 
 cdef inline int _accept(const TreeData* t, int64_t c, const double* glo, const double* ghi, double hgroup,
@@ -328,7 +312,7 @@ def tree_gravity(HashedOctTree tree, support, double G, double theta, str criter
     cdef int status = 0
     with nogil:
         if not given_hmax:
-            _cell_support_max(t, &h[0], &chm[0])
+            cell_max_sweep(t, &h[0], &chm[0], NULL, NULL)
         for gi in range(ng):
             hgroup = group_support_max(&h[0], gs[gi], gc[gi])
             if per_group_tol:
@@ -398,7 +382,7 @@ def cell_support_max(HashedOctTree tree, support):
     out = np.empty(t.n_cells)
     cdef double[::1] o = out
     with nogil:
-        _cell_support_max(t, &h[0], &o[0])
+        cell_max_sweep(t, &h[0], &o[0], NULL, NULL)
     return out
 
 

@@ -44,17 +44,14 @@ from libc.stdint cimport int64_t, int32_t, uint8_t
 from libc.math cimport sqrt, fabs
 
 from treesph.hydro.kernels cimport kernel_f, kernel_norm, kernel_support
+from treesph.hydro.pair_terms cimport conduction_speed, physical_approach, signal_velocity, viscous_pressure
 from treesph.hydro.smoothing cimport h_step, pow_int
 from treesph.tree.hot cimport min_image
 
 cnp.import_array()
 
-KERNELS = {"m4": 0, "m6": 1, "wendland_c2": 2, "wendland_c4": 3, "wendland_c6": 4, "m4_tailored": 5}
+from treesph.hydro.kernel_table import KERNEL_IDS as KERNELS
 SYMMETRISATIONS = {"variational": 0, "standard": 1, "owen": 2}
-
-
-
-
 
 
 cdef inline double _metric_apply(const double* M, double x, double y, double z, double* out) noexcept nogil:
@@ -266,7 +263,7 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
     cdef double Lx = box[0], Ly = box[1], Lz = box[2]
     cdef double dx, dy, dz, r2, r, inv_r, q2i, q2j, f, df, ex, ey, ez, fi, fj, sq
     cdef double vx, vy, vz, w, pi_term, pj_term, de, ax, ay, az, du, vsig_max, vs
-    cdef double rho_bar, visc, alpha_ij, vsig_u, inv_hi, inv_hj, w_phys, vg, rg, w_lin, w_lin_phys
+    cdef double rho_bar, visc, vsig_u, inv_hi, inv_hj, w_phys, vg, rg, w_lin, w_lin_phys
     cdef double gi[3]
     cdef double gj[3]
     cdef double gbar[3]
@@ -347,8 +344,8 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
                     for a in range(3):
                         fvec[a] = pj_term * gbar[a]
                     de = 0.5 * pj_term * (vx * gbar[0] + vy * gbar[1] + vz * gbar[2]) * inv_a2
-                w_phys = w * inv_a + hubble_a * r
-                vs = sound_speed[i] + sound_speed[j] - 3.0 * (w_phys if w_phys < 0.0 else 0.0)
+                w_phys = physical_approach(w, inv_a, hubble_a, r)
+                vs = signal_velocity(sound_speed[i], sound_speed[j], w_phys)
                 if vs > vsig_max:
                     vsig_max = vs
                 rho_bar = 0.5 * (rho[i] + rho[j])
@@ -369,15 +366,14 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
                         for a in range(3):
                             for b in range(3):
                                 w_lin += 0.5 * (Vi[3 * a + b] + Vj[3 * a + b]) * e3[a] * d3[b]
-                        w_lin_phys = w_lin * inv_a + hubble_a * r
+                        w_lin_phys = physical_approach(w_lin, inv_a, hubble_a, r)
                         if w_lin_phys > 0.0:
                             w_lin_phys = 0.0
                         visc_momentum = w_phys < closing_momentum * w_lin_phys
                         visc_energy = w_phys < closing_energy * w_lin_phys
                     if visc_momentum:
-                        alpha_ij = 0.25 * (alpha[i] + alpha[j]) * (balsara[i] + balsara[j])
-                        visc = (-alpha_ij * (0.5 * (sound_speed[i] + sound_speed[j]) - 2.0 * w_phys) * w_phys
-                                / rho_bar)
+                        visc = viscous_pressure(alpha[i], alpha[j], balsara[i], balsara[j], sound_speed[i],
+                                                sound_speed[j], w_phys, rho_bar)
                         for a in range(3):
                             fvec[a] += visc * gbar[a]
                         if visc_energy:
@@ -386,7 +382,7 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
                             rg = dx * gbar[0] + dy * gbar[1] + dz * gbar[2]
                             de += 0.5 * visc * (vg * inv_a + hubble_a * rg) * inv_a
                 if alpha_u > 0.0:
-                    vsig_u = sqrt(fabs(pressure[i] - pressure[j]) / rho_bar)
+                    vsig_u = conduction_speed(pressure[i], pressure[j], rho_bar)
                     de += (alpha_u * vsig_u * (u[i] - u[j]) * (gbar[0] * ex + gbar[1] * ey + gbar[2] * ez)
                            / rho_bar * inv_a)
                 ax -= mass[j] * fvec[0]

@@ -55,12 +55,13 @@ from libc.stdint cimport int64_t, int32_t, uint8_t
 from libc.math cimport sqrt, fabs, pow
 
 from treesph.hydro.kernels cimport kernel_f, kernel_norm, kernel_support
+from treesph.hydro.pair_terms cimport conduction_speed, physical_approach, signal_velocity, viscous_pressure
 from treesph.hydro.smoothing cimport h_step, pow_int
 from treesph.tree.hot cimport min_image
 
 cnp.import_array()
 
-KERNELS = {"m4": 0, "m6": 1, "wendland_c2": 2, "wendland_c4": 3, "wendland_c6": 4, "m4_tailored": 5}
+from treesph.hydro.kernel_table import KERNEL_IDS as KERNELS
 SYMMETRISATIONS = {"variational": 0, "standard": 1, "owen": 2, "difference": 3}
 
 
@@ -84,10 +85,6 @@ def evaluate_kernel(str kernel, int dim, q, double h=1.0):
         wv[k] = norm * f
         dwv[k] = norm * df / h
     return w, dw
-
-
-
-
 
 
 def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1] mass,
@@ -228,7 +225,7 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
     cdef double Lx = box[0], Ly = box[1], Lz = box[2]
     cdef double Hi, Hj, dx, dy, dz, r2, r, inv_r, q, f, df, dWi, dWj, dWbar, ex, ey, ez
     cdef double vx, vy, vz, w, pi_term, pj_term, fpair, de, ax, ay, az, du, vsig_max, vs
-    cdef double rho_bar, visc, alpha_ij, vsig_u, hmax, inv_hi, inv_hj, Hmax, w_phys
+    cdef double rho_bar, visc, vsig_u, hmax, inv_hi, inv_hj, Hmax, w_phys
     cdef double stress_j
     cdef double Wbar, kappa, v2, smooth_x, smooth_y, smooth_z, fbar, f_dp, f_dp_inv, stress_i, stress_ij
     cdef bint smoothing = smooth_momentum > 0.0 or smooth_energy > 0.0
@@ -311,18 +308,18 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
                     stress_ij = (stress_i + stress_j) * pow(fbar * f_dp_inv, stress_exponent)
                     fpair += stress_ij * dWbar
                     de += 0.5 * stress_ij * w * dWbar * inv_a2
-                w_phys = w * inv_a + hubble_a * r
-                vs = sound_speed[i] + sound_speed[j] - 3.0 * (w_phys if w_phys < 0.0 else 0.0)
+                w_phys = physical_approach(w, inv_a, hubble_a, r)
+                vs = signal_velocity(sound_speed[i], sound_speed[j], w_phys)
                 if vs > vsig_max:
                     vsig_max = vs
                 rho_bar = 0.5 * (rho[i] + rho[j])
                 if w_phys < 0.0:
-                    alpha_ij = 0.25 * (alpha[i] + alpha[j]) * (balsara[i] + balsara[j])
-                    visc = -alpha_ij * (0.5 * (sound_speed[i] + sound_speed[j]) - 2.0 * w_phys) * w_phys / rho_bar
+                    visc = viscous_pressure(alpha[i], alpha[j], balsara[i], balsara[j], sound_speed[i],
+                                            sound_speed[j], w_phys, rho_bar)
                     fpair += visc * dWbar
                     de += 0.5 * visc * w_phys * dWbar * inv_a
                 if alpha_u > 0.0:
-                    vsig_u = sqrt(fabs(pressure[i] - pressure[j]) / rho_bar)
+                    vsig_u = conduction_speed(pressure[i], pressure[j], rho_bar)
                     de += alpha_u * vsig_u * (u[i] - u[j]) * dWbar / rho_bar * inv_a
                 if smoothing:
                     v2 = vx * vx + vy * vy + vz * vz

@@ -71,6 +71,34 @@ cdef inline int64_t child_cell(const TreeData* t, int64_t cell, int octant) noex
     """Child `octant` of `cell` by key arithmetic: (key << d) | octant."""
     return find_cell(t, (t.cell_key[cell] << t.dim) | <uint64_t>octant)
 
+cdef inline int64_t parent_cell(const TreeData* t, int64_t cell) noexcept nogil:
+    """The parent of a cell other than the root (key >> d)."""
+    return find_cell(t, t.cell_key[cell] >> t.dim)
+
+cdef inline void cell_max_sweep(const TreeData* t, const double* value, double* cell_max,
+                                const uint8_t* active, int64_t* cell_active) noexcept nogil:
+    """Largest per-particle `value` in every cell, and (cell_active not NULL) how many of its
+    particles are active (active NULL: all): leaves from their particles, parents from their
+    children.  Cells are in pre-order, so the reverse sweep meets every child before its parent."""
+    cdef int64_t c, i, p
+    for c in range(t.n_cells):
+        cell_max[c] = 0.0
+        if cell_active != NULL:
+            cell_active[c] = 0
+    for c in range(t.n_cells - 1, -1, -1):
+        if t.cell_childmask[c] == 0:
+            for i in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
+                if value[i] > cell_max[c]:
+                    cell_max[c] = value[i]
+                if cell_active != NULL and (active == NULL or active[i]):
+                    cell_active[c] += 1
+        if c > 0:
+            p = parent_cell(t, c)
+            if cell_max[c] > cell_max[p]:
+                cell_max[p] = cell_max[c]
+            if cell_active != NULL:
+                cell_active[p] += cell_active[c]
+
 cdef inline double box_gap2(const TreeData* t, const double* alo, const double* ahi,
                             const double* blo, const double* bhi) noexcept nogil:
     """Squared smallest distance between two axis-aligned boxes (minimum image on periodic axes)."""

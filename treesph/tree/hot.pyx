@@ -16,9 +16,10 @@ hydrodynamics run never pays for them.
 import numpy as np
 cimport numpy as cnp
 from libc.stdint cimport uint64_t, int64_t, uint8_t
-from libc.stdlib cimport malloc, realloc, free
+from libc.stdlib cimport free
 from libc.math cimport sqrt
 
+from treesph.tree.growable cimport grown, resize
 from treesph.tree.keys cimport bits_per_axis, key_level, key_coords
 from treesph.tree.keys import positions_to_keys
 
@@ -37,24 +38,11 @@ cdef struct CellBuffer:
 
 
 cdef int _buffer_grow(CellBuffer* b) noexcept nogil:
-    cdef int64_t cap = b.capacity + b.capacity // 2 + 16
-    cdef void* p
-    p = realloc(b.key, cap * sizeof(uint64_t))
-    if p == NULL:
+    cdef int64_t cap = grown(b.capacity, b.capacity + 1)
+    if (resize(<void**>&b.key, cap, sizeof(uint64_t)) != 0 or resize(<void**>&b.start, cap, sizeof(int64_t)) != 0
+            or resize(<void**>&b.count, cap, sizeof(int64_t)) != 0
+            or resize(<void**>&b.childmask, cap, sizeof(uint8_t)) != 0):
         return -1
-    b.key = <uint64_t*>p
-    p = realloc(b.start, cap * sizeof(int64_t))
-    if p == NULL:
-        return -1
-    b.start = <int64_t*>p
-    p = realloc(b.count, cap * sizeof(int64_t))
-    if p == NULL:
-        return -1
-    b.count = <int64_t*>p
-    p = realloc(b.childmask, cap * sizeof(uint8_t))
-    if p == NULL:
-        return -1
-    b.childmask = <uint8_t*>p
     b.capacity = cap
     return 0
 
@@ -170,7 +158,7 @@ cdef void _bounding_boxes(TreeData* t) noexcept nogil:
                     if t.pos[3 * i + a] > t.cell_hi[3 * c + a]:
                         t.cell_hi[3 * c + a] = t.pos[3 * i + a]
         if c > 0:
-            p = find_cell(t, t.cell_key[c] >> t.dim)
+            p = parent_cell(t, c)
             for a in range(3):
                 if t.cell_lo[3 * c + a] < t.cell_lo[3 * p + a]:
                     t.cell_lo[3 * p + a] = t.cell_lo[3 * c + a]

@@ -20,9 +20,12 @@ Modes: gather, |r_ij| < radius_i; symmetric, |r_ij| < max(radius_i, radius_j).
 import numpy as np
 cimport numpy as cnp
 from libc.stdint cimport int64_t, int32_t, uint8_t
-from libc.stdlib cimport realloc, free
+from libc.stdlib cimport free
 
-from treesph.tree.hot cimport HashedOctTree, TreeData, child_cell, find_cell, box_gap2, min_image, point_box_gap2
+from treesph.tree.growable cimport grown, resize
+
+from treesph.tree.hot cimport (HashedOctTree, TreeData, box_gap2, cell_max_sweep, child_cell, min_image,
+                              point_box_gap2)
 from treesph.tree.keys cimport key_level
 
 cnp.import_array()
@@ -41,27 +44,6 @@ cdef extern from "select.h" nogil:
                                       int64_t self, int64_t* out)
 
 
-cdef void _cell_radius_max(const TreeData* t, const double* radius, const uint8_t* active,
-                           double* cell_rmax, int64_t* cell_active) noexcept nogil:
-    """Largest radius and number of active particles in each cell (children before parents)."""
-    cdef int64_t c, i, p
-    for c in range(t.n_cells):
-        cell_rmax[c] = 0.0
-        cell_active[c] = 0
-    for c in range(t.n_cells - 1, -1, -1):
-        if t.cell_childmask[c] == 0:
-            for i in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
-                if radius[i] > cell_rmax[c]:
-                    cell_rmax[c] = radius[i]
-                if active == NULL or active[i]:
-                    cell_active[c] += 1
-        if c > 0:
-            p = find_cell(t, t.cell_key[c] >> t.dim)
-            if cell_rmax[c] > cell_rmax[p]:
-                cell_rmax[p] = cell_rmax[c]
-            cell_active[p] += cell_active[c]
-
-
 cdef struct IndexBuffer:
     int64_t n
     int64_t cap
@@ -70,14 +52,11 @@ cdef struct IndexBuffer:
 
 cdef inline int _reserve_index(IndexBuffer* b, int64_t need) noexcept nogil:
     cdef int64_t cap
-    cdef void* p
     if need <= b.cap:
         return 0
-    cap = 2 * b.cap + need + 1024
-    p = realloc(b.data, cap * sizeof(int64_t))
-    if p == NULL:
+    cap = grown(b.cap, need)
+    if resize(<void**>&b.data, cap, sizeof(int64_t)) != 0:
         return -1
-    b.data = <int64_t*>p
     b.cap = cap
     return 0
 
@@ -96,30 +75,13 @@ cdef struct Candidates:
 
 cdef int _reserve_candidates(Candidates* c, int64_t need) noexcept nogil:
     cdef int64_t cap
-    cdef void* p
     if need <= c.cap:
         return 0
-    cap = 2 * need + 256
-    p = realloc(c.x, cap * sizeof(double))
-    if p == NULL:
+    cap = grown(c.cap, need)
+    if (resize(<void**>&c.x, cap, sizeof(double)) != 0 or resize(<void**>&c.y, cap, sizeof(double)) != 0
+            or resize(<void**>&c.z, cap, sizeof(double)) != 0 or resize(<void**>&c.r, cap, sizeof(double)) != 0
+            or resize(<void**>&c.index, cap, sizeof(int64_t)) != 0):
         return -1
-    c.x = <double*>p
-    p = realloc(c.y, cap * sizeof(double))
-    if p == NULL:
-        return -1
-    c.y = <double*>p
-    p = realloc(c.z, cap * sizeof(double))
-    if p == NULL:
-        return -1
-    c.z = <double*>p
-    p = realloc(c.r, cap * sizeof(double))
-    if p == NULL:
-        return -1
-    c.r = <double*>p
-    p = realloc(c.index, cap * sizeof(int64_t))
-    if p == NULL:
-        return -1
-    c.index = <int64_t*>p
     c.cap = cap
     return 0
 
@@ -138,26 +100,13 @@ cdef struct GroupLists:
 
 cdef int _reserve_groups(GroupLists* g, int64_t need) noexcept nogil:
     cdef int64_t cap
-    cdef void* p
     if need <= g.cap:
         return 0
-    cap = 2 * g.cap + need + 256
-    p = realloc(g.start, cap * sizeof(int64_t))
-    if p == NULL:
+    cap = grown(g.cap, need)
+    if (resize(<void**>&g.start, cap, sizeof(int64_t)) != 0 or resize(<void**>&g.count, cap, sizeof(int64_t)) != 0
+            or resize(<void**>&g.leaf_end, cap, sizeof(int64_t)) != 0
+            or resize(<void**>&g.box, cap, 6 * sizeof(double)) != 0):
         return -1
-    g.start = <int64_t*>p
-    p = realloc(g.count, cap * sizeof(int64_t))
-    if p == NULL:
-        return -1
-    g.count = <int64_t*>p
-    p = realloc(g.leaf_end, cap * sizeof(int64_t))
-    if p == NULL:
-        return -1
-    g.leaf_end = <int64_t*>p
-    p = realloc(g.box, 6 * cap * sizeof(double))
-    if p == NULL:
-        return -1
-    g.box = <double*>p
     g.cap = cap
     return 0
 
@@ -308,7 +257,6 @@ cdef int _test_group(Search* s, int64_t gi) noexcept nogil:
     cdef const TreeData* t = s.t
     cdef const GroupLists* g = &s.groups
     cdef int64_t i, li, leaf, j, k, dst, cap
-    cdef void* p
     cdef int64_t first = g.leaf_end[gi - 1] if gi > 0 else 0
     cdef int a
     cdef double centre[3]
@@ -354,11 +302,9 @@ cdef int _test_group(Search* s, int64_t gi) noexcept nogil:
             s.counts[i] = k
         elif s.filling == 2:
             if s.direct_n + k > s.direct_cap:
-                cap = 2 * s.direct_cap + k + 4096
-                p = realloc(s.direct, cap * sizeof(int32_t))
-                if p == NULL:
+                cap = grown(s.direct_cap, s.direct_n + k)
+                if resize(<void**>&s.direct, cap, sizeof(int32_t)) != 0:
                     return -1
-                s.direct = <int32_t*>p
                 s.direct_cap = cap
             for li in range(k):
                 s.direct[s.direct_n + li] = <int32_t>s.scratch.data[li]
@@ -506,7 +452,7 @@ def neighbor_search(HashedOctTree tree, radius, bint symmetric, Py_ssize_t group
     cdef int32_t[::1] idx
     try:
         with nogil:
-            _cell_radius_max(t, &r[0], s.active, &crm[0], &cav[0])
+            cell_max_sweep(t, &r[0], &crm[0], s.active, &cav[0])
             s.rmax_all = crm[0]
             if _reserve_index(&s.lists, 1) != 0:
                 status = -1
@@ -589,7 +535,7 @@ def particles_near_boxes(HashedOctTree tree, radius, box_lo, box_hi, box_reach, 
     cdef Py_ssize_t b
     cdef double reach
     with nogil:
-        _cell_radius_max(t, &r[0], NULL, &crm[0], &cav[0])
+        cell_max_sweep(t, &r[0], &crm[0], NULL, &cav[0])
         for b in range(lo.shape[0]):
             stack[0] = 0
             top = 1
