@@ -17,56 +17,11 @@ import argparse
 import json
 import os
 import pathlib
-import time
 
-import numpy as np
 
-from treesph.simulation import Simulation
+from treesph.exact.nbody_reference import compare
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-
-
-def compare(scene_path, sets=(), samples=64, end=None, outdir="/tmp/treesph_nbody"):
-    """Energy errors and position differences of treesph against REBOUND at `samples` times."""
-    import rebound
-
-    probe = Simulation.from_scene(scene_path, sets=list(sets), quiet=True, run={"output_dir": outdir})
-    end = end or probe.scene["run"]["end_time"]
-    interval = end / samples
-    sim = Simulation.from_scene(scene_path, sets=list(sets), quiet=True,
-                                run={"output_dir": outdir, "end_time": end, "output_interval": interval})
-    p = sim.particles
-    order = np.argsort(p.ids)
-    reb = rebound.Simulation()
-    reb.G = sim.scene["gravity"]["G"]
-    reb.integrator = "ias15"
-    for k in order:
-        reb.add(m=p.mass[k], x=p.pos[k, 0], y=p.pos[k, 1], z=p.pos[k, 2],
-                vx=p.vel[k, 0], vy=p.vel[k, 1], vz=p.vel[k, 2])
-    e0_reb = reb.energy()
-    ic = sim.scene["initial_conditions"]
-    size = ic["outer_a"] if ic["model"] == "triple" else 1.0
-    rows = []
-    wall_treesph = wall_reb = 0.0
-    for k in range(1, samples + 1):
-        t = k * interval
-        t0 = time.perf_counter()
-        sim.run(until=t)
-        wall_treesph += time.perf_counter() - t0
-        t0 = time.perf_counter()
-        reb.integrate(t, exact_finish_time=1)
-        wall_reb += time.perf_counter() - t0
-        q = sim.particles
-        mine = q.pos[np.argsort(q.ids)]
-        theirs = np.array([[s.x, s.y, s.z] for s in reb.particles])
-        rows.append({"t": t, "energy_treesph": sim.conservation()[0], "energy_rebound": (reb.energy() - e0_reb) / abs(e0_reb),
-                     "position_difference": float(np.abs(mine - theirs).max() / size)})
-    diff = np.array([r["position_difference"] for r in rows])
-    bad = np.flatnonzero(diff > 1e-6)
-    agree = rows[bad[0] - 1]["t"] if bad.size and bad[0] > 0 else (0.0 if bad.size else rows[-1]["t"])
-    return {"scene": str(scene_path), "sets": list(sets), "gravity": sim.scene["gravity"], "steps": sim.step_number,
-            "wall_treesph_s": wall_treesph, "wall_rebound_s": wall_reb, "agree_1e-6_until": agree, "rows": rows,
-            "info": {k: float(v) if isinstance(v, (float, np.floating)) else v for k, v in sim.info.items()}}
 
 
 def main():
@@ -87,7 +42,7 @@ def main():
             variants = [["physics.gravity=direct", *common], ["physics.gravity=tree", *common]]
             end = 0.707107
         for sets in variants:
-            r = compare(scene, sets, args.samples, end=end)
+            r = compare(scene, sets, args.samples, end=end, outdir=os.path.join(args.out, "nbody_runs"))
             results.append(r)
             last = r["rows"][-1]
             print(f"{pathlib.Path(scene).name:20s} {sets[0]:24s} {r['steps']:7d} steps, treesph {r['wall_treesph_s']:6.1f} s, "

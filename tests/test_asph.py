@@ -1,12 +1,12 @@
 """ASPH and tensor SPH: the ellipsoidal kernel against brute force, SPH's limit, shock tubes,
 the shape following a compression, the pancake, and angular momentum on a rotating ring."""
 import pathlib
-import sys
 
 import numpy as np
 import pytest
 
 from treesph.config import SceneError, load_scene
+from treesph.exact import shocktube_l1 as sod_l1
 from treesph.hydro import asph
 from treesph.hydro.anisotropic import benz_step, owen_step, regularise
 from treesph.io import load
@@ -16,8 +16,6 @@ from treesph.tree.hot import HashedOctTree
 from treesph.tree.neighbors import neighbor_search
 
 RUNS = pathlib.Path(__file__).resolve().parents[1] / "runs"
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from test_hydro_runs import sod_l1  # noqa: E402
 
 
 def sim_of(scene, tmp_path, sets=(), **overrides):
@@ -41,7 +39,7 @@ def test_isotropic_asph_is_sph_to_round_off(tmp_path, dim):
     states = {}
     for hydro in ("sph", "asph", "tensor"):
         sim = sim_of("sod_3d.toml", tmp_path / hydro, sets + [f"physics.hydro={hydro}"])
-        sim._initialise()                   # densities and forces at t = 0, where every M = I
+        sim.initialise()                   # densities and forces at t = 0, where every M = I
         states[hydro] = by_id(sim)
     for hydro in ("asph", "tensor"):
         for name, ref in states["sph"].items():

@@ -56,5 +56,7 @@ def test_periodic_box_checks():
     tree = Tree(pos, 1.0, box=2.0)
     with pytest.raises(ValueError, match="half the smallest period"):
         tree.neighbors(1.5)
-    with pytest.raises(NotImplementedError, match="periodic"):
-        tree.gravity()
+    with pytest.raises(ValueError, match="softening must be one number"):
+        tree.gravity(softening=[0.1, 0.2])
+    with pytest.raises(ValueError, match="mixes them"):
+        Tree(pos, 1.0, box=[2.0, None]).gravity()

@@ -1,5 +1,4 @@
 """Comoving integration and Zeldovich pancakes against the exact solutions."""
-import math
 import pathlib
 
 import numpy as np

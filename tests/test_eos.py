@@ -1,5 +1,4 @@
 import numpy as np
-import pytest
 
 from treesph.hydro.eos import IdealGas, Isothermal, Polytropic, StiffenedGas
 

@@ -87,8 +87,13 @@ def test_accretion_removes_counts_and_restarts(tmp_path):
     bh = snap.black_hole
     assert bh["AccretedParticles"][0] == 2 and bh["BH_Mass"][0] == pytest.approx(1.0 + 2e-10)
     assert bh["Coordinates"].shape == (1, 3) and snap.header["NumPart_ThisFile"][5] == 1
-    again = Simulation.from_snapshot(tmp_path / "snapshot_0001.hdf5", quiet=True)
-    assert again.external.accreted_count == load(tmp_path / "snapshot_0001.hdf5").black_hole["AccretedParticles"][0]
+    # both infallers reach the hole within their free-fall times (0.39 and 0.28 < 0.5): a restart
+    # from t = 0.5 carries the hole's record on and ends as the straight run did
+    again = Simulation.from_snapshot(tmp_path / "snapshot_0001.hdf5", quiet=True,
+                                     run={"output_dir": str(tmp_path / "again")})
+    assert again.external.accreted_count == 2 and again.external.accreted_mass == pytest.approx(2e-10)
+    again.run()
+    assert again.particles.n == 1 and np.array_equal(again.particles.pos, sim.particles.pos)
 
 
 def test_bad_external_settings_are_named():

@@ -4,8 +4,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from treesph.exact import exact_profiles, noh, riemann, simulated_profiles
-from treesph.exact.norms import norms
+from treesph.exact import noh, riemann, shocktube_l1 as sod_l1
 from treesph.exact.sedov import SedovSolution
 from treesph.io import load
 from treesph.simulation import Simulation
@@ -17,15 +16,6 @@ def run(scene, tmp_path, **overrides):
     overrides.setdefault("run", {})
     overrides["run"] = {"output_dir": str(tmp_path), **overrides["run"]}
     return Simulation.from_scene(RUNS / scene, quiet=True, **overrides).run()
-
-
-def sod_l1(sim):
-    p = sim.particles
-    pos = p.pos[:, :1]
-    x, exact = exact_profiles(sim.scene, pos, sim.time)
-    mine = simulated_profiles(sim.scene, pos, p.vel[:, :1], p.rho, p.pressure, p.u)
-    window = np.abs(x - sim.info["interface"]) < 0.5
-    return {name: norms(mine[name][window], exact[name][window])["L1"] for name in exact}
 
 
 @pytest.fixture(scope="module")
@@ -78,7 +68,7 @@ def test_sedov_3d_shock_radius_and_energy(tmp_path):
     de, _ = sim.conservation()
     assert abs(de) < 1e-3
     # a pure hydro run never builds multipole moments
-    assert not sim._tree.has_moments and sim._tree.moment_builds == 0
+    assert not sim.tree.hot.has_moments and sim.tree.hot.moment_builds == 0
 
 
 def test_noh_2d_post_shock_density(tmp_path):
@@ -109,7 +99,7 @@ def test_exact_solutions_reference_values():
 
 
 def test_snapshots_of_a_run_are_complete(tmp_path):
-    sim = run("sod_1d.toml", tmp_path, initial_conditions={"n_left": 100})
+    run("sod_1d.toml", tmp_path, initial_conditions={"n_left": 100})
     files = sorted(tmp_path.glob("snapshot_*.hdf5"))
     assert [f.name for f in files] == [f"snapshot_{k:04d}.hdf5" for k in range(5)]
     last = load(files[-1])
@@ -203,7 +193,7 @@ def test_pure_nbody_run_does_no_neighbour_search(tmp_path, monkeypatch):
     monkeypatch.setattr(scheme, "neighbor_search", forbidden)
     sim = run("sedov_gravity_3d.toml", tmp_path, physics={"hydro": "none"},
               initial_conditions={"n_per_axis": 10}, run={"end_time": 0.01, "output_interval": 0.01})
-    assert sim.hydro is None and not calls
-    assert sim._tree.has_moments
+    assert not calls and sim.timings["hydro"] == 0.0
+    assert sim.tree.hot.has_moments
     de, _ = sim.conservation()
     assert abs(de) < 1e-3

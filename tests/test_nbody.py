@@ -1,17 +1,15 @@
 """treesph's gravity and block-step leapfrog against REBOUND IAS15 on pure N-body scenes."""
 import pathlib
-import sys
 
 import numpy as np
 import pytest
 
 from treesph.config import SceneError, load_scene
+from treesph.exact.nbody_reference import compare
 from treesph.scenes.nbody import plummer, triple
 from treesph.simulation import Simulation
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "analysis"))
-from nbody_rebound import compare  # noqa: E402
 
 
 def test_triple_agrees_with_rebound(tmp_path):
@@ -69,5 +67,5 @@ def test_plummer_has_no_neighbour_search(tmp_path):
     sim = Simulation.from_scene(ROOT / "runs" / "plummer_nbody.toml", quiet=True,
                                 initial_conditions={"n_particles": 64},
                                 run={"output_dir": str(tmp_path), "end_time": 0.05, "output_interval": 0.05}).run()
-    assert sim.hydro is None and sim.timings["hydro"] == 0.0
+    assert sim.timings["hydro"] == 0.0
     assert sim.step_number > 0

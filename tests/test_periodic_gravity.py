@@ -165,3 +165,16 @@ def test_bad_short_range_arguments():
         short_range_gravity(tree, np.zeros(20), None, 1.0, 0.1, 0.6, 0.5, "bh", 0.0, None, 32)
     with pytest.raises(ValueError, match="assignment must be"):
         PeriodicGravity(3, [1.0] * 3, 1.0, assignment="ngp")
+
+
+def test_tree_gravity_in_a_periodic_box_is_treepm(fields):
+    # the public Tree in a periodic box: TreePM against Ewald sums, the same accuracy as the solver's
+    from treesph import Tree
+
+    x, m, exact, pot = fields[3]
+    acc, phi = Tree(x, m, box=1.0).gravity(criterion="sw", tolerance=1e-5)
+    assert acc.shape == (len(m), 3)
+    assert np.percentile(relative_errors(acc, exact), 99) < 1e-3
+    assert np.abs(phi - pot).max() < 1e-2 * np.abs(pot).max()
+    with pytest.raises(ValueError, match="mixes them"):
+        Tree(x, m, box=[1.0, None, 1.0]).gravity()

@@ -9,7 +9,7 @@ import pytest
 
 from treesph.errors import RunError
 from treesph.io import load, load_yt
-from treesph.io.snapshot import GAS_FIELDS, write_snapshot
+from treesph.io.snapshot import DATASETS, write_snapshot
 from treesph.simulation import Simulation
 
 RUNS = pathlib.Path(__file__).resolve().parents[1] / "runs"
@@ -24,7 +24,7 @@ def small_sod(tmp_path, **overrides):
 
 def by_id(particles):
     order = np.argsort(particles.ids)
-    return {field: getattr(particles, field)[order] for field in GAS_FIELDS.values() if field in particles.names}
+    return {field: getattr(particles, field)[order] for field in DATASETS.values() if field in particles.names}
 
 
 def test_round_trip_is_identical(tmp_path):
@@ -34,10 +34,13 @@ def test_round_trip_is_identical(tmp_path):
                    periods=sim.periods, state={"time_ticks": sim.time_ticks})
     snap = load(path)
     state = by_id(sim.particles)
-    for dataset, field in GAS_FIELDS.items():
+    for dataset, field in DATASETS.items():
         if field not in state:
             continue
         assert np.array_equal(snap.raw[dataset].reshape(state[field].shape), state[field]), dataset
+    # the run's own snapshots hold what its physics owns: hydrodynamics, no potential without gravity
+    with h5py.File(tmp_path / "snapshot_0001.hdf5") as f:
+        assert "Density" in f["PartType0"] and "Potential" not in f["PartType0"]
     assert snap.time.value == pytest.approx(0.05)
     assert snap.gas["Density"].unit.is_equivalent("g/cm")  # 1D density: mass per length
     assert snap.raw["Coordinates"].shape == (sim.particles.n, 3)

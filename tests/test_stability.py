@@ -137,7 +137,7 @@ def test_conservative_smoothing_conserves_momentum_and_energy(tmp_path):
         p.vel[:, :2] = rng.normal(size=(p.n, 2))
         p.u[:] = 1.0 + 0.5 * rng.random(p.n)
         sim.hydro.initialise(p)
-        sim._compute(None)
+        sim.compute()
         p = sim.particles
         momentum = np.abs((p.mass[:, None] * p.acc).sum(axis=0)).max()
         power = np.sum(p.mass * (np.einsum("ij,ij->i", p.vel, p.acc) + p.du_dt))
@@ -199,7 +199,7 @@ def test_shear_layer_linear_theory():
     assert growth_rate(k, np.ones(256), np.zeros(256)) < 1e-8
 
 
-def test_kelvin_helmholtz_initial_state():
+def test_kelvin_helmholtz_initial_state(tmp_path):
     """McNally's layers sampled by equal-mass rows: SPH density within 7% of the profile, the
     shear and the seed as given, and the mode amplitude estimator reads the seed (0.01)."""
     from treesph.config import validate_scene
@@ -211,9 +211,9 @@ def test_kelvin_helmholtz_initial_state():
            "initial_conditions": {"n_across": 32},
            "physics": {"hydro": "sph", "gravity": "none", "boundary": "periodic"},
            "hydro": {"kernel": "wendland_c4", "eos": "ideal", "gamma": 5 / 3},
-           "run": {"end_time": 0.1, "output_dir": "/tmp/treesph_kh_test"}}
+           "run": {"end_time": 0.1, "output_dir": str(tmp_path)}}
     sim = Simulation.from_config(validate_scene(raw, "kh"), quiet=True)
-    sim._initialise()
+    sim.initialise()
     p = sim.particles
     rho, vx = mcnally_profile(p.pos[:, 1])
     assert np.percentile(np.abs(p.rho / rho - 1.0), 99) < 0.07
@@ -222,18 +222,18 @@ def test_kelvin_helmholtz_initial_state():
     assert mode_amplitude(p.pos, p.vel, p.mass, p.rho) == pytest.approx(0.01, rel=0.02)
 
 
-def test_kelvin_helmholtz_grows_slower_than_linear_theory():
-    """McNally's test at 64 particles per row to t = 1.5: the seeded mode grows, but SPH grows
-    slower than the layer's linear theory (3.02; measured 0.97 and 1.22 with conductivity; 128 per
-    row: 46% and 38% slow),
-    and artificial conductivity mixes the streams more (the contact's pressure blip otherwise
-    keeps them apart)."""
+def test_kelvin_helmholtz_mode_grows_and_conductivity_mixes():
+    """McNally's test at 64 particles per row to t = 1.5: the seeded mode grows at no less than
+    what treesph reaches (measured 0.97 without and 1.22 with conductivity, against the layer's
+    linear theory 3.02: SPH is slow, see the stability bench), and artificial conductivity mixes
+    the streams more (the contact's pressure blip otherwise keeps them apart)."""
     from treesph.stability import kelvin_helmholtz as kh
 
     plain = kh.kh_run("sph", 64, 2.0, 1.5, 0.1)
     mixing = kh.kh_run("sph + conductivity", 64, 2.0, 1.5, 0.1)
     theory = kh.reference_rate()
+    assert plain["growth_rate"] > 0.29 * theory, plain["growth_rate"]
+    assert mixing["growth_rate"] > 0.36 * theory, mixing["growth_rate"]
     for r in (plain, mixing):
-        assert 0.2 * theory < r["growth_rate"] < 0.85 * theory, r["growth_rate"]
         assert r["amplitudes"][-1] > 1.5 * min(r["amplitudes"])
     assert mixing["mixed_fraction"] > plain["mixed_fraction"]

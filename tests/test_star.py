@@ -49,7 +49,7 @@ def test_stretch_mapped_star_follows_lane_emden(tmp_path):
     # high from the noise until it relaxes)
     sim = Simulation.from_scene(ROOT / "runs" / "star_relax.toml", quiet=True, run={"output_dir": str(tmp_path)},
                                 sets=["initial_conditions.n_particles=2000", "initial_conditions.start=lattice"])
-    sim._initialise()
+    sim.initialise()
     p, star = sim.particles, sim.info["polytrope"]
     r = np.linalg.norm(p.pos, axis=1)
     order = np.argsort(r)
@@ -108,7 +108,7 @@ def test_relaxed_star_left_alone_is_stable(tmp_path):
     # the relaxed star starts near rest
     kinetic = 0.5 * np.sum(p.mass * np.einsum("ij,ij->i", p.vel, p.vel))
     assert kinetic < 1e-5 * sim.info["polytrope"].binding_energy * -1
-    sim._initialise()
+    sim.initialise()
     rho0, e0 = central_density(p.pos, p.mass, p.rho), sim.total_energy()
     drift = 0.0
     for t in np.arange(1.0, 10.01, 1.0):

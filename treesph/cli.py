@@ -9,27 +9,12 @@ import sys
 import numpy as np
 
 
-def _communicator():
-    """COMM_WORLD when started by mpiexec with more than one rank, else None (serial)."""
-    try:
-        from mpi4py import MPI
-    except ImportError:
-        return None
-    comm = MPI.COMM_WORLD
-    if comm.size == 1:
-        return None
-    from treesph.parallel.mpi import install_abort_hook
-
-    install_abort_hook(comm)
-    return comm
-
-
 def _run(args):
     from treesph.config import SceneError
+    from treesph.parallel.comm import world
     from treesph.simulation import RunError, Simulation
 
-    comm = _communicator()
-    rank = comm.rank if comm is not None else 0
+    comm = world()
     sets = list(args.set or [])
     if args.out:
         sets.append(f"run.output_dir={args.out!r}")
@@ -38,22 +23,22 @@ def _run(args):
             sim = Simulation.from_snapshot(args.restart, sets=sets, comm=comm)
         else:
             sim = Simulation.from_scene(args.scene, sets=sets, comm=comm)
-    except (SceneError, ValueError, FileNotFoundError, OSError) as exc:
-        if rank == 0:
+    except (SceneError, RunError, ValueError, FileNotFoundError, OSError) as exc:
+        if comm.rank == 0:
             print(f"treesph: error: {exc}", file=sys.stderr)
         return 2
-    n = sim.particles.n if comm is None else comm.allreduce(sim.particles.n)
-    if rank == 0:
-        where = f" on {comm.size} MPI ranks" if comm is not None else ""
+    n = comm.allreduce(sim.particles.n)
+    if comm.rank == 0:
+        where = f" on {comm.size} MPI ranks" if comm.parallel else ""
         print(f"treesph run {sim.scene['scene']['name']}: {n} particles, {sim.dim}D{where}, "
               f"hydro {sim.scene['physics']['hydro']}, gravity {sim.scene['physics']['gravity']}, "
-              f"end {sim._clock(sim.end_ticks * sim.tick)}, {sim.n_outputs} outputs to {sim.output_dir}/",
-              flush=True)
+              f"end {sim.diagnostics.clock(sim.stepper.end_ticks * sim.stepper.tick)}, {sim.stepper.n_outputs} "
+              f"outputs to {sim.output_dir}/", flush=True)
     try:
         sim.run()
     except RunError as exc:
         # every rank raises the same RunError together (the checks are collective)
-        if rank == 0:
+        if comm.rank == 0:
             print(f"treesph: run stopped: {exc}", file=sys.stderr)
         return 1
     return 0

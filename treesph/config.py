@@ -11,70 +11,44 @@ syntax, bare words taken as strings), or ``Simulation.from_scene(path,
 hydro={"kernel": "m6"})`` from Python.
 """
 import copy
-import math
 import pathlib
 import tomllib
 
-REQUIRED = object()
+from treesph.hydro.kernel_table import DEFAULT_ETA, KERNELS
+from treesph.scenes import GENERATORS
+from treesph.schema import (REQUIRED, Field, SceneError, apply_override, apply_overrides, parse_set,  # noqa: F401
+                            validate_table)    # (REQUIRED, apply_override, parse_set: re-exported)
 
+KERNEL_NAMES = list(KERNELS)
 
-class SceneError(ValueError):
-    """A scene file or override that cannot run, with what is wrong and what is allowed."""
-
-
-class Field:
-    def __init__(self, kind, default=REQUIRED, *, allowed=None, minimum=None, above=None, maximum=None,
-                 doc=""):
-        self.kind = kind          # "int", "float", "str", "bool", "table", "list"
-        self.default = default
-        self.allowed = allowed
-        self.minimum = minimum
-        self.above = above
-        self.maximum = maximum
-        self.doc = doc
-
-    def check(self, value, where):
-        kind = self.kind
-        if kind == "float":
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise SceneError(f"{where} = {value!r} must be a number")
-            value = float(value)
-            if not math.isfinite(value):
-                raise SceneError(f"{where} = {value!r} must be finite")
-        elif kind == "int":
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise SceneError(f"{where} = {value!r} must be an integer")
-        elif kind == "str":
-            if not isinstance(value, str):
-                raise SceneError(f"{where} = {value!r} must be a string")
-        elif kind == "bool":
-            if not isinstance(value, bool):
-                raise SceneError(f"{where} = {value!r} must be true or false")
-        elif kind == "list":
-            if not isinstance(value, list):
-                raise SceneError(f"{where} = {value!r} must be a list")
-        if self.allowed is not None and value not in self.allowed:
-            raise SceneError(f"{where} = {value!r} is not allowed; choose one of "
-                             f"{', '.join(repr(a) for a in self.allowed)}")
-        if self.minimum is not None and value < self.minimum:
-            raise SceneError(f"{where} = {value!r} must be >= {self.minimum}")
-        if self.above is not None and value <= self.above:
-            raise SceneError(f"{where} = {value!r} must be > {self.above}")
-        if self.maximum is not None and value > self.maximum:
-            raise SceneError(f"{where} = {value!r} must be <= {self.maximum}")
-        return value
-
-
-KERNELS = ["m4", "m6", "wendland_c2", "wendland_c4", "wendland_c6", "m4_tailored"]
-#: eta giving Phantom's neighbour numbers in 3D (58, 113, 74, 113, 137)
-DEFAULT_ETA = {"m4": 1.2, "m6": 1.0, "wendland_c2": 1.3, "wendland_c4": 1.5, "wendland_c6": 1.6, "m4_tailored": 1.2}
+#: one line per section, for the parameter reference (docs/parameters/)
+SECTION_DOCS = {
+    "scene": "What the scene is: its dimension and the generator of its initial conditions.",
+    "physics": "Which physics the run switches on; what is off costs nothing.",
+    "hydro": "SPH: kernel, smoothing length, symmetrisation, equation of state "
+             "([schemes](../schemes/sph.md)).",
+    "asph": "ASPH (Owen et al.) and tensor SPH (Benz): the anisotropic kernel's shape "
+            "([schemes](../schemes/asph.md)).",
+    "viscosity": "Artificial viscosity (Monaghan 1997 signal-velocity form) and its switches.",
+    "conductivity": "Artificial conductivity (Price 2008).",
+    "conservative_smoothing": "Hicks, Swegle & Attaway's conservative smoothing (seed proceedings).",
+    "artificial_stress": "Monaghan's (2000) artificial stress against the tensile instability.",
+    "gravity": "Self-gravity: the tree walk's criterion and softening; TreePM's mesh in periodic boxes "
+               "([schemes](../schemes/gravity.md)).",
+    "external": "A black hole that is not a particle ([external potentials](../schemes/external.md)).",
+    "relaxation": "Damping toward equilibrium, e.g. a star before an encounter.",
+    "integrator": "Block time steps and their criteria ([time integration](../schemes/time-integration.md)).",
+    "cosmology": "Comoving integration in a^alpha ([cosmology](../schemes/cosmology.md)).",
+    "run": "How long, how often to write, where.",
+    "units": "Code units (stored in every snapshot).",
+}
 
 SCHEMA = {
     "scene": {
         "name": Field("str", "", doc="label for outputs; default: the file name"),
-        "dimension": Field("int", allowed=[1, 2, 3]),
+        "dimension": Field("int", allowed=[1, 2, 3], doc="1, 2 or 3: a run-time choice, not a build option"),
         "initial_conditions": Field("str", doc="the scene generator (treesph/scenes)"),
-        "description": Field("str", ""),
+        "description": Field("str", "", doc="free text, stored in every snapshot"),
     },
     "initial_conditions": None,   # validated by the scene generator's own schema
     "physics": {
@@ -88,21 +62,25 @@ SCHEMA = {
                           doc="periodic: the box of the initial conditions is periodic on every axis"),
     },
     "hydro": {
-        "kernel": Field("str", "m4", allowed=KERNELS),
+        "kernel": Field("str", "m4", allowed=KERNEL_NAMES,
+                        doc="m4 cubic spline, m6 quintic, Wendland C2/C4/C6 (Dehnen & Aly 2012: no pairing), "
+                            "m4_tailored (Monaghan & Morris, fixed smoothing only)"),
         "eta": Field("float", 0.0, minimum=0.0, doc="h = eta (m/rho)^(1/d); 0 = the kernel's default"),
         "symmetrisation": Field("str", "variational", allowed=["variational", "standard", "owen", "difference"],
                                 doc="difference: Monaghan & Morris's pressure-difference form (sph only)"),
         "smoothing": Field("str", "adaptive", allowed=["adaptive", "fixed"],
                            doc="fixed: h keeps its initial value eta (m/rho)^(1/d), Omega = 1 (sph, global steps)"),
-        "eos": Field("str", "ideal", allowed=["ideal", "isothermal", "polytropic", "stiffened", "linear"]),
-        "gamma": Field("float", 5.0 / 3.0, above=1.0),
+        "eos": Field("str", "ideal", allowed=["ideal", "isothermal", "polytropic", "stiffened", "linear"],
+                     doc="equation of state; the keys below set its constants"),
+        "gamma": Field("float", 5.0 / 3.0, above=1.0, doc="adiabatic index (ideal, polytropic, stiffened)"),
         "sound_speed": Field("float", 1.0, above=0.0, doc="isothermal EOS"),
         "polytropic_constant": Field("float", 1.0, above=0.0, doc="polytropic EOS: P = K rho^gamma"),
         "p_inf": Field("float", 0.0, minimum=0.0, doc="stiffened gas: P = (gamma-1) rho u - gamma p_inf"),
         "reference_density": Field("float", 1.0, above=0.0, doc="linear EOS: P = c_s^2 (rho - rho_ref) + P_ref"),
         "reference_pressure": Field("float", 0.0, doc="linear EOS: P_ref (negative = tension)"),
-        "h_tolerance": Field("float", 1e-4, above=0.0, maximum=0.1),
-        "h_max_iterations": Field("int", 50, minimum=5),
+        "h_tolerance": Field("float", 1e-4, above=0.0, maximum=0.1,
+                             doc="the smoothing-length iteration stops at |dh| / h below this"),
+        "h_max_iterations": Field("int", 50, minimum=5, doc="Newton-Raphson / bisection steps per list round"),
         "list_margin": Field("float", 0.1, above=0.0, maximum=1.0,
                              doc="neighbour lists reach (1 + margin) R h, so h may grow in the iteration"),
     },
@@ -115,10 +93,12 @@ SCHEMA = {
     },
     "viscosity": {
         "alpha": Field("float", 1.0, minimum=0.0, doc="constant alpha, or the initial alpha of a switch"),
-        "switch": Field("str", "none", allowed=["none", "balsara", "morris_monaghan"]),
+        "switch": Field("str", "none", allowed=["none", "balsara", "morris_monaghan"],
+                        doc="balsara: the Balsara (1995) factor; morris_monaghan: d alpha/dt = max(-div v, 0) - "
+                            "(alpha - alpha_min) / tau (Morris & Monaghan 1997)"),
         "balsara": Field("bool", False, doc="multiply by the Balsara (1995) factor (any switch)"),
-        "alpha_min": Field("float", 0.1, minimum=0.0),
-        "alpha_max": Field("float", 2.0, above=0.0),
+        "alpha_min": Field("float", 0.1, minimum=0.0, doc="morris_monaghan: the floor alpha decays to"),
+        "alpha_max": Field("float", 2.0, above=0.0, doc="morris_monaghan: the ceiling"),
         "decay": Field("float", 0.1, above=0.0, doc="Morris & Monaghan: tau = h / (decay * c)"),
         "suppressed": Field("bool", False, doc="asph/tensor: Owen's pair-wise closing-time suppression"),
         "closing_momentum": Field("float", 1.5, minimum=1.0,
@@ -148,11 +128,13 @@ SCHEMA = {
         "cut": Field("float", 6.0, above=0.0, doc="treepm: the short-range walk stops at cut * r_s"),
         "assignment": Field("str", "tsc", allowed=["cic", "tsc"], doc="treepm/pm: mesh assignment kernel"),
         "interlace": Field("bool", True, doc="treepm/pm: average with a half-cell shifted mesh (cancels aliases)"),
-        "criterion": Field("str", "sw", allowed=["bh", "sw"]),
-        "theta": Field("float", 0.5, minimum=0.0),
-        "tolerance": Field("float", 3e-3, above=0.0),
+        "criterion": Field("str", "sw", allowed=["bh", "sw"],
+                           doc="opening criterion: bh Barnes-Hut angle theta, sw Salmon & Warren (1994) error bound"),
+        "theta": Field("float", 0.5, minimum=0.0, doc="bh: opening angle (0 = direct summation)"),
+        "tolerance": Field("float", 3e-3, above=0.0,
+                           doc="sw: error bound per interaction, relative to each particle's last |a|"),
         "softening": Field("float", 0.0, minimum=0.0, doc="Plummer-equivalent eps"),
-        "G": Field("float", 1.0, above=0.0),
+        "G": Field("float", 1.0, above=0.0, doc="gravitational constant in code units (comoving runs: from the units)"),
     },
     "external": {
         "kind": Field("str", "none", allowed=["none", "point_mass", "paczynski_wiita"],
@@ -174,24 +156,30 @@ SCHEMA = {
                              "(needs hydro.eos = 'ideal'); evolved: u follows the energy equation"),
     },
     "integrator": {
-        "timestep": Field("str", "individual", allowed=["individual", "global"]),
-        "courant": Field("float", 0.3, above=0.0, maximum=1.0),
-        "acceleration_factor": Field("float", 0.25, above=0.0),
+        "timestep": Field("str", "individual", allowed=["individual", "global"],
+                          doc="individual: power-of-two block steps per particle; global: everyone on the smallest"),
+        "courant": Field("float", 0.3, above=0.0, maximum=1.0,
+                         doc="C of dt <= C a h / v_signal and dt <= C / |div v|"),
+        "acceleration_factor": Field("float", 0.25, above=0.0,
+                                     doc="f of dt <= f sqrt(h / |a|) (softening or spacing without hydro; "
+                                         "f sqrt(|phi|) / |a| for unsoftened gravity)"),
         "orbit_factor": Field("float", 1e-3, above=0.0,
                               doc="with an external potential: dt <= this x sqrt(r^3 / (G M_hole))"),
         "max_timestep": Field("float", 0.0, minimum=0.0, doc="0 = the output interval"),
-        "max_bins": Field("int", 40, minimum=1, maximum=50),
+        "max_bins": Field("int", 40, minimum=1, maximum=50,
+                          doc="deepest time bin: steps down to dt_max / 2**max_bins (fixed for a run)"),
         "limiter": Field("bool", True, doc="Saitoh & Makino (2009): neighbours' steps differ by <= 4x"),
     },
     "cosmology": {
         "enabled": Field("bool", False, doc="comoving integration in tau = a^alpha (GADGET units, h-scaled)"),
-        "model": Field("str", "eds", allowed=["eds", "flat_lcdm", "lcdm", "Planck18", "Planck15", "WMAP9"]),
+        "model": Field("str", "eds", allowed=["eds", "flat_lcdm", "lcdm", "Planck18", "Planck15", "WMAP9"],
+                       doc="the background (astropy.cosmology; radiation off as in GADGET)"),
         "hubble": Field("float", 0.7, above=0.0, doc="h = H0 / (100 km/s/Mpc)"),
-        "omega_matter": Field("float", 1.0, above=0.0),
-        "omega_lambda": Field("float", 0.0, minimum=0.0),
+        "omega_matter": Field("float", 1.0, above=0.0, doc="matter density parameter (gas + dark matter)"),
+        "omega_lambda": Field("float", 0.0, minimum=0.0, doc="lcdm: the cosmological constant's"),
         "omega_baryon": Field("float", 0.0, minimum=0.0, doc="gas share of the matter; 0 = no gas"),
-        "z_start": Field("float", 99.0, above=-1.0),
-        "z_end": Field("float", 0.0, above=-1.0),
+        "z_start": Field("float", 99.0, above=-1.0, doc="redshift of the initial conditions"),
+        "z_end": Field("float", 0.0, above=-1.0, doc="redshift the run ends at"),
         "alpha": Field("float", 1.0, above=0.0, doc="the time variable is a^alpha (Owen et al.)"),
         "outputs": Field("int", 10, minimum=1, doc="snapshots after the initial one, evenly in a^alpha"),
         "max_dln_a": Field("float", 0.02, above=0.0, doc="longest step in ln a"),
@@ -208,59 +196,11 @@ SCHEMA = {
     "units": {
         "system": Field("str", "custom", allowed=["custom", "solar"],
                         doc="solar: solar masses and radii with G = 1 (astropy constants); custom: the three below"),
-        "length_in_cm": Field("float", 1.0, above=0.0),
-        "mass_in_g": Field("float", 1.0, above=0.0),
-        "velocity_in_cm_per_s": Field("float", 1.0, above=0.0),
+        "length_in_cm": Field("float", 1.0, above=0.0, doc="custom: the code length in cm"),
+        "mass_in_g": Field("float", 1.0, above=0.0, doc="custom: the code mass in g"),
+        "velocity_in_cm_per_s": Field("float", 1.0, above=0.0, doc="custom: the code velocity in cm/s"),
     },
 }
-
-
-def validate_table(raw, schema, where):
-    """Fill defaults into `raw` (a dict) according to `schema`; SceneError on anything wrong."""
-    if not isinstance(raw, dict):
-        raise SceneError(f"{where} must be a table, got {raw!r}")
-    unknown = sorted(set(raw) - set(schema))
-    if unknown:
-        raise SceneError(f"{where}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(schema))}")
-    out = {}
-    for key, field in schema.items():
-        label = f"{where}.{key}" if where else key
-        if key in raw:
-            if isinstance(field, dict):
-                out[key] = validate_table(raw[key], field, label)
-            else:
-                out[key] = field.check(raw[key], label)
-        elif isinstance(field, dict):
-            out[key] = validate_table({}, field, label)
-        elif field.default is REQUIRED:
-            raise SceneError(f"{label} is required ({field.doc or field.kind})")
-        else:
-            out[key] = copy.deepcopy(field.default)
-    return out
-
-
-def parse_set(expression):
-    """'section.key=value' -> (['section', 'key'], value); value in TOML syntax or a bare string."""
-    if "=" not in expression:
-        raise SceneError(f"--set {expression!r}: expected section.key=value")
-    path, text = expression.split("=", 1)
-    keys = [k.strip() for k in path.strip().split(".")]
-    if len(keys) < 2 or not all(keys):
-        raise SceneError(f"--set {expression!r}: the key must be section.key")
-    try:
-        value = tomllib.loads(f"v = {text.strip()}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = text.strip()
-    return keys, value
-
-
-def apply_override(raw, keys, value):
-    table = raw
-    for k in keys[:-1]:
-        table = table.setdefault(k, {})
-        if not isinstance(table, dict):
-            raise SceneError(f"override {'.'.join(keys)}: {k!r} is not a table")
-    table[keys[-1]] = value
 
 
 def load_scene(path, sets=(), overrides=None):
@@ -272,20 +212,11 @@ def load_scene(path, sets=(), overrides=None):
         raw = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path}: not valid TOML: {exc}") from exc
-    for expression in sets:
-        keys, value = parse_set(expression)
-        apply_override(raw, keys, value)
-    for section, values in (overrides or {}).items():
-        if not isinstance(values, dict):
-            raise SceneError(f"override {section}={values!r}: give a dict of keys, e.g. {section}={{'key': value}}")
-        for key, value in values.items():
-            apply_override(raw, [section, key], value)
+    apply_overrides(raw, sets, overrides)
     return validate_scene(raw, str(path), default_name=path.stem)
 
 
 def validate_scene(raw, source="scene", default_name="scene"):
-    from treesph.scenes import GENERATORS
-
     raw = copy.deepcopy(raw)
     ics = raw.pop("initial_conditions", {})
     schema = {k: v for k, v in SCHEMA.items() if v is not None}
@@ -422,10 +353,12 @@ def _cross_checks(scene):
     if phys["boundary"] == "open" and phys["gravity"] in ("treepm", "pm"):
         raise SceneError(f"physics.gravity = {phys['gravity']!r} needs physics.boundary = 'periodic'")
     g = scene["gravity"]
-    if phys["gravity"] == "treepm" and g["mesh"] and not g["cut"] * g["split"] < 0.5 * g["mesh"]:
-        raise SceneError(f"gravity.mesh = {g['mesh']}: the short-range reach gravity.cut * gravity.split = "
-                         f"{g['cut'] * g['split']:g} cells must be below half the mesh; allowed: mesh > "
-                         f"{2 * g['cut'] * g['split']:g}")
+    if phys["gravity"] == "treepm":
+        from treesph.gravity.periodic import short_range_reach_problem
+
+        problem = short_range_reach_problem(g["mesh"], g["cut"], g["split"])
+        if problem:
+            raise SceneError(f"gravity.mesh = {g['mesh']}: {problem}")
     ext = scene["external"]
     if ext["kind"] != "none":
         if phys["boundary"] != "open":

@@ -108,6 +108,17 @@ class ParticleSet:
                 getattr(p, name)[...] = np.asarray(values).reshape(getattr(p, name).shape)
         return p
 
+    def replace(self, other):
+        """Take `other`'s particles in place (its arrays, count and fields): the run replaces its
+        particles this way when a tree build moves them between ranks or accretion removes some,
+        so a reference to the set itself never goes stale (its arrays do: hold the set)."""
+        for name in self.names:
+            if name not in other.names:
+                delattr(self, name)
+        self.n, self.dim, self.names = other.n, other.dim, list(other.names)
+        for name in other.names:
+            setattr(self, name, getattr(other, name))
+
     def subset(self, mask):
         return ParticleSet.from_fields({name: getattr(self, name)[mask] for name in self.names}, self.dim)
 

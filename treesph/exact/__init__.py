@@ -47,3 +47,17 @@ def simulated_profiles(scene, positions, velocities, density, pressure, energy):
         r = np.linalg.norm(d, axis=1)
         v = np.einsum("ij,ij->i", velocities, d) / np.where(r > 0, r, 1.0)
     return {"rho": density, "v": v, "P": pressure, "u": energy}
+
+
+def shocktube_l1(sim, half_width=0.5):
+    """L1 errors of rho, v, P and u of a shock-tube run against the exact Riemann solution, over
+    |x - interface| < half_width (the rarefaction, contact and shock at the times the scenes
+    run to).  `sim`: a Simulation of the 'shocktube' scene."""
+    from treesph.exact.norms import norms
+
+    p = sim.particles
+    pos = p.pos[:, :1]
+    x, exact = exact_profiles(sim.scene, pos, sim.time)
+    mine = simulated_profiles(sim.scene, pos, p.vel[:, :1], p.rho, p.pressure, p.u)
+    window = np.abs(x - sim.info["interface"]) < half_width
+    return {name: norms(mine[name][window], exact[name][window])["L1"] for name in exact}

@@ -7,6 +7,11 @@ the innermost stable circular orbit at 3 r_s as in Schwarzschild's metric.
 Particles closer than `accretion_radius` are removed and counted (mass and
 number) in the black hole's record, which every snapshot carries as its
 PartType5 particle.  Whole-array numpy: one evaluation per active set.
+
+As a component of the step loop it adds its acceleration to the active
+particles, limits their steps by the orbit about the hole, contributes its
+potential energy, removes what it swallows before each step, and keeps its
+record in snapshots (restarts read it back).
 """
 import numpy as np
 
@@ -15,6 +20,8 @@ BLACK_HOLE_ID = -1
 
 
 class ExternalPotential:
+    timing = "gravity"
+
     def __init__(self, scene):
         ext = scene["external"]
         self.kind = ext["kind"]
@@ -32,6 +39,7 @@ class ExternalPotential:
         #: what has fallen in: mass and particle count (restarts read them from PartType5)
         self.accreted_mass = 0.0
         self.accreted_count = 0
+        self.orbit_factor = scene["integrator"]["orbit_factor"]
 
     @property
     def gm(self):
@@ -66,3 +74,44 @@ class ExternalPotential:
                 "Masses": self.mass + self.accreted_mass, "BH_Mass": self.mass + self.accreted_mass,
                 "AccretedMass": self.accreted_mass, "AccretedParticles": self.accreted_count,
                 "ParticleIDs": BLACK_HOLE_ID}
+
+    # -- the component protocol --------------------------------------------------------------
+    def compute(self, state, tree, active):
+        p = state.particles
+        acc, _ = self.field(p.pos[active])
+        p.acc[active] += acc
+
+    def potential(self, p, active):
+        return self.field(p.pos[active])[1]
+
+    def energy(self, p):
+        return self.potential_energy(p.pos, p.mass)
+
+    def timestep(self, state, active):
+        """The orbit about the hole: leapfrog's energy error is ~ (omega dt)^2 of the orbital
+        energy, which dwarfs a star's binding energy near pericentre: dt <= f sqrt(r^3 / G M)."""
+        d = state.particles.pos[active] - self.position
+        r3 = np.einsum("ij,ij->i", d, d) ** 1.5
+        return self.orbit_factor * np.sqrt(r3 / self.gm)
+
+    def before_step(self, state):
+        """Remove the particles inside the accretion radius (collective); True if any went."""
+        p = state.particles
+        inside = self.inside(p.pos)
+        mass, count = float(p.mass[inside].sum()), int(inside.sum())
+        mass, count = state.comm.allreduce(mass), state.comm.allreduce(count)
+        if count == 0:
+            return False
+        self.accreted_mass += mass
+        self.accreted_count += count
+        if inside.any():
+            p.replace(p.subset(~inside))
+        return True
+
+    def snapshot_groups(self):
+        return {5: self.record()}
+
+    def restore(self, snapshot):
+        if snapshot.black_hole:
+            self.accreted_mass = float(snapshot.black_hole["AccretedMass"][0])
+            self.accreted_count = int(snapshot.black_hole["AccretedParticles"][0])

@@ -40,11 +40,23 @@ import math
 import numpy as np
 
 from treesph.gravity.mesh import deposit, interpolate
+from treesph.parallel.comm import communicator
 
 
 #: split scale in mesh cells (GADGET-2's ASMTH) and cut radius in r_s (GADGET-2's RCUT is 4.5)
 DEFAULT_SPLIT_CELLS = 1.25
 DEFAULT_CUT = 6.0
+
+
+def short_range_reach_problem(mesh, cut, split_cells):
+    """The TreePM rule (one home for the scene check and the solver's): the short-range walk
+    reaches cut * split mesh cells, which must stay below half the mesh so the minimum image of
+    every short-range pair is unique.  The message naming the limit, or None."""
+    if mesh and not cut * split_cells < 0.5 * int(mesh):
+        return (f"the short-range reach gravity.cut * gravity.split = {cut * split_cells:g} mesh cells must be "
+                f"below half the mesh ({int(mesh)} / 2); allowed: mesh > {2 * cut * split_cells:g}, or a smaller "
+                "cut or split")
+    return None
 
 
 class PeriodicGravity:
@@ -59,7 +71,7 @@ class PeriodicGravity:
         self.dim = dim
         self.box = np.asarray(box, dtype=np.float64)[:dim]
         self.G = float(G)
-        self.comm = comm
+        self.comm = communicator(comm)
         self.mesh = None
         self.method = method if dim > 1 else "sheets"
         self.split_cells, self.cut = float(split_cells), float(cut)
@@ -72,10 +84,9 @@ class PeriodicGravity:
         self.work = None
         if dim > 1:
             self.mesh = np.array([int(mesh)] * dim) if mesh else None
-            if mesh and self.method == "treepm" and not self.cut * self.split_cells < 0.5 * int(mesh):
-                raise ValueError(f"treepm: the short-range reach cut * split = {self.cut * self.split_cells:g} "
-                                 f"mesh cells must be below half the mesh ({int(mesh)} / 2); use a finer mesh "
-                                 "or a smaller cut or split")
+            problem = short_range_reach_problem(mesh, self.cut, self.split_cells) if self.method == "treepm" else None
+            if problem:
+                raise ValueError(f"treepm: {problem}")
 
     def _mesh_size(self, n_total):
         """Default mesh: one cell per particle spacing (a finer mesh resolves the particles'
@@ -106,13 +117,13 @@ class PeriodicGravity:
         tolerance of the short-range walk (None: a Barnes-Hut pre-pass)."""
         pos3 = np.asarray(pos3, dtype=np.float64)
         mass = np.asarray(mass, dtype=np.float64)
-        n_total = len(mass) if self.comm is None else self.comm.allreduce(len(mass))
+        n_total = self.comm.allreduce(len(mass))
         if self.dim == 1:
             return self._sheets(pos3, mass)
         r_split, r_cut = self.split_scale(n_total)
         acc, pot = self._pm(pos3, mass, self._mesh_size(n_total), r_split)
         if self.method == "treepm":
-            mass_total = mass.sum() if self.comm is None else self.comm.allreduce(float(mass.sum()))
+            mass_total = self.comm.allreduce(float(mass.sum()))
             short_acc, short_pot = self._short_range(pos3, mass, active, ids, reference, r_split, r_cut, acc)
             acc += short_acc
             pot += short_pot
@@ -128,6 +139,7 @@ class PeriodicGravity:
     # -- 2D, 3D: the short-range tree walk ------------------------------------------------
     def _short_range(self, pos3, mass, active, ids, reference, r_split, r_cut, long_acc):
         from treesph.gravity.shortrange import short_range_gravity
+        from treesph.parallel.halos import short_range_halo
         from treesph.tree.api import DEFAULT_GRAVITY_GROUP, DEFAULT_LEAF_SIZE, SPLINE_SUPPORT_PER_EPS
         from treesph.tree.hot import HashedOctTree
 
@@ -145,24 +157,15 @@ class PeriodicGravity:
         support = np.full(n, SPLINE_SUPPORT_PER_EPS * self.softening)
         group = self.group_size or DEFAULT_GRAVITY_GROUP
         ref = None if reference is None else np.asarray(reference, dtype=np.float64).reshape(n, -1)
-        src_pos, src_mass, src_support, src_ids, src_active, src_ref = wrapped, mass, support, ids, active, ref
-        if self.comm is not None:
-            from treesph.parallel.halos import Halo
-
-            local = HashedOctTree(wrapped, mass, self.dim, np.zeros(3), size3, box3, DEFAULT_LEAF_SIZE,
-                                  tiebreak=ids)
-            order = local.order
-            halo = Halo(self.comm, local, local.groups(group), np.full(n, r_cut), active[order])
-            ghosts = halo.fetch({"pos": wrapped[order], "mass": mass[order], "support": support[order],
-                                 "ids": ids[order]})
-            n_ghost = len(ghosts["mass"])
-            src_pos = np.concatenate([wrapped, ghosts["pos"].reshape(-1, 3)])
-            src_mass = np.concatenate([mass, ghosts["mass"]])
-            src_support = np.concatenate([support, ghosts["support"]])
-            src_ids = np.concatenate([ids, ghosts["ids"]])
-            src_active = np.concatenate([active, np.zeros(n_ghost, dtype=bool)])
-            if ref is not None:
-                src_ref = np.concatenate([ref, np.zeros((n_ghost, ref.shape[1]))])
+        # sources: this rank's particles and, under MPI, halo copies of the others' within r_cut
+        ghosts = short_range_halo(self.comm, wrapped, mass, support, ids, active, r_cut, self.dim, size3, box3, group)
+        n_ghost = len(ghosts["mass"])
+        src_pos = np.concatenate([wrapped, ghosts["pos"].reshape(-1, 3)])
+        src_mass = np.concatenate([mass, ghosts["mass"]])
+        src_support = np.concatenate([support, ghosts["support"]])
+        src_ids = np.concatenate([ids, ghosts["ids"]])
+        src_active = np.concatenate([active, np.zeros(n_ghost, dtype=bool)])
+        src_ref = None if ref is None else np.concatenate([ref, np.zeros((n_ghost, ref.shape[1]))])
         tree = HashedOctTree(np.ascontiguousarray(src_pos), np.ascontiguousarray(src_mass), self.dim, np.zeros(3),
                              size3, box3, DEFAULT_LEAF_SIZE, tiebreak=src_ids)
         order = tree.order
@@ -192,13 +195,8 @@ class PeriodicGravity:
     def _sheets(self, pos3, mass):
         L = self.box[0]
         x_local = np.mod(pos3[:, 0], L)
-        if self.comm is not None:
-            from treesph.parallel.mpi import allgather
-
-            x_all = allgather(self.comm, x_local)
-            m_all = allgather(self.comm, np.asarray(mass, dtype=np.float64))
-        else:
-            x_all, m_all = x_local, np.asarray(mass, dtype=np.float64)
+        x_all = self.comm.allgather_array(x_local)
+        m_all = self.comm.allgather_array(np.asarray(mass, dtype=np.float64))
         order = np.argsort(x_all, kind="stable")
         xs, ms = x_all[order], m_all[order]
         # the ring of sheets, doubled: [x - L, x, x + L] covers every window [x_i - L/2, x_i + L/2]
@@ -265,10 +263,7 @@ class PeriodicGravity:
         rho_k = 0.0
         for sh, ph in zip(shifts, phases):
             rho = deposit(wrapped, mass, dim, pad_n, pad_h, order, tuple(sh))
-            if self.comm is not None:
-                from treesph.parallel.mpi import allreduce
-
-                rho = allreduce(self.comm, rho)
+            rho = self.comm.allreduce_array(rho)
             # a mesh shifted by s samples rho(x + s): its transform times exp(-i k.s) is rho(k)
             rho_k = rho_k + np.fft.rfftn(rho.reshape(shape)) * ph
         phi_k = green * rho_k / len(shifts)

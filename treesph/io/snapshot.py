@@ -12,8 +12,9 @@ Layout (what yt's GadgetHDF5Dataset and pynbody's GadgetHDFSnap expect):
   fields, which make every snapshot a restart point: SmoothingLengthH (h of
   the Price 2012 convention, support = R h), Acceleration, InternalEnergyRate,
   GradHTerm, SoundSpeed, VelocityDivergence, VelocityCurl, ViscosityAlpha,
-  BalsaraFactor, SignalVelocity, NumberOfNeighbours, Potential, TimeBin,
-  StepBegin, StepEnd.  ASPH and tensor SPH add SmoothingTensor (N x d x d,
+  BalsaraFactor, SignalVelocity, NumberOfNeighbours, Potential (with
+  self-gravity), TimeBin, StepBegin, StepEnd.  ``PartType1`` (dark matter):
+  the same without the gas's fields.  ASPH and tensor SPH add SmoothingTensor (N x d x d,
   the ellipsoid of support radii R h M^(-1/2): its eigenvectors are the
   kernel's axes, its eigenvalues the support along them), SmoothingMetric
   (N x 3 x 3, the unimodular metric M itself) and VelocityGradient (N x 3 x 3,
@@ -36,8 +37,12 @@ import numpy as np
 
 SECONDS_PER_GYR = 3.15576e16
 
-# PartType0 dataset -> ParticleSet field
-GAS_FIELDS = {
+#: the format's vocabulary: dataset name -> ParticleSet field, for every type.  Which of them a
+#: snapshot holds is decided by the physics of the run: each component of the step loop names
+#: the datasets it owns (the integrator: positions, velocities, masses, IDs, accelerations and
+#: the time-step bookkeeping; self-gravity: Potential; the hydro driver: the gas's state), so a
+#: scene writes (and a restart needs) only what it models.
+DATASETS = {
     "Coordinates": "pos",
     "Velocities": "vel",
     "Masses": "mass",
@@ -64,9 +69,12 @@ GAS_FIELDS = {
     "VelocityGradient": "velocity_gradient",   # asph/tensor only: dv_a/dx_b (N x 3 x 3)
 }
 
+#: what the integrator owns, for every particle type
+CORE_DATASETS = ("Coordinates", "Velocities", "Masses", "ParticleIDs", "Acceleration", "TimeBin", "StepBegin",
+                 "StepEnd")
+
 #: datasets only some runs write (a restart without them starts those fields afresh)
 OPTIONAL_DATASETS = ("SmoothingMetric", "VelocityGradient")
-
 
 def _flatten(table, prefix=""):
     out = {}
@@ -87,12 +95,6 @@ def _attr(value):
     return value
 
 
-#: dark matter (PartType1) carries the fields of a collisionless particle
-DM_FIELDS = {k: v for k, v in GAS_FIELDS.items()
-             if k in ("Coordinates", "Velocities", "Masses", "ParticleIDs", "Acceleration", "Potential", "TimeBin",
-                      "StepBegin", "StepEnd")}
-
-
 def smoothing_tensor(metric, support_radius, dim):
     """(N, d, d) ellipsoid of support radii R h M^(-1/2), whose eigenvalues are the kernel's
     semi-axes (SmoothingLength times the identity for an isotropic kernel); metric (N, 9)."""
@@ -102,20 +104,22 @@ def smoothing_tensor(metric, support_radius, dim):
     return np.einsum("nij,nj,nkj->nik", vec, axes, vec)
 
 
-def write_snapshot(path, particles, *, time, scene, units, support, periods, state, cosmology=None,
-                   black_hole=None):
+def write_snapshot(path, particles, *, time, scene, units, periods, state, datasets=None, support=None,
+                   cosmology=None, groups=None):
     """Write `particles` (a ParticleSet) to `path` atomically.
 
-    support: kernel support in units of h; periods: (d,) box lengths, inf on
-    open axes; state: integrator attributes (written to the Header as
-    treesph_*) that a restart needs; cosmology: None, or a dict with a, omega0,
-    omega_lambda, hubble_param, age_gyr, gamma, mu for a comoving run (GADGET's
-    conventions: Time = a, comoving coordinates, velocities sqrt(a) dx/dt =
-    p / a^(3/2) for canonical momenta p; treesph keeps p itself in
-    TreesphMomentum for restarts; gas Temperature in kelvin); black_hole: None,
-    or the record of an external potential's black hole, written as PartType5
-    (Coordinates, Velocities, Masses, BH_Mass, AccretedMass, AccretedParticles,
-    ParticleIDs; one row).
+    datasets: {particle type: dataset names} (default: every dataset of DATASETS whose field the
+    particles hold, for gas and dark matter alike); support: kernel support in units of h (gas
+    then also gets SmoothingLength = support h, the GADGET/yt convention, and SmoothingTensor
+    with anisotropic kernels), None without hydrodynamics; periods: (d,) box lengths, inf on
+    open axes; state: integrator attributes (written to the Header as treesph_*) that a
+    restart needs; cosmology: None, or a dict with a, omega0, omega_lambda, hubble_param,
+    age_gyr, gamma, mu, units for a comoving run (GADGET's conventions: Time = a, comoving
+    coordinates, velocities sqrt(a) dx/dt = p / a^(3/2) for canonical momenta p; treesph keeps
+    p itself in TreesphMomentum for restarts; gas Temperature in kelvin); groups: {particle
+    type: record} one-row groups of particles that are not in the set, e.g. the black hole of
+    an external potential as PartType5 (Coordinates, Velocities, Masses, BH_Mass,
+    AccretedMass, AccretedParticles, ParticleIDs).
     """
     path = pathlib.Path(path)
     tmp = path.with_name("." + path.name + ".tmp")
@@ -124,14 +128,18 @@ def write_snapshot(path, particles, *, time, scene, units, support, periods, sta
     dim = particles.dim
     length, mass, velocity = units["length_in_cm"], units["mass_in_g"], units["velocity_in_cm_per_s"]
     finite = periods[np.isfinite(periods)]
-    groups = [(0, order[ptype == 0], GAS_FIELDS), (1, order[ptype == 1], DM_FIELDS)]
+    if datasets is None:
+        every = [d for d, field in DATASETS.items() if field in particles.names]
+        datasets = {0: every, 1: every}
+    groups = groups or {}
+    types = [(kind, order[ptype == kind], datasets.get(kind, ())) for kind in (0, 1)]
     with h5py.File(tmp, "w") as f:
         header = f.create_group("Header")
         counts = np.zeros(6, dtype=np.int64)
-        for kind, rows, _ in groups:
+        for kind, rows, _ in types:
             counts[kind] = rows.size
-        if black_hole is not None:
-            counts[5] = 1
+        for kind in groups:
+            counts[kind] = 1
         header.attrs["NumPart_ThisFile"] = counts.astype(np.int32)
         header.attrs["NumPart_Total"] = (counts % 2 ** 32).astype(np.uint32)
         header.attrs["NumPart_Total_HighWord"] = (counts // 2 ** 32).astype(np.uint32)
@@ -160,11 +168,12 @@ def write_snapshot(path, particles, *, time, scene, units, support, periods, sta
         header.attrs["BoxLengths"] = box
         for key, value in state.items():
             header.attrs[f"treesph_{key}"] = value
-        for kind, rows, fields in groups:
+        for kind, rows, names in types:
             if rows.size == 0:
                 continue
             group = f.create_group(f"PartType{kind}")
-            for dataset, field in fields.items():
+            for dataset in names:
+                field = DATASETS[dataset]
                 if field not in particles.names:
                     continue
                 values = getattr(particles, field)[rows]
@@ -174,7 +183,7 @@ def write_snapshot(path, particles, *, time, scene, units, support, periods, sta
                     group.create_dataset("TreesphMomentum", data=values)
                     values = values / float(cosmology["a"]) ** 1.5
                 group.create_dataset(dataset, data=values)
-            if kind == 0:
+            if kind == 0 and support is not None:
                 group.create_dataset("SmoothingLength", data=support * particles.h[rows])
                 if "shape" in particles.names:
                     group.create_dataset("SmoothingTensor", data=smoothing_tensor(
@@ -182,9 +191,9 @@ def write_snapshot(path, particles, *, time, scene, units, support, periods, sta
                 if cosmology is not None:
                     group.create_dataset("Temperature", data=cosmology["units"].temperature(
                         particles.u[rows], cosmology["gamma"], cosmology["mu"]))
-        if black_hole is not None:
-            group = f.create_group("PartType5")
-            for name, value in black_hole.items():
+        for kind, record in groups.items():
+            group = f.create_group(f"PartType{kind}")
+            for name, value in record.items():
                 value = np.asarray(value)
                 group.create_dataset(name, data=value.reshape((1,) + value.shape))
         params = f.create_group("Parameters")
@@ -204,10 +213,12 @@ def write_snapshot(path, particles, *, time, scene, units, support, periods, sta
 
 
 class Snapshot:
-    """A snapshot read back: `.header`, `.scene`, `.units`, `.time` (astropy), and the gas fields.
+    """A snapshot read back (one file or every part of a multi-file set): `.header`, `.scene`,
+    `.units` (the run's code units as astropy Quantities), `.time`, the gas fields, dark matter
+    (`raw_dark_matter`), the black hole (`black_hole`), and `particles()` as a ParticleSet.
 
-    ``snap.gas["Density"]`` etc. are astropy Quantities in the run's units;
-    ``snap.raw`` holds the plain numpy arrays.
+    ``snap.gas["Density"]`` etc. are astropy Quantities (code values times the code unit,
+    so in cgs); ``snap.raw`` holds the plain numpy arrays in code units.
     """
 
     def __init__(self, path):
@@ -270,6 +281,49 @@ class Snapshot:
     def positions(self):
         """Coordinates (N, d) in code units, without the padding columns."""
         return self.raw["Coordinates"][:, :self.dim]
+
+    def particle_fields(self, rank=0, size=1):
+        """Gas and dark matter as one dict of ParticleSet fields in code units (gas first, each
+        type sorted by ID; `ptype` tells them apart), or the `rank`-th of `size` blocks of rows
+        of each type (what a rank of a restart reads).  Velocities are the canonical momenta a
+        comoving run integrates (TreesphMomentum), not GADGET's sqrt(a) dx/dt."""
+        blocks = []
+        for kind, columns in ((0, self.raw), (1, self.raw_dark_matter)):
+            count = len(columns.get("ParticleIDs", ()))
+            if count == 0:
+                continue
+            rows = slice(count * rank // size, count * (rank + 1) // size)
+            fields = {field: columns["TreesphMomentum" if dataset == "Velocities" and "TreesphMomentum" in columns
+                                     else dataset][rows] for dataset, field in DATASETS.items() if dataset in columns}
+            for name in ("shape", "velocity_gradient"):
+                if name in fields:
+                    fields[name] = np.asarray(fields[name]).reshape(-1, 9)
+            fields["ptype"] = np.full(rows.stop - rows.start, kind, dtype=np.int8)
+            blocks.append(fields)
+        return _merge_blocks(blocks)
+
+    def particles(self):
+        """Every gas and dark-matter particle as a ParticleSet (code units; see `particle_fields`)."""
+        from treesph.particles import ParticleSet
+
+        return ParticleSet.from_fields(self.particle_fields(), self.dim)
+
+
+def _merge_blocks(blocks):
+    """One field dict from per-type dicts (fields a type lacks are zero)."""
+    names = set().union(*blocks)
+    out = {}
+    for name in names:
+        parts = []
+        for b in blocks:
+            n = len(b["ids"])
+            if name in b:
+                parts.append(np.asarray(b[name]))
+            else:
+                template = next(x[name] for x in blocks if name in x)
+                parts.append(np.zeros((n,) + np.asarray(template).shape[1:], dtype=np.asarray(template).dtype))
+        out[name] = np.concatenate(parts)
+    return out
 
 
 def snapshot_parts(path):

@@ -62,3 +62,18 @@ class Halo:
         if back.size:
             np.maximum.at(local_values, self.send_index, back)
         return local_values
+
+
+def short_range_halo(comm, pos3, mass, support, ids, active, r_cut, dim, size3, box3, group_size):
+    """The other ranks' particles within r_cut of this rank's groups: the extra sources of the
+    TreePM short-range walk (positions wrapped into the box).  Empty on one rank."""
+    if not comm.parallel:
+        return {"pos": np.zeros((0, 3)), "mass": np.zeros(0), "support": np.zeros(0),
+                "ids": np.zeros(0, dtype=np.asarray(ids).dtype)}
+    from treesph.tree.api import DEFAULT_LEAF_SIZE
+    from treesph.tree.hot import HashedOctTree
+
+    local = HashedOctTree(pos3, mass, dim, np.zeros(3), size3, box3, DEFAULT_LEAF_SIZE, tiebreak=ids)
+    order = local.order
+    halo = Halo(comm.raw, local, local.groups(group_size), np.full(len(mass), r_cut), active[order])
+    return halo.fetch({"pos": pos3[order], "mass": mass[order], "support": support[order], "ids": ids[order]})

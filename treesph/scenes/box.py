@@ -9,15 +9,15 @@ lattice spacing; then, for a linear-stability run, every particle moved along x 
 """
 import numpy as np
 
-from treesph.config import Field, SceneError
+from treesph.schema import Field, SceneError
 from treesph.scenes.lattice import cubic, gas
 
 PARAMETERS = {
     "n_side": Field("int", 16, minimum=2, doc="particles along each axis"),
-    "density": Field("float", 1.0, above=0.0),
+    "density": Field("float", 1.0, above=0.0, doc="uniform density"),
     "u": Field("float", 1.0, minimum=0.0, doc="specific internal energy (ideal / stiffened gas)"),
     "noise": Field("float", 0.0, minimum=0.0, maximum=0.5, doc="random displacement, in lattice spacings"),
-    "seed": Field("int", 1, minimum=0),
+    "seed": Field("int", 1, minimum=0, doc="noise: the generator's seed"),
     "wave_mode": Field("int", 0, minimum=0, doc="displacement wave: whole wavelengths across the box (0 = none)"),
     "wave_amplitude": Field("float", 0.0, minimum=0.0, maximum=0.5, doc="displacement wave: amplitude in spacings"),
 }

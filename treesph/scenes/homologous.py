@@ -10,12 +10,12 @@ pressure `pressure` (cold against the flow by default: c_s / |H R| = 0.1).
 """
 import numpy as np
 
-from treesph.config import Field, SceneError
+from treesph.schema import Field, SceneError
 from treesph.scenes.lattice import cubic, gas
 
 PARAMETERS = {
-    "radius": Field("float", 1.0, above=0.0),
-    "density": Field("float", 1.0, above=0.0),
+    "radius": Field("float", 1.0, above=0.0, doc="the sphere's initial radius"),
+    "density": Field("float", 1.0, above=0.0, doc="its uniform initial density"),
     "pressure": Field("float", 6e-3, above=0.0, doc="6e-3: c_s = 0.1 for gamma = 5/3, rho = 1"),
     "hubble_rate": Field("float", -1.0, doc="H of v = H r: < 0 collapses (to a point at t = -1/H), > 0 expands"),
     "n_across": Field("int", 20, minimum=4, doc="lattice points across the diameter"),

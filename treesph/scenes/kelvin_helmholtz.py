@@ -10,14 +10,14 @@ with near-isotropic spacing; the rows are then scaled to close the period in y e
 """
 import numpy as np
 
-from treesph.config import Field, SceneError
+from treesph.schema import Field, SceneError
 from treesph.exact.shear_layer import mcnally_profile
 from treesph.particles import ParticleSet
 
 PARAMETERS = {
     "n_across": Field("int", 64, minimum=8, doc="particles per row in the light stream"),
     "density_ratio": Field("float", 2.0, above=0.0, doc="rho_2 / rho_1 (McNally: 2)"),
-    "pressure": Field("float", 2.5, above=0.0),
+    "pressure": Field("float", 2.5, above=0.0, doc="uniform pressure (McNally: 2.5)"),
     "width": Field("float", 0.025, above=0.0, doc="transition width L"),
     "seed_amplitude": Field("float", 0.01, minimum=0.0, doc="v_y = A sin(4 pi x)"),
 }

@@ -12,19 +12,20 @@ model = "triple"   a hierarchical triple: an inner binary (masses m1, m2, semi-m
 """
 import numpy as np
 
-from treesph.config import Field, SceneError
+from treesph.schema import Field, SceneError
 from treesph.particles import DARK_MATTER, ParticleSet
 
 PARAMETERS = {
-    "model": Field("str", "plummer", allowed=["plummer", "triple"]),
+    "model": Field("str", "plummer", allowed=["plummer", "triple"],
+                   doc="a Plummer sphere (Henon units) or a hierarchical triple"),
     "n_particles": Field("int", 256, minimum=2, doc="plummer: number of particles"),
     "seed": Field("int", 1, minimum=0, doc="plummer: random seed"),
     "cutoff": Field("float", 10.0, above=1.0, doc="plummer: outermost radius, in scale lengths"),
     "masses": Field("list", [1.0, 1.0, 1.0], doc="triple: m1, m2 (inner binary), m3"),
-    "inner_a": Field("float", 0.1, above=0.0),
-    "inner_e": Field("float", 0.0, minimum=0.0, maximum=0.99),
-    "outer_a": Field("float", 1.0, above=0.0),
-    "outer_e": Field("float", 0.0, minimum=0.0, maximum=0.99),
+    "inner_a": Field("float", 0.1, above=0.0, doc="triple: semi-major axis of the inner binary"),
+    "inner_e": Field("float", 0.0, minimum=0.0, maximum=0.99, doc="triple: its eccentricity"),
+    "outer_a": Field("float", 1.0, above=0.0, doc="triple: semi-major axis of the outer orbit"),
+    "outer_e": Field("float", 0.0, minimum=0.0, maximum=0.99, doc="triple: its eccentricity"),
     "outer_inclination": Field("float", 0.0, doc="triple: degrees between the two orbital planes"),
 }
 

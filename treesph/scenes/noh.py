@@ -8,15 +8,15 @@ comes in from the edge.  An accretion shock moves out at (gamma-1)/2 v0
 """
 import numpy as np
 
-from treesph.config import Field, SceneError
+from treesph.schema import Field, SceneError
 from treesph.scenes.lattice import cubic, gas
 
 PARAMETERS = {
     "n_across": Field("int", 40, minimum=4, doc="lattice points across the diameter"),
-    "radius": Field("float", 1.0, above=0.0),
-    "density": Field("float", 1.0, above=0.0),
-    "inflow_speed": Field("float", 1.0, above=0.0),
-    "pressure": Field("float", 1e-6, above=0.0),
+    "radius": Field("float", 1.0, above=0.0, doc="radius of the gas disc or sphere"),
+    "density": Field("float", 1.0, above=0.0, doc="initial density"),
+    "inflow_speed": Field("float", 1.0, above=0.0, doc="radial infall speed"),
+    "pressure": Field("float", 1e-6, above=0.0, doc="initial (cold) pressure"),
 }
 
 

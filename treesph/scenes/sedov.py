@@ -9,15 +9,15 @@ standard smooth start; the total is exactly `energy`).
 """
 import numpy as np
 
-from treesph.config import Field, SceneError
+from treesph.schema import Field, SceneError
 from treesph.scenes.lattice import cubic, gas
 
 PARAMETERS = {
-    "n_per_axis": Field("int", 32, minimum=8),
-    "box_length": Field("float", 1.0, above=0.0),
-    "density": Field("float", 1.0, above=0.0),
-    "ambient_pressure": Field("float", 1e-6, above=0.0),
-    "energy": Field("float", 1.0, above=0.0),
+    "n_per_axis": Field("int", 32, minimum=8, doc="lattice particles per axis"),
+    "box_length": Field("float", 1.0, above=0.0, doc="side of the (periodic or isolated) box"),
+    "density": Field("float", 1.0, above=0.0, doc="ambient density"),
+    "ambient_pressure": Field("float", 1e-6, above=0.0, doc="ambient pressure (cold: the blast is strong)"),
+    "energy": Field("float", 1.0, above=0.0, doc="blast energy, deposited at the centre"),
     "injection_smoothing": Field("float", 1.0, above=0.0,
                                  doc="energy spread over the M4 kernel of this many lattice smoothing lengths"),
 }

@@ -12,17 +12,17 @@ the spacing ratio 8^(1/3) = 2 is an integer).
 """
 import numpy as np
 
-from treesph.config import Field, SceneError
+from treesph.schema import Field, SceneError
 from treesph.scenes.lattice import cubic, gas
 
 PARAMETERS = {
-    "left_density": Field("float", 1.0, above=0.0),
-    "left_pressure": Field("float", 1.0, above=0.0),
-    "left_velocity": Field("float", 0.0),
-    "right_density": Field("float", 0.125, above=0.0),
-    "right_pressure": Field("float", 0.1, above=0.0),
-    "right_velocity": Field("float", 0.0),
-    "x_length": Field("float", 2.0, above=0.0),
+    "left_density": Field("float", 1.0, above=0.0, doc="left state (x < x_length / 2): density"),
+    "left_pressure": Field("float", 1.0, above=0.0, doc="left state: pressure"),
+    "left_velocity": Field("float", 0.0, doc="left state: velocity along x"),
+    "right_density": Field("float", 0.125, above=0.0, doc="right state: density"),
+    "right_pressure": Field("float", 0.1, above=0.0, doc="right state: pressure"),
+    "right_velocity": Field("float", 0.0, doc="right state: velocity along x"),
+    "x_length": Field("float", 2.0, above=0.0, doc="tube length (periodic: the far interface at the ends)"),
     "n_left": Field("int", 200, minimum=4, doc="left-state particles along x"),
     "transverse_left": Field("int", 8, minimum=1, doc="left-state particles across y and z (2D/3D)"),
 }

@@ -26,15 +26,16 @@ import tempfile
 
 import numpy as np
 
-from treesph.config import Field, SceneError
+from treesph.schema import Field, SceneError
 from treesph.exact.lane_emden import Polytrope
 from treesph.particles import GAS, ParticleSet
 from treesph.scenes.lattice import cubic, gas
 
 PARAMETERS = {
-    "polytropic_index": Field("float", 1.5, minimum=0.0, maximum=4.9),
+    "polytropic_index": Field("float", 1.5, minimum=0.0, maximum=4.9,
+                              doc="n of P = K rho^(1 + 1/n) (the Lane-Emden structure; the gas keeps hydro.gamma)"),
     "mass": Field("float", 1.0, above=0.0, doc="code units (solar masses with units.system = 'solar')"),
-    "radius": Field("float", 1.0, above=0.0),
+    "radius": Field("float", 1.0, above=0.0, doc="code units (solar radii with units.system = 'solar')"),
     "n_particles": Field("int", 4000, minimum=100,
                          doc="random: exactly this many; lattice: about this many (lattice points in the sphere)"),
     "start": Field("str", "random", allowed=["random", "lattice"],

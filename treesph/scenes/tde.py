@@ -15,17 +15,17 @@ Kepler's for e < 1).
 """
 import numpy as np
 
-from treesph.config import Field, SceneError
+from treesph.schema import Field, SceneError
 from treesph.exact.lane_emden import Polytrope
 from treesph.scenes import star
 
 PARAMETERS = {
-    "polytropic_index": Field("float", 1.5, minimum=0.0, maximum=4.9),
-    "star_mass": Field("float", 1.0, above=0.0),
-    "star_radius": Field("float", 1.0, above=0.0),
-    "n_particles": Field("int", 2000, minimum=100),
+    "polytropic_index": Field("float", 1.5, minimum=0.0, maximum=4.9, doc="the star's structure, as in 'star'"),
+    "star_mass": Field("float", 1.0, above=0.0, doc="code units (solar masses with units.system = 'solar')"),
+    "star_radius": Field("float", 1.0, above=0.0, doc="code units (solar radii with units.system = 'solar')"),
+    "n_particles": Field("int", 2000, minimum=100, doc="particles of the (relaxed, cached) star"),
     "beta": Field("float", 1.0, above=0.0, doc="penetration factor r_t / r_p"),
-    "eccentricity": Field("float", 1.0, minimum=0.0, maximum=1.0),
+    "eccentricity": Field("float", 1.0, minimum=0.0, maximum=1.0, doc="of the orbit about the hole (1: parabolic)"),
     "start_distance": Field("float", 3.0, above=1.0, doc="initial distance of the star's centre, in r_t"),
     **star.RELAXATION_PARAMETERS,
 }

@@ -18,7 +18,7 @@ conserve it to the integrator's accuracy, ASPH's are not radial.
 """
 import numpy as np
 
-from treesph.config import Field, SceneError
+from treesph.schema import Field, SceneError
 from treesph.scenes.lattice import cubic, gas
 
 PARAMETERS = {

@@ -15,7 +15,7 @@ adiabatic: T = T_i (rho / rho_bar)^(2/3).
 """
 import numpy as np
 
-from treesph.config import Field, SceneError
+from treesph.schema import Field, SceneError
 from treesph.exact.zeldovich import PlaneWaves
 from treesph.integrate.cosmology import CodeUnits, CosmologicalTimeline, growth_factor, make_background
 from treesph.particles import DARK_MATTER, GAS, ParticleSet
@@ -28,9 +28,10 @@ PARAMETERS = {
                                    "none and delta_rms = 0: an unperturbed lattice"),
     "spectrum_slope": Field("float", -4.0, doc="random field: P(k) ~ k^n"),
     "delta_rms": Field("float", 0.0, minimum=0.0, doc="random field: rms density contrast at z_start (0: none)"),
-    "seed": Field("int", 1, minimum=0),
+    "seed": Field("int", 1, minimum=0, doc="random field: the generator's seed"),
     "temperature": Field("float", 100.0, above=0.0, doc="gas temperature (K) at z_start, mean density"),
-    "dark_matter_lattice": Field("str", "interleaved", allowed=["interleaved", "same"]),
+    "dark_matter_lattice": Field("str", "interleaved", allowed=["interleaved", "same"],
+                                 doc="dark matter half a spacing off the gas lattice, or on it"),
     "mu": Field("float", 1.0, above=0.0, doc="mean molecular weight (pure hydrogen: 1)"),
 }
 

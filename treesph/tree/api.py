@@ -133,8 +133,14 @@ class Tree:
 
     # -- gravity -------------------------------------------------------------------
     def gravity(self, theta=0.5, softening=0.0, *, criterion="bh", tolerance=None, relative=True,
-                reference_acceleration=None, G=1.0, group_size=None):
+                reference_acceleration=None, G=1.0, group_size=None, mesh=None):
         """Accelerations (N, d) and potentials (N,) by the multipole (monopole + quadrupole) tree walk.
+
+        In a periodic box (every axis periodic) the forces are the periodic solution of
+        Poisson's equation with the mean density subtracted (Ewald's convention), by TreePM:
+        a mesh for the long range and the same walk, truncated, for the short range
+        (`treesph.gravity.periodic.PeriodicGravity`; 1D: exact sheets).  `mesh` sets its
+        cells per axis (default: one per mean particle spacing); softening must be one number.
 
         Parameters
         ----------
@@ -157,13 +163,12 @@ class Tree:
         G : float
             Gravitational constant in code units.
         """
-        if self.periodic:
-            raise NotImplementedError("gravity in a periodic box needs Ewald or TreePM corrections, "
-                                      "which treesph does not have yet; build the Tree with box=None")
-        from treesph.gravity.walk import tree_gravity  # imported on first use: hydro-only runs skip it
-
         validate.choice(criterion, "criterion", {"bh", "sw"})
         G = validate.number(G, "G")
+        if self.periodic:
+            return self._periodic_gravity(theta, softening, criterion, tolerance, reference_acceleration, G, mesh)
+        from treesph.gravity.walk import tree_gravity  # imported on first use: hydro-only runs skip it
+
         group_size = DEFAULT_GRAVITY_GROUP if group_size is None else validate.positive_int(group_size, "group_size")
         eps = validate.per_particle(softening, self.n, "softening", minimum=0.0)
         support = (SPLINE_SUPPORT_PER_EPS * eps)[self._hot.order]
@@ -195,6 +200,33 @@ class Tree:
         work[order] = work_s
         self.stats = {"particle_particle": npp, "particle_cell": npc, "work": work}
         return acc, pot
+
+    def _periodic_gravity(self, theta, softening, criterion, tolerance, reference_acceleration, G, mesh):
+        from treesph.gravity.periodic import PeriodicGravity
+
+        if not np.isfinite(self.periods).all():
+            raise ValueError(f"gravity needs every axis periodic (TreePM) or every axis open (the tree walk); "
+                             f"box = {self.periods.tolist()} mixes them")
+        if np.ndim(softening) != 0:
+            raise ValueError("softening must be one number in a periodic box (the TreePM solver's)")
+        softening = validate.number(softening, "softening", minimum=0.0)
+        if criterion == "sw" and tolerance is None:
+            raise ValueError("criterion='sw' needs tolerance=")
+        mesh = None if mesh is None else validate.positive_int(mesh, "mesh", minimum=2)
+        solver = PeriodicGravity(self.dim, self.periods, G, mesh, method="treepm", criterion=criterion,
+                                 theta=theta, tolerance=tolerance or 0.0, softening=softening)
+        hot = self._hot
+        pos3 = np.empty_like(hot.pos)
+        pos3[hot.order] = hot.pos
+        mass = np.empty(self.n)
+        mass[hot.order] = hot.mass
+        reference = None
+        if reference_acceleration is not None:
+            reference = np.zeros((self.n, 3))
+            reference[:, :self.dim] = np.asarray(reference_acceleration, dtype=np.float64)
+        acc, pot = solver.accelerations(pos3, mass, reference=reference)
+        self.stats = {"work": solver.work}
+        return np.ascontiguousarray(acc[:, :self.dim]), pot
 
     # -- neighbours ----------------------------------------------------------------
     def neighbors(self, radius, mode="gather", *, group_size=None):

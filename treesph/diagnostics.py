@@ -1,0 +1,174 @@
+"""What a run reports and checks: energies, momentum, the virial ratio, progress lines, the
+summary, and the stop on the first non-finite quantity.
+
+Every sum here is collective (a `Communicator` sum: the value itself on one
+rank).  The total energy is kinetic + thermal + the potential energy of each
+component that has one (self-gravity's 1/2 sum m phi, an external
+potential's sum m phi); the errors are relative to the energy and momentum
+at t = 0 (restarts carry that reference in their snapshot).
+"""
+import time as wallclock
+
+import numpy as np
+
+from treesph.errors import RunError
+
+
+class Diagnostics:
+    def __init__(self, sim):
+        self.sim = sim
+        self.potentials = [c for c in sim.components if hasattr(c, "energy")]
+
+    @property
+    def state(self):
+        return self.sim.state
+
+    # -- conserved quantities ----------------------------------------------------------------
+    def total_energy(self):
+        p = self.state.particles
+        e = np.sum(p.mass * (0.5 * np.einsum("ij,ij->i", p.vel, p.vel) + p.u))
+        for component in self.potentials:
+            e += component.energy(p)
+        return float(self.state.comm.sum(e))
+
+    def virial_ratio(self):
+        """E_kin / |E_grav| (self-gravity and any external potential; collective)."""
+        p = self.state.particles
+        comm = self.state.comm
+        kinetic = float(comm.sum(0.5 * np.sum(p.mass * np.einsum("ij,ij->i", p.vel, p.vel))))
+        grav = 0.0
+        for component in self.potentials:
+            grav += component.energy(p)
+        grav = float(comm.sum(grav))
+        return kinetic / abs(grav) if grav != 0.0 else float("inf")
+
+    def total_momentum(self):
+        p = self.state.particles
+        return np.asarray(self.state.comm.sum((p.mass[:, None] * p.vel).sum(axis=0)))
+
+    def conservation(self, reference):
+        """Relative energy error and momentum error (relative to sum m |v|) against t = 0 (collective)."""
+        p = self.state.particles
+        e0 = reference.get("energy", None)
+        e = self.total_energy()
+        e0 = e if e0 is None else e0
+        de = (e - e0) / abs(e0) if e0 != 0 else 0.0
+        scale = float(self.state.comm.sum(np.sum(p.mass * np.linalg.norm(p.vel, axis=1)))) or 1.0
+        dp = np.linalg.norm(self.total_momentum() - reference.get("momentum", 0.0)) / scale
+        return de, float(dp)
+
+    def bin_range(self):
+        p = self.state.particles
+        comm = self.state.comm
+        lo, hi = int(p.bin.min(initial=99)), int(p.bin.max(initial=-1))
+        return int(comm.allreduce(lo, "min")), int(comm.allreduce(hi, "max"))
+
+    # -- lines -----------------------------------------------------------------------------
+    def clock(self, tau=None):
+        stepper = self.sim.stepper
+        tau = stepper.time if tau is None else tau
+        if stepper.timeline.cosmological:
+            a = float(stepper.timeline.a(tau))
+            return f"a = {a:.5g} (z = {1.0 / a - 1.0:.4g})"
+        return f"t = {tau:.5g}"
+
+    def errors(self, de, dp):
+        # the energy of a comoving run is not conserved (no Layzer-Irvine term is tracked)
+        parts = [] if self.sim.stepper.timeline.cosmological else [f"dE/E = {de:.2e}"]
+        if dp is not None and self.sim.external is None:   # an external potential takes momentum
+            parts.append(f"dp = {dp:.2e}")
+        return ", ".join(parts)
+
+    def _steps(self):
+        lo, hi = self.bin_range()
+        dt_max = self.sim.stepper.dt_max
+        return f"dt = [{dt_max / 2 ** hi:.3g}, {dt_max / 2 ** lo:.3g}]"
+
+    def output_line(self, path):
+        de, dp = self.sim.conservation()
+        return f"output {path.name}: {self.clock()}, step {self.sim.step_number}, {self._steps()}, {self.errors(de, dp)}"
+
+    def progress(self, wall, steps):
+        sim = self.sim
+        de, _ = sim.conservation()
+        updates = float(self.state.comm.sum(float(sim.updates)))
+        stepper = sim.stepper
+        return (f"  {self.clock()} (end {self.clock(stepper.end_ticks * stepper.tick)}), step {sim.step_number}, "
+                f"{self._steps()}, {steps / wall:.1f} steps/s, {updates / wall:.3g} updates/s, wall {wall:.1f} s, "
+                f"{self.errors(de, None)} (predicted velocities)")
+
+    def summary(self, wall):
+        sim = self.sim
+        de, dp = sim.conservation()
+        updates = int(self.state.comm.sum(float(sim.updates)))
+        parts = ", ".join(f"{k} {v:.2f} s" for k, v in sim.timings.items())
+        comm = self.state.comm
+        ranks = f" on {comm.size} ranks (rank 0's split)" if comm.parallel else ""
+        return (f"done: {self.clock()}, {sim.step_number} steps, {updates} particle updates in "
+                f"{wall:.1f} s ({updates / max(wall, 1e-9):.3g} updates/s){ranks}; {self.errors(de, dp)}; {parts}")
+
+
+class Health:
+    """Stop on the first non-finite quantity, naming the step, the particle, the quantity and
+    the last good snapshot (collective: every rank stops together)."""
+
+    #: in the order a NaN spreads: a particle's own state first, then what its neighbours computed from it
+    QUANTITIES = ("u", "vel", "rho", "h", "pressure", "acc", "du_dt")
+
+    def __init__(self, sim):
+        self.sim = sim
+
+    def check_positions(self):
+        p = self.sim.state.particles
+        pos = p.pos[:, :p.dim]
+        bad = ~np.isfinite(pos).all(axis=1) if not np.isfinite(p.pos).all() else None
+        self._collective_fail("position", bad)
+
+    def check(self, active):
+        p = self.sim.state.particles
+        for name in self.QUANTITIES:
+            values = getattr(p, name)
+            bad = None
+            if not np.isfinite(values).all():  # the common case needs no per-particle mask
+                bad = ~np.isfinite(values.reshape(p.n, -1)).all(axis=1)
+                if name not in ("u", "vel"):
+                    bad &= active  # inactive particles keep last step's values; checked when active
+                if not bad.any():
+                    bad = None
+            self._collective_fail(name, bad)
+
+    def _collective_fail(self, quantity, bad):
+        message = None
+        if bad is not None:
+            message = self._message(quantity, bad)
+        self.sim.state.comm.raise_if_any(message)
+
+    def _message(self, quantity, bad):
+        sim = self.sim
+        p = sim.state.particles
+        i = int(np.flatnonzero(bad)[0])
+        value = getattr(p, quantity if quantity != "position" else "pos")[i]
+        last = sim.output.number - 1
+        return (f"step {sim.step_number}, t = {sim.time:.6g}: particle ID {int(p.ids[i])} has a non-finite "
+                f"{quantity} ({np.array2string(np.atleast_1d(value), precision=4)}); "
+                f"{int(bad.sum())} particle(s) affected.  The last good snapshot is "
+                f"{sim.output.directory / f'snapshot_{last:04d}.hdf5' if last >= 0 else 'none'}")
+
+
+class Clock:
+    """Wall-clock bookkeeping of a run's loop."""
+
+    def __init__(self):
+        self.start = self.last_progress = wallclock.perf_counter()
+
+    def due(self, interval):
+        now = wallclock.perf_counter()
+        return now - self.last_progress >= interval
+
+    def mark(self):
+        now = wallclock.perf_counter()
+        self.last_progress = now
+        return now - self.start
+
+
+__all__ = ["Diagnostics", "Health", "RunError"]

@@ -1,0 +1,305 @@
+"""The hydrodynamics component: a scheme (SPH, ASPH, tensor SPH) run over one rank or many.
+
+The scheme (`scheme.py`, `anisotropic.py`) supplies physics only: the density
+pass with its smoothing-length iteration, the force pass, the Courant step
+and the end-of-step updates (switches, kernel shapes).  The driver runs them
+over a *neighbourhood*, the particles whose kernels can reach this rank's:
+
+* `LocalNeighbourhood` (one rank): the rank's own particles and tree, nothing
+  copied;
+* `HaloNeighbourhood` (MPI): the rank's particles plus halo copies of the
+  other ranks' within reach (`treesph/parallel/halos.py`), merged in key order
+  into one view with its own tree; results are copied back to the owners,
+  and the limiter exchanges time bins over the same halo.
+
+The driver's loop is the same for both -- a serial run is the parallel one
+with zero ghosts and no copies -- and the neighbourhood is chosen once, when
+the driver is built.
+"""
+from types import SimpleNamespace
+
+import numpy as np
+
+from treesph.integrate.timesteps import limit_bins
+from treesph.particles import GAS
+from treesph.tree.api import DEFAULT_LEAF_SIZE
+from treesph.tree.hot import HashedOctTree
+
+#: the PartType0 datasets the hydrodynamics owns in a snapshot (all schemes; names and fields in
+#: treesph/io/snapshot.py's DATASETS)
+SNAPSHOT_DATASETS = ("InternalEnergy", "Density", "Pressure", "SmoothingLengthH", "InternalEnergyRate", "GradHTerm",
+                     "SoundSpeed", "VelocityDivergence", "VelocityCurl", "ViscosityAlpha", "BalsaraFactor",
+                     "SignalVelocity", "NumberOfNeighbours")
+#: what ASPH and tensor SPH add (the metric and the velocity gradient the suppressed viscosity reads)
+ANISOTROPIC_SNAPSHOT_DATASETS = ("SmoothingMetric", "VelocityGradient")
+
+#: the Saitoh & Makino (2009) limiter: neighbours' steps differ by at most 2**2
+LIMITER_LOG2_RATIO = 2
+
+
+def make_scheme(scene, box3):
+    physics = scene["physics"]["hydro"]
+    if physics == "sph":
+        from treesph.hydro.scheme import SPHScheme
+
+        return SPHScheme(scene, box3)
+    from treesph.hydro.anisotropic import ASPHScheme
+
+    return ASPHScheme(scene, box3, physics)
+
+
+class HydroDriver:
+    """`physics.hydro = "sph" | "asph" | "tensor"` as a component of the step loop."""
+
+    timing = "hydro"
+
+    def __init__(self, scene, box3, comm, dim):
+        self.scheme = make_scheme(scene, box3)
+        self.comm = comm
+        self.dim = dim
+        self.box3 = box3
+        self.neighbourhood = HaloNeighbourhood(comm, dim, box3) if comm.parallel else LocalNeighbourhood()
+        self.snapshot_datasets = SNAPSHOT_DATASETS + (ANISOTROPIC_SNAPSHOT_DATASETS if self.scheme.name != "sph"
+                                                      else ())
+
+    # -- what the integrator and the output read -------------------------------------------
+    @property
+    def support(self):
+        """Kernel support in units of h (snapshots store the support radius)."""
+        return self.scheme.support
+
+    @property
+    def fixed_entropy(self):
+        return self.scheme.fixed_entropy
+
+    @fixed_entropy.setter
+    def fixed_entropy(self, value):
+        self.scheme.fixed_entropy = value
+
+    @property
+    def has_lists(self):
+        """Whether the last force evaluation left neighbour lists (the limiter needs them)."""
+        return self.offsets is not None
+
+    def attach(self, p):
+        """Switch on the optional particle fields the scheme needs (ASPH: the kernel shapes)."""
+        self.scheme.attach(p)
+
+    def initialise(self, p):
+        """Viscosity coefficients and the equation of state at t = 0 (not on a restart)."""
+        self.scheme.initialise(p)
+
+    def update_eos(self, p, mask):
+        self.scheme.update_eos(p, mask)
+
+    def invalidate(self):
+        """The particle set changed (accretion): no lists until the next force evaluation."""
+        self.scheme.offsets = None
+
+    # -- the force evaluation ---------------------------------------------------------------
+    def compute(self, state, tree, active):
+        """Density, pressure and forces of the active gas particles (collective under MPI)."""
+        p = state.particles
+        scheme = self.scheme
+        gas = p.ptype == GAS
+        hydro_active = active & gas
+        scheme.scale_factor = state.scale_factor
+        scheme.hubble = state.hubble
+        scheme.candidates = None if gas.all() else gas.view(np.uint8)
+        nb = self.neighbourhood
+        nb.begin(p, tree)
+        act = hydro_active.view(np.uint8)
+        list_radius = scheme.list_radius(p)
+        converged = np.zeros(p.n, dtype=np.uint8)
+        for attempt in range(20):
+            view, view_tree, view_act, radius, conv = nb.density_view(p, scheme, hydro_active, list_radius,
+                                                                      converged)
+            need = scheme.density(view, view_tree, view_act, radius, conv)
+            converged = nb.keep_density(p, scheme, view, hydro_active, converged, conv)
+            if int(self.comm.allreduce(int(need))) == 0:
+                break
+            # h outgrew the lists of some particles (or needs more iterations): longer
+            # lists for those, then iterate them again from where they stopped
+            scheme.grow_lists(p, act, list_radius, converged)
+        else:
+            scheme.not_converged(p, act, converged)
+        scheme.finish_density(p, hydro_active)
+        view, view_act = nb.force_view(p, scheme, hydro_active)
+        scheme.forces(view, view_act)
+        nb.keep_forces(p, view, hydro_active)
+        p.work[hydro_active] += p.neighbours[hydro_active]
+        self.comm.raise_if_any(scheme.support_problem(p, hydro_active))
+        if scheme.fixed_entropy:
+            p.du_dt[hydro_active] = 0.0
+
+    def timestep(self, state, active):
+        """The Courant and flow-time limits of the active gas particles (inf for the others)."""
+        p = state.particles
+        dt = np.full(int(active.sum()), np.inf)
+        gas = p.ptype[active] == GAS
+        dt[gas] = self.scheme.timestep(p, active)[gas]
+        return dt
+
+    def limit_bins(self, active, bins):
+        """Saitoh & Makino's limiter on the new bins of the active particles (in place); returns the
+        bins each inactive particle must be woken to (-1: none)."""
+        return self.neighbourhood.limit(active, bins, self.scheme, self.comm)
+
+    def end_step(self, state, active, t_begin, t_end):
+        """Switches and kernel shapes of the particles whose steps ended (t_begin, t_end in ticks)."""
+        timeline = state.clock.timeline
+        tau_b, tau_e = state.clock.tau(t_begin), state.clock.tau(t_end)
+        dt = timeline.kick_hydro(tau_b, tau_e)  # physical time of the step
+        drift = timeline.drift(tau_b, tau_e) if timeline.cosmological else tau_e - tau_b
+        self.scheme.end_step(state.particles, active, dt, drift)
+
+    @property
+    def timings(self):
+        """Seconds in the neighbour search, the density pass and the force pass."""
+        return self.scheme.timings
+
+    @property
+    def offsets(self):
+        """The last force evaluation's neighbour lists (CSR, key order), or None."""
+        return self.scheme.offsets
+
+    @property
+    def index(self):
+        return self.scheme.index
+
+
+class LocalNeighbourhood:
+    """One rank: the rank's particles and tree are the whole neighbourhood (no ghosts, no copies)."""
+
+    def begin(self, p, tree):
+        self.tree = tree.hot
+
+    def density_view(self, p, scheme, active, list_radius, converged):
+        return p, self.tree, active.view(np.uint8), list_radius, converged
+
+    def keep_density(self, p, scheme, view, active, converged, conv):
+        return converged               # the loops wrote into the particles themselves
+
+    def force_view(self, p, scheme, active):
+        return p, active.view(np.uint8)
+
+    def keep_forces(self, p, view, active):
+        pass
+
+    def limit(self, active, bins, scheme, comm):
+        wake = np.empty(len(bins), dtype=np.int16)
+        limit_bins(active.view(np.uint8), bins, scheme.offsets, scheme.index, LIMITER_LOG2_RATIO, wake)
+        return wake
+
+
+#: fields every view of local + ghost particles carries, and those the loops fill in
+DENSITY_FIELDS = ("pos", "vel", "mass", "h", "ids", "ptype")
+FORCE_FIELDS = ("pos", "vel", "mass", "h", "rho", "omega", "pressure", "sound_speed", "u", "alpha", "balsara", "ids",
+                "ptype")
+_VIEW_OUTPUTS = (("rho", ()), ("omega", ()), ("div_v", ()), ("neighbours", ()), ("pressure", ()),
+                 ("sound_speed", ()), ("u", ()), ("alpha", ()), ("balsara", ()), ("v_signal", ()), ("du_dt", ()),
+                 ("curl_v", (3,)), ("acc", (3,)))
+
+
+class HaloNeighbourhood:
+    """MPI: this rank's particles and halo copies of the other ranks' within reach, in one
+    key-ordered view with its own tree (collective)."""
+
+    def __init__(self, comm, dim, box3):
+        self.comm = comm
+        self.dim = dim
+        self.box3 = box3
+        self.halo = None
+        self.order = None
+
+    def begin(self, p, tree):
+        self.trees = tree
+        self.mixed = self.comm.any(np.any(p.ptype != GAS))
+
+    def density_view(self, p, scheme, active, list_radius, converged):
+        from treesph.parallel.halos import Halo
+
+        dtree = self.trees.distributed
+        self.halo = Halo(self.comm.raw, self.trees.hot, dtree.groups, list_radius, active)
+        ghosts = self.halo.fetch({name: getattr(p, name) for name in DENSITY_FIELDS + scheme.density_fields}
+                                 | {"radius": list_radius})
+        view, self.order, act = self._combined(p, scheme, ghosts, active, DENSITY_FIELDS + scheme.density_fields)
+        radius = np.concatenate([list_radius, ghosts["radius"]])[self.order]
+        conv = np.concatenate([converged, np.ones(self.halo.n_ghost, dtype=np.uint8)])[self.order]
+        # dark matter (local or ghost) is never an SPH neighbour
+        scheme.candidates = (view.ptype == GAS).view(np.uint8) if self.mixed else None
+        tree = HashedOctTree(view.pos, view.mass, self.dim, dtree.root_lo, dtree.root_size, self.box3,
+                             DEFAULT_LEAF_SIZE, tiebreak=view.ids)
+        return view, tree, act, radius, conv
+
+    def keep_density(self, p, scheme, view, active, converged, conv):
+        local_pos = np.argsort(self.order)[:p.n]   # where each local particle sits in the combined order
+        done = active & (converged == 0)          # the particles this round iterated
+        for name in ("h", "rho", "omega", "div_v", "neighbours"):
+            getattr(p, name)[done] = getattr(view, name)[local_pos][done]
+        p.curl_v[done] = view.curl_v[local_pos][done]
+        for name in scheme.density_results:
+            getattr(p, name)[done] = getattr(view, name)[local_pos][done]
+        return conv[local_pos]
+
+    def force_view(self, p, scheme, active):
+        # the force pass needs the ghosts' new densities and pressures: a second exchange
+        names = FORCE_FIELDS + scheme.force_fields
+        ghosts = self.halo.fetch({name: getattr(p, name) for name in names})
+        view, _, act = self._combined(p, scheme, ghosts, active, names, self.order)
+        scheme.candidates = (view.ptype == GAS).view(np.uint8) if self.mixed else None
+        return view, act
+
+    def keep_forces(self, p, view, active):
+        local_pos = np.argsort(self.order)[:p.n]
+        p.acc[active] = view.acc[local_pos][active]
+        p.du_dt[active] = view.du_dt[local_pos][active]
+        p.v_signal[active] = view.v_signal[local_pos][active]
+
+    def _combined(self, p, scheme, ghosts, active, names, order=None):
+        """Local and ghost particles in one key-ordered view for the SPH loops (the order of a
+        previous view of the same particles may be given)."""
+        from treesph.tree.keys import positions_to_keys
+
+        n_all = p.n + len(ghosts["ids"])
+        arrays = {name: np.concatenate([getattr(p, name), ghosts[name]]) for name in names}
+        if order is None:
+            dtree = self.trees.distributed
+            keys = positions_to_keys(arrays["pos"], dtree.root_lo, dtree.root_size, self.dim)
+            order = np.lexsort((arrays["ids"], keys))
+        view = SimpleNamespace(n=n_all, **{name: np.ascontiguousarray(v[order]) for name, v in arrays.items()})
+        for name, shape in _VIEW_OUTPUTS:
+            if not hasattr(view, name):
+                setattr(view, name, np.zeros((n_all,) + shape))
+        for name in scheme.density_results:
+            if not hasattr(view, name):
+                setattr(view, name, np.zeros((n_all, 9)))
+        if "rho" not in names:
+            # the density pass starts from the last density (it is only a guess for h)
+            view.rho[:] = np.concatenate([p.rho, np.ones(len(ghosts["ids"]))])[order]
+        act = np.concatenate([active, np.zeros(len(ghosts["ids"]), dtype=bool)])[order].view(np.uint8)
+        return view, order, act
+
+    def limit(self, active, bins, scheme, comm):
+        """The limiter over local and ghost particles, exchanging ghost bins to the global fixed
+        point (the same least fixed point the serial sweep reaches); wake-ups of ghosts go back
+        to their owners.  Returns this rank's wake requests."""
+        n = len(bins)
+        where = np.argsort(self.order)
+        local_pos, ghost_pos = where[:n], where[n:]
+        act = np.zeros(len(self.order), dtype=np.uint8)
+        act[local_pos] = active
+        combined = np.empty(len(self.order), dtype=np.int16)
+        wake_c = np.empty(len(self.order), dtype=np.int16)
+        while True:
+            combined[local_pos] = bins
+            combined[ghost_pos] = self.halo.fetch({"bin": bins})["bin"]
+            limit_bins(act, combined, scheme.offsets, scheme.index, LIMITER_LOG2_RATIO, wake_c)
+            raised = combined[local_pos]
+            changed = bool(np.any(raised != bins))
+            bins[:] = raised
+            if not comm.any(changed):
+                break
+        wake = wake_c[local_pos].copy()
+        return self.halo.send_back_max(wake_c[ghost_pos], wake)
+

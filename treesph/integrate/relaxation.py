@@ -1,0 +1,59 @@
+"""`[relaxation] enabled = true`: damp a body toward equilibrium (not a physical run).
+
+Velocities decay as exp(-t / tau) on top of the forces, tau the damping time
+(by default 0.3 dynamical times of the scene: near critical damping of a
+star's fundamental mode; 0.1 t_dyn over-damps its slow global contraction,
+which then creeps on for tens of t_dyn).  With `entropy = "fixed"` every gas
+particle keeps its entropy A = (gamma - 1) u / rho^(gamma - 1): u follows
+its density, so viscosity cannot heat the relaxing body.  The run stops at
+the first output after one damping time where E_kin / |E_grav| (self-gravity
+and any external potential) is below `stop_ratio`.
+"""
+import numpy as np
+
+from treesph.particles import GAS
+
+
+class Relaxation:
+    def __init__(self, scene, info, hydro):
+        relax = scene["relaxation"]
+        self.damping_time = relax["damping_time"] or 0.3 * float(info.get("dynamical_time", 0.0))
+        if not self.damping_time > 0:
+            raise ValueError("relaxation.damping_time = 0 needs a scene with a dynamical time (e.g. 'star'); "
+                             "give relaxation.damping_time > 0")
+        relax["damping_time"] = self.damping_time    # resolved, so a restart (no scene info) keeps it
+        self.stop_ratio = relax["stop_ratio"]
+        self.hydro = hydro
+        self.fix_entropy = hydro is not None and relax["entropy"] == "fixed"
+        self.gamma = scene["hydro"]["gamma"]
+        #: set at the output where the stop criterion is met
+        self.done = False
+
+    def start(self, state):
+        """Before the first step (fresh run or restart): switch the fixed-entropy energy on."""
+        if not self.fix_entropy:
+            return
+        p = state.particles
+        gas = p.ptype == GAS
+        message = None
+        if np.any(p.rho[gas] <= 0.0):
+            bad = np.flatnonzero(gas & (p.rho <= 0.0))[0]
+            message = (f"relaxation.entropy = 'fixed' needs the initial densities: particle ID {int(p.ids[bad])} "
+                       f"has rho = {p.rho[bad]:.4g}")
+        state.comm.raise_if_any(message)         # every rank stops, not just the one that found it
+        p.enable("entropy")
+        g = self.gamma
+        p.entropy[gas] = (g - 1.0) * p.u[gas] / p.rho[gas] ** (g - 1.0)
+        self.hydro.fixed_entropy = True
+
+    def end_step(self, state, active, t_begin, t_end):
+        """Damp the velocities of the particles whose steps just closed."""
+        clock = state.clock
+        p = state.particles
+        p.vel[active] *= np.exp(-(clock.tau(t_end) - clock.tau(t_begin)) / self.damping_time)[:, None]
+
+    def after_output(self, sim):
+        """The stop test (a star placed at rest starts with E_kin = 0: judged after a damping time)."""
+        ratio = sim.virial_ratio()
+        self.done = sim.time >= self.damping_time and ratio < self.stop_ratio
+        sim.say(f"relaxation: E_kin / |E_grav| = {ratio:.3g}" + (" - relaxed" if self.done else ""))

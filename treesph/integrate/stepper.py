@@ -1,0 +1,216 @@
+"""Hierarchical block time steps and the kick-drift-kick leapfrog on an integer timeline.
+
+A particle in bin b has dt = dt_max / 2**b, and its steps start on multiples
+of its dt, so all particles meet at every multiple of dt_max (outputs are
+such multiples).  Time is counted in ticks, dt_max / 2**max_bins each, so
+step boundaries are exact integers whatever the depth of the hierarchy.
+The time variable is t (Newtonian runs) or tau = a^alpha - a_start^alpha
+(comoving runs, `treesph/integrate/cosmology.py`), whose drift and kick
+factors the timeline supplies.
+
+One step (the orchestrator, `treesph/simulation.py`, calls these in order):
+`next_time` (the earliest step end), `advance`, `drift` (every particle to it with its
+mid-step velocity, predicting v and u of every particle and rho and h of the
+inactive ones, as GADGET-2 does), the force evaluation, `kick_close` (the
+second half kick of the steps that end), `assign_bins` (new bins: the
+criteria of `timestep.py`, the Saitoh & Makino limiter, wake-ups of
+neighbours whose steps are too long, alignment to the timeline) and
+`kick_open` (the first half kick of the new steps).
+"""
+import numpy as np
+
+from treesph.integrate.drift import drift_and_predict
+
+
+class BlockStepper:
+    """The timeline and the leapfrog of a run; `time_ticks` is where the run is."""
+
+    def __init__(self, scene, timeline, time_ticks=0, hydro=False):
+        integ, run = scene["integrator"], scene["run"]
+        self.timeline = timeline
+        # comoving runs kick gravity (int dt / a) and hydrodynamics (int dt) separately
+        self.split_gravity = timeline.cosmological
+        self.hydro = bool(hydro)
+        self.gamma = scene["hydro"]["gamma"]
+        self.max_bins = integ["max_bins"]
+        self.global_steps = integ["timestep"] == "global"
+        self.limiter = integ["limiter"]
+        self.output_interval = run["output_interval"]
+        self.n_outputs = int(round(run["end_time"] / self.output_interval))  # whole: checked in config
+        # dt_max: the output interval halved until it is below integrator.max_timestep
+        k = 0
+        if integ["max_timestep"] > 0.0:
+            while self.output_interval / 2 ** k > integ["max_timestep"]:
+                k += 1
+        self.dt_max = self.output_interval / 2 ** k
+        self.ticks_per_dt_max = 2 ** self.max_bins
+        self.ticks_per_output = self.ticks_per_dt_max * 2 ** k
+        self.tick = self.dt_max / self.ticks_per_dt_max
+        self.time_ticks = int(time_ticks)
+
+    # -- the clock ---------------------------------------------------------------------------
+    def tau(self, ticks):
+        return np.asarray(ticks, dtype=np.float64) * self.tick
+
+    @property
+    def time(self):
+        return self.time_ticks * self.tick
+
+    @property
+    def end_ticks(self):
+        return self.n_outputs * self.ticks_per_output
+
+    @property
+    def at_output(self):
+        return self.time_ticks % self.ticks_per_output == 0
+
+    @property
+    def scale_factor(self):
+        return float(self.timeline.a(float(self.tau(self.time_ticks))))
+
+    @property
+    def hubble(self):
+        return self.timeline.hubble(float(self.tau(self.time_ticks)))
+
+    def dt_ticks(self, bins):
+        return np.left_shift(np.int64(1), (self.max_bins - bins.astype(np.int64)))
+
+    def kicks(self, t1, t2):
+        """Hydro and gravity kick factors (arrays) between tick times t1 and t2."""
+        tau1, tau2 = self.tau(t1), self.tau(t2)
+        if not self.timeline.cosmological:
+            k = tau2 - tau1
+            return k, k
+        return self.timeline.kick_hydro(tau1, tau2), self.timeline.kick_gravity(tau1, tau2)
+
+    def cooling(self, t1, t2):
+        """The adiabatic cooling of the expansion between tick times t1 and t2, exactly:
+        du/dt = -3 (gamma - 1) H u gives u2 / u1 = (a1 / a2)^(3 (gamma - 1)).  The SPH rate
+        du/dt (compression, viscosity) is kicked on top of it; in comoving runs the SPH
+        loops see the comoving density, so the expansion's part is this factor alone."""
+        shape = np.broadcast(np.asarray(t1), np.asarray(t2)).shape
+        if not self.timeline.cosmological or not self.hydro:
+            return np.ones(shape)
+        a1, a2 = self.timeline.a(self.tau(t1)), self.timeline.a(self.tau(t2))
+        return np.broadcast_to((a1 / a2) ** (3.0 * (self.gamma - 1.0)), shape)
+
+    # -- the step ------------------------------------------------------------------------------
+    def next_time(self, state):
+        """The earliest step end over all ranks (collective)."""
+        t_next = int(state.particles.t_end.min(initial=np.iinfo(np.int64).max))
+        return int(state.comm.allreduce(t_next, "min"))
+
+    def advance(self, t_next):
+        """Move the clock to t_next (ticks); returns the interval in the time variable."""
+        dt = (t_next - self.time_ticks) * self.tick
+        self.time_ticks = t_next
+        return dt
+
+    def drift(self, state, dt):
+        """Drift every particle over the last interval dt and predict v, u (and rho, h of the
+        inactive ones) at the new time; returns the mask of the particles whose steps end now."""
+        p = state.particles
+        t_next = self.time_ticks
+        active = p.t_end == t_next
+        drift = float(self.timeline.drift(self.tau(t_next) - dt, self.tau(t_next)))
+        mid = 0.5 * (p.t_begin + p.t_end)
+        kh, kg = self.kicks(mid, np.full(p.n, t_next))
+        drift_and_predict(p.pos, p.vel, p.vel_half, p.acc, p.acc_grav, p.u, p.u_half, p.du_dt, p.rho, p.h,
+                          p.div_v, np.ascontiguousarray(kh, dtype=np.float64),
+                          np.ascontiguousarray(kg, dtype=np.float64),
+                          np.ascontiguousarray(self.cooling(mid, np.full(p.n, t_next)), dtype=np.float64),
+                          active.view(np.uint8), drift, state.box3, state.dim, self.hydro, self.split_gravity)
+        return active
+
+    def kick_open(self, p, active):
+        """First half kick of the steps starting now."""
+        steps = self.dt_ticks(p.bin[active])
+        p.t_begin[active] = self.time_ticks
+        p.t_end[active] = self.time_ticks + steps
+        kh, kg = self.kicks(np.full(steps.shape, self.time_ticks), self.time_ticks + 0.5 * steps)
+        p.vel_half[active] = p.vel[active] + p.acc[active] * kh[:, None]
+        if self.split_gravity:
+            p.vel_half[active] += p.acc_grav[active] * kg[:, None]
+        p.u_half[active] = (p.u[active] * self.cooling(np.full(steps.shape, self.time_ticks),
+                                                       self.time_ticks + 0.5 * steps) + p.du_dt[active] * kh)
+
+    def kick_close(self, p, active):
+        """Second half kick of the steps ending now; returns their (t_begin, t_end) in ticks."""
+        t_b, t_e = p.t_begin[active], p.t_end[active]
+        kh, kg = self.kicks(0.5 * (t_b + t_e), t_e)
+        p.vel[active] = p.vel_half[active] + p.acc[active] * kh[:, None]
+        if self.split_gravity:
+            p.vel[active] += p.acc_grav[active] * kg[:, None]
+        p.u[active] = p.u_half[active] * self.cooling(0.5 * (t_b + t_e), t_e) + p.du_dt[active] * kh
+        return t_b, t_e
+
+    def open_all_at_output(self, p):
+        """At an output every particle is at a step boundary: record the steps about to open."""
+        p.t_begin[:] = self.time_ticks
+        p.t_end[:] = self.time_ticks + self.dt_ticks(p.bin)
+
+    # -- bins ------------------------------------------------------------------------------
+    def assign_bins(self, state, active, dt, hydro=None):
+        """Bins of the particles whose steps start now (all in `active`) from their longest
+        allowed steps dt (time variable, > 0; 0 marks a collapse), then global steps or the
+        limiter and its wake-ups, and alignment to the timeline."""
+        p = state.particles
+        with np.errstate(divide="ignore"):
+            bins = np.where(dt > 0.0, np.ceil(np.log2(self.dt_max / np.where(dt > 0.0, dt, 1.0)) - 1e-12),
+                            self.max_bins + 1).astype(np.int64)
+        bins = np.maximum(bins, 0)
+        message = None
+        if bins.max(initial=0) > self.max_bins:
+            i = np.flatnonzero(active)[int(np.argmax(bins))]
+            message = (f"step {state.step_number}, t = {self.time:.6g}: particle ID {int(p.ids[i])} needs a time "
+                       f"step {dt.min():.3g} below dt_max / 2**integrator.max_bins = "
+                       f"{self.dt_max / 2 ** self.max_bins:.3g}; the time step collapsed")
+        state.comm.raise_if_any(message)
+        new = p.bin.copy()
+        new[active] = bins
+        if self.global_steps:
+            top = int(new[active].max(initial=0))
+            new[:] = state.comm.allreduce(top, "max")
+        elif self.limiter and hydro is not None and hydro.has_lists:
+            self.wake(p, hydro.limit_bins(active, new))
+        # a step must start on a multiple of its length
+        mine = new[active].astype(np.int64)
+        while True:
+            misaligned = self.time_ticks % np.left_shift(np.int64(1), self.max_bins - mine) != 0
+            if not misaligned.any():
+                break
+            mine[misaligned] += 1
+        if mine.max(initial=0) > self.max_bins:
+            from treesph.errors import RunError
+
+            raise RunError(f"step {state.step_number}: time bins exceed integrator.max_bins = {self.max_bins}")
+        p.bin[active] = mine
+
+    def wake(self, p, wake):
+        """End the steps of inactive particles early (Durier & Dalla Vecchia 2012).
+
+        The step [t_begin, t_end) of a woken particle is cut to end at the next
+        boundary of its new bin; its mid-step velocity and energy (and the drift
+        done so far) are corrected to what the shorter step would have given.
+        """
+        woken = wake >= 0
+        if not woken.any():
+            return
+        dt_new = self.dt_ticks(wake[woken])
+        t_end = (self.time_ticks // dt_new + 1) * dt_new
+        t_end = np.minimum(t_end, p.t_end[woken])
+        t_b = p.t_begin[woken]
+        # the first half kick should have reached the middle of the shorter step
+        mid_old = 0.5 * (t_b + p.t_end[woken])
+        mid_new = 0.5 * (t_b + t_end)
+        kh, kg = self.kicks(mid_old, mid_new)
+        dv = p.acc[woken] * kh[:, None]
+        if self.split_gravity:
+            dv += p.acc_grav[woken] * kg[:, None]
+        p.vel_half[woken] += dv
+        drifted = (self.timeline.drift(self.tau(t_b), self.tau(self.time_ticks)) if self.timeline.cosmological
+                   else self.tau(self.time_ticks) - self.tau(t_b))
+        p.pos[woken] += dv * np.asarray(drifted)[:, None]
+        p.u_half[woken] = p.u_half[woken] * self.cooling(mid_old, mid_new) + p.du_dt[woken] * kh
+        p.t_end[woken] = t_end
+        p.bin[woken] = wake[woken]

@@ -1,0 +1,73 @@
+"""The longest step each active particle may take: every component's criterion, combined.
+
+As SWIFT's `timestep.h` combines each module's `*_compute_timestep`, the
+step of a particle is the smallest of
+
+* each component's own criterion (`component.timestep(state, active)`): the
+  hydro driver's Courant and flow-time limits (`treesph/hydro/scheme.py`),
+  the external potential's orbit about the hole (`treesph/gravity/external.py`);
+* the kinematic criterion dt = f sqrt(L / |a|) on the total acceleration, L the
+  smoothing length of gas (physical, a h), else the softening support, else a
+  twentieth of the mean spacing of a periodic box (mesh gravity has no softening);
+* for unsoftened gravity in open space, which has no length, dt = f sqrt(|phi|) / |a|
+  on the potentials of the components that have one (eta T / 2 pi on a Kepler orbit);
+
+then converted to the time variable (dtau/dt), limited to a step in ln a of
+cosmology.max_dln_a in comoving runs, and capped at dt_max.  A zero or NaN
+step (a particle on the hole: phi = a = 0) is returned as 0: a collapse.
+"""
+import numpy as np
+
+from treesph.particles import GAS
+from treesph.tree.api import SPLINE_SUPPORT_PER_EPS
+
+
+class TimestepCriteria:
+    def __init__(self, scene, components, stepper, periods, dim, hydro):
+        self.factor = scene["integrator"]["acceleration_factor"]
+        self.components = [c for c in components if hasattr(c, "timestep")]
+        self.potentials = [c for c in components if hasattr(c, "potential")]
+        self.stepper = stepper
+        self.timeline = stepper.timeline
+        self.hydro = hydro
+        self.dim = dim
+        finite = periods[np.isfinite(periods)]
+        self.box_side = float(np.min(finite, initial=np.inf))
+        self.softening_support = SPLINE_SUPPORT_PER_EPS * scene["gravity"]["softening"]
+        self.max_dln_a = scene["cosmology"]["max_dln_a"]
+
+    def __call__(self, state, active):
+        """(n_active,) longest steps in the time variable."""
+        p = state.particles
+        tau = float(self.stepper.tau(self.stepper.time_ticks))
+        a = float(self.timeline.a(tau))
+        n_active = int(active.sum())
+        dt = np.full(n_active, np.inf)
+        for component in self.components:
+            dt = np.minimum(dt, component.timestep(state, active))
+        gas = p.ptype[active] == GAS
+        # physical acceleration: dp/dt / a, plus gravity's -grad(phi) / a^2 in comoving runs
+        amag = np.linalg.norm(p.acc[active], axis=1) / a
+        if self.stepper.split_gravity:
+            amag = amag + np.linalg.norm(p.acc_grav[active], axis=1) / (a * a)
+        spacing = self.box_side
+        if np.isfinite(spacing):
+            spacing /= state.comm.allreduce(p.n) ** (1.0 / self.dim)
+        soft = self.softening_support
+        fallback = soft if soft > 0 else (0.05 * spacing if np.isfinite(spacing) else 0.0)
+        length = np.where(gas, p.h[active] if self.hydro else fallback, fallback) * a
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dt = np.where(length > 0, np.minimum(dt, self.factor * np.sqrt(length / amag)), dt)
+            if fallback == 0.0 and self.potentials:
+                phi = np.zeros(n_active)
+                for component in self.potentials:
+                    phi = phi + component.potential(p, active)
+                by_potential = self.factor * np.sqrt(np.abs(phi)) / amag
+                dt = np.where(gas & self.hydro, dt, np.minimum(dt, by_potential))
+        # to the time variable (tau = a^alpha in comoving runs), capped at dt_max and the expansion limit
+        dt = dt * self.timeline.dtau_dt(tau)
+        if self.timeline.cosmological:
+            dt = np.minimum(dt, self.max_dln_a * self.timeline.alpha * a ** self.timeline.alpha)
+        dt = np.minimum(dt, self.stepper.dt_max)
+        # a zero or NaN step (a particle on the hole, phi = a = 0) is a collapse, not a free pass
+        return np.where(dt > 0.0, dt, 0.0)

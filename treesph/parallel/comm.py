@@ -1,0 +1,153 @@
+"""The communicator every layer talks to: mpi4py's, or a serial stand-in with the same collectives.
+
+No module outside `treesph/parallel/` asks whether it runs under MPI.  It calls
+the collectives of a `Communicator`, which on one rank are identities (a sum
+of one value is that value, a gather is a list of one), so serial and MPI runs
+go through one code path; where the parallel algorithm differs in kind (a
+distributed tree, halo particles), the choice is made once, when a component
+is built, from ``comm.parallel``.  Every collective here adds its time to
+`treesph.parallel.mpi.timers["communication"]`, waiting included, so the
+communication timer counts all of it.
+"""
+import time
+
+import numpy as np
+
+from treesph.errors import RunError
+from treesph.parallel import mpi
+
+
+def _ops():
+    from mpi4py import MPI
+
+    return {"sum": MPI.SUM, "min": MPI.MIN, "max": MPI.MAX, "lor": MPI.LOR}
+
+
+class Communicator:
+    """Collectives over the ranks of a run (one rank: `comm` None or of size 1).
+
+    `raw` is the mpi4py communicator for the parallel engine's bulk exchanges
+    (`treesph/parallel/`); it is None on one rank."""
+
+    def __init__(self, comm=None):
+        self.raw = comm if comm is not None and comm.size > 1 else None
+        self.rank = comm.rank if self.raw is not None else 0
+        self.size = comm.size if self.raw is not None else 1
+
+    @property
+    def parallel(self):
+        return self.raw is not None
+
+    # -- collectives (identities on one rank) ----------------------------------------------
+    def _timed(self, fn, *args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            mpi.timers["communication"] += time.perf_counter() - t0
+
+    def allreduce(self, value, op="sum"):
+        """Python objects (numbers, numpy arrays) reduced over ranks: op 'sum', 'min', 'max', 'lor'."""
+        if self.raw is None:
+            return value
+        return self._timed(self.raw.allreduce, value, op=_ops()[op])
+
+    def sum(self, value):
+        """A float64 sum over ranks (numbers or arrays)."""
+        if self.raw is None:
+            return value
+        return self.allreduce(np.asarray(value, dtype=np.float64), "sum")
+
+    def any(self, flag):
+        return bool(self.allreduce(bool(flag), "lor"))
+
+    def mean(self, mask):
+        """Fraction of True in a boolean mask spread over ranks."""
+        if self.raw is None:
+            return float(mask.mean()) if mask.size else 0.0
+        total = self.allreduce(np.array([mask.sum(), mask.size], dtype=np.float64), "sum")
+        return float(total[0] / max(total[1], 1.0))
+
+    def allgather(self, value):
+        if self.raw is None:
+            return [value]
+        return self._timed(self.raw.allgather, value)
+
+    def bcast(self, value, root=0):
+        if self.raw is None:
+            return value
+        return self._timed(self.raw.bcast, value, root=root)
+
+    def barrier(self):
+        if self.raw is not None:
+            self._timed(self.raw.Barrier)
+
+    def allgather_array(self, array):
+        """Rows of every rank's array, concatenated in rank order (the array itself on one rank)."""
+        return array if self.raw is None else mpi.allgather(self.raw, array)
+
+    def allreduce_array(self, array):
+        """Element-wise float64 sum of a numpy array over ranks (the array itself on one rank)."""
+        return array if self.raw is None else mpi.allreduce(self.raw, array)
+
+    def gather_particles(self, particles, root=0):
+        """Every rank's particles in one ParticleSet on `root` (None elsewhere; the set itself on
+        one rank), gathered field by field."""
+        if self.raw is None:
+            return particles
+        from treesph.particles import ParticleSet
+
+        fields = mpi.gather_fields(self.raw, particles.fields(), root=root)
+        return ParticleSet.from_fields(fields, particles.dim) if self.rank == root else None
+
+    # -- failures ---------------------------------------------------------------------------
+    def raise_if_any(self, message, error=RunError):
+        """Raise `error(message)` on every rank if any rank has a message (the first rank's wins).
+
+        Under MPI the failing rank's message reaches everyone, so all ranks stop together
+        and nothing waits in a collective."""
+        if self.raw is not None:
+            messages = [m for m in self.allgather(message) if m]
+            message = messages[0] if messages else None
+        if message:
+            raise error(message)
+
+    def on_root_first(self, work, what):
+        """Run `work()` on rank 0 while the others wait (one-off work every rank then reads, e.g. a
+        cache file); a failure there raises RunError on every rank (on one rank: the error itself)."""
+        if self.raw is None:
+            work()
+            return
+        error = None
+        if self.rank == 0:
+            try:
+                work()
+            except Exception as exc:          # handed to every rank, raised everywhere below
+                error = f"{type(exc).__name__}: {exc}"
+        error = self.bcast(error, root=0)
+        if error is not None:
+            raise RunError(f"{what} failed on rank 0: {error}")
+
+    def share(self, particles):
+        """This rank's share of a particle set every rank built whole (by ID, round robin); the
+        first tree build then moves particles to their domains."""
+        if self.raw is None:
+            return particles
+        return particles.subset(particles.ids % self.size == self.rank)
+
+
+def communicator(comm=None):
+    """A `Communicator` for `comm` (an mpi4py communicator, a Communicator, or None: serial)."""
+    return comm if isinstance(comm, Communicator) else Communicator(comm)
+
+
+def world():
+    """The Communicator of COMM_WORLD (started by mpiexec), or serial when mpi4py is missing."""
+    try:
+        from mpi4py import MPI
+    except ImportError:
+        return Communicator(None)
+    comm = MPI.COMM_WORLD
+    if comm.size > 1:
+        mpi.install_abort_hook(comm)
+    return Communicator(comm)
