@@ -14,7 +14,8 @@ ln entropy climbs from 10% to 90% of its way from the pre-shock to the
 post-shock level, 95th percentiles of the particles' positions, mean of both
 shocks) and the pre-shock entropy (median over the infalling gas within
 lambda/10 of the shock, over the initial entropy).
-Writes asph_vs_sph.json and asph_vs_sph.png (errors against wall time).
+Writes asph_vs_sph.json and asph_vs_sph.png (errors against wall time); --docs writes
+the table to docs/validation/asph.md ("2D pancake").
 """
 import argparse
 import json
@@ -30,6 +31,8 @@ from treesph.io import load
 from treesph.simulation import Simulation
 
 RUNS = pathlib.Path(__file__).resolve().parents[1] / "runs"
+ASPH_INTRO = ("The anisotropic schemes against SPH; each section is written by the script named in its stamp.  "
+              "Method: [ASPH and tensor SPH](../schemes/asph.md).")
 Z_PRE = 1.0 / (0.9 / 250.0) - 1.0
 SCHEMES = {
     "SPH": ["physics.hydro=sph"],
@@ -82,6 +85,7 @@ def main():
     parser.add_argument("--sizes", type=int, nargs="+", default=[16, 32, 64])
     parser.add_argument("--reference", type=int, default=1024, help="1D reference particles per axis")
     parser.add_argument("--out", default=str(pathlib.Path(__file__).resolve().parent / "out"))
+    parser.add_argument("--docs", action="store_true", help="write the table to docs/validation/asph.md")
     args = parser.parse_args()
     os.makedirs(args.out, exist_ok=True)
     rows = []
@@ -105,6 +109,23 @@ def main():
                       f"{r['preshock_entropy']:.3g}", flush=True)
     with open(os.path.join(args.out, "asph_vs_sph.json"), "w") as f:
         json.dump({"reference": ref, "rows": rows}, f, indent=1)
+    if args.docs:
+        from report import table, write_page
+
+        for r in rows:
+            r["n"] = f"{r['n_per_axis']}²"
+        write_page("asph", "ASPH and tensor SPH", ASPH_INTRO, {"2D pancake": (
+            "`runs/pancake_2d.toml` (gas + dark matter, k = (0, 1)) per scheme and resolution, one core.  Before "
+            "the caustic (a = 0.9 a_c) against the Zeldovich solution: the largest gas position error (in "
+            "wavelengths λ) and the spurious pre-shock heating, the largest T/T_exact − 1 of the converging gas "
+            f"(exactly adiabatic flow: 0).  After it (a = 1.25 a_c) against a 1D run at {args.reference} sheets "
+            f"(peak ρ/ρ̄ {ref['peak_density']:.0f}, shock width {ref['shock_width']:.2e} λ): the peak density "
+            "and the width of the accretion shocks.\n\n" + table(rows, [
+                ("scheme", "scheme"), ("n", "N"), ("gas_position", "gas position error [λ]"),
+                ("preheating", "pre-shock heating"), ("peak_density", "peak ρ/ρ̄, a = 1.25 a_c"),
+                ("shock_width", "shock width [λ]"), ("wall_post_s", "wall to a = 1.25 a_c [s]")],
+                {"gas_position": ".2e", "preheating": ".2g", "peak_density": ".0f", "shock_width": ".2e",
+                 "wall_post_s": ".1f"}))})
     import matplotlib
 
     matplotlib.use("Agg")

@@ -8,7 +8,8 @@ near and the far field matter), in a unit periodic cube (3D) or square of rods
 (2D).  The reference is the direct Ewald sum (treesph.exact.ewald) on random
 targets; the error is |a - a_Ewald| / |a_Ewald| per target.  Each method is
 timed over every particle (median of --repeat runs, one core).  Writes a JSON
-table and a PNG of the 99th-percentile error against time.
+table and a PNG of the 99th-percentile error against time; --docs writes the table to
+docs/validation/periodic.md.
 """
 import argparse
 import json
@@ -47,6 +48,7 @@ def main():
     parser.add_argument("--targets", type=int, default=500)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--out", default=str(pathlib.Path(__file__).resolve().parent / "out"))
+    parser.add_argument("--docs", action="store_true", help="write the table to docs/validation/periodic.md")
     args = parser.parse_args()
     os.makedirs(args.out, exist_ok=True)
     rng = np.random.default_rng(2026)
@@ -78,6 +80,20 @@ def main():
                   "interactions per particle)", flush=True)
     with open(os.path.join(args.out, "bench_periodic.json"), "w") as f:
         json.dump(rows, f, indent=1)
+    if args.docs:
+        from report import table, write_page
+
+        for r in rows:
+            r["case"] = f"{r['dim']}D, N = {r['n']}, mesh {r['mesh']}^{r['dim']}"
+        write_page("periodic", "Periodic gravity", (
+            "TreePM and the mesh alone against direct Ewald sums (`treesph.exact.ewald`) on a clustered field "
+            f"(half uniform, half a Gaussian clump of width 0.05 L), {args.targets} random targets, every particle "
+            f"timed (median of {args.repeat}), one core.  Method: [gravity](../schemes/gravity.md).\n\n"
+            + table(rows, [("case", "case"), ("method", "method"), ("time_s", "time [s]"),
+                           ("median_error", "median error"), ("p99_error", "p99 error"),
+                           ("interactions_per_particle", "short-range interactions per particle")],
+                    {"time_s": ".3f", "median_error": ".1e", "p99_error": ".1e",
+                     "interactions_per_particle": ".0f"})))
     import matplotlib
 
     matplotlib.use("Agg")

@@ -3,6 +3,7 @@
     python analysis/bench_sph.py                  # 3D Sedov, N ~ 1e5 (46^3), and the PySPH Sod comparison
     python analysis/bench_sph.py --n-per-axis 100 # N = 1e6 (long)
     python analysis/bench_sph.py --pysph-python /path/to/venv/bin/python   # PySPH in another environment
+    python analysis/bench_sph.py --docs           # and write the tables to docs/validation/sph.md
 
 Part 1: runs/sedov_3d.toml (M4, ~58 neighbours, individual time steps with the
 limiter) at n^3 particles to t = 0.05; prints particle updates per second
@@ -107,6 +108,33 @@ def sod_side_by_side(python, n_left, window=0.45):
     return {"treesph": ours, "pysph": theirs}
 
 
+def docs(results):
+    from convergence import SPH_INTRO
+    from report import table, write_page
+
+    r = results["sedov"]
+    split = [{"stage": k, "s": v, "share": 100 * v / r["wall_s"]} for k, v in r["split_s"].items()]
+    sections = {"Throughput": (
+        f"`runs/sedov_3d.toml` at N = {r['n']:,} (M4, ~58 neighbours, individual time steps with the limiter) "
+        f"to t = 0.05 on one core: {r['steps']} steps, {r['updates']:,} particle updates in {r['wall_s']:.1f} s, "
+        f"**{r['updates_per_s']:.3g} particle updates per second**.\n\n"
+        + table(split, [("stage", "stage"), ("s", "seconds"), ("share", "% of the run")], {"s": ".2f", "share": ".1f"}))}
+    if "sod_vs_pysph" in results:
+        rows = []
+        for pair in results["sod_vs_pysph"]:
+            for code in ("treesph", "pysph"):
+                x = pair[code]
+                rows.append({"code": code, "n": x["n"], "steps": x["steps"], "run": x["run_s"],
+                             "rho": x["l1"]["rho"], "v": x["l1"]["v"], "P": x["l1"]["P"]})
+        sections["Sod 1D against PySPH"] = (
+            "PySPH's `gas_dynamics.sod_shocktube --scheme mpm --kernel CubicSpline` and `runs/sod_1d.toml` at the "
+            "same particle spacing, in the same run (treesph's periodic tube carries the mirror fan, so it moves "
+            "twice the particles); L1 on |x − x0| < 0.45 against the same exact solution:\n\n"
+            + table(rows, [("code", "code"), ("n", "N"), ("steps", "steps"), ("run", "run [s]"), ("rho", "L1(ρ)"),
+                           ("v", "L1(v)"), ("P", "L1(P)")], {"run": ".2f", "rho": ".2e", "v": ".2e", "P": ".2e"}))
+    write_page("sph", "SPH", SPH_INTRO, sections)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--n-per-axis", type=int, default=46)
@@ -116,11 +144,14 @@ def main():
     parser.add_argument("--sod-sizes", type=int, nargs="+", default=[200, 400, 800],
                         help="PySPH --nl values (left-state particles on its half-unit left side)")
     parser.add_argument("--out", default="analysis/out")
+    parser.add_argument("--docs", action="store_true", help="write the tables to docs/validation/sph.md")
     args = parser.parse_args()
     os.makedirs(args.out, exist_ok=True)
     results = {"sedov": sedov(args.n_per_axis, args.end_time)}
     if not args.skip_pysph:
         results["sod_vs_pysph"] = [sod_side_by_side(args.pysph_python, n) for n in args.sod_sizes]
+    if args.docs:
+        docs(results)
     with open(os.path.join(args.out, "bench_sph.json"), "w") as f:
         json.dump(results, f, indent=1)
 

@@ -2,6 +2,7 @@
 
     python analysis/bench_tree.py                 # full run (N = 1e4, 1e5, 1e6; a few minutes)
     python analysis/bench_tree.py --quick         # N = 1e4 only, no 1e6 neighbour test (~1 minute)
+    python analysis/bench_tree.py --docs          # full run, tables to docs/validation/tree.md
 
 On a 3D Plummer sphere (G = 1, total mass 1, no softening) it prints for each N
 the build time, the gravity time, interactions per particle, the 50th and 99th
@@ -232,6 +233,7 @@ def main():
     parser.add_argument("--sizes", type=float, nargs="+", default=[1e4, 1e5, 1e6])
     parser.add_argument("--peer-max-n", type=float, default=1e5, help="largest N to run the peers on")
     parser.add_argument("--out", default="analysis/out")
+    parser.add_argument("--docs", action="store_true", help="write the tables to docs/validation/tree.md")
     args = parser.parse_args()
     args.thetas = [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 1.0]
     args.tolerances = [1e-1, 3e-2, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4]
@@ -248,6 +250,40 @@ def main():
     with open(os.path.join(args.out, "bench_tree.json"), "w") as f:
         json.dump(results, f, indent=1)
     print(f"results: {os.path.join(args.out, 'bench_tree.json')}")
+    if args.docs:
+        docs(results)
+
+
+def docs(results):
+    from report import table, write_page
+
+    parts = []
+    names = {"treesph_bh": "treesph Barnes–Hut", "treesph_sw": "treesph Salmon–Warren", "rebound": "REBOUND tree",
+             "pytreegrav_quadrupole": "pytreegrav quadrupole", "pytreegrav_monopole": "pytreegrav monopole"}
+    for row in results["gravity"]:
+        rows = [{"code": names[key], **p} for key in names for p in row.get(key, [])]
+        parts.append(f"### N = {row['n']:.0e}\n\nBuild {row['build_s']:.3f} s; direct summation would take "
+                     f"{row['direct_estimate_s']:.0f} s; {row['bytes_per_particle']:.0f} bytes per particle "
+                     "(positions, masses, accelerations, potentials and the whole tree with moments).\n\n"
+                     + table(rows, [("label", "method"), ("time_s", "time [s]"), ("p50", "p50 error"),
+                                    ("p99", "p99 error"), ("interactions_per_particle", "interactions per particle"),
+                                    ("rate", "interactions/s")],
+                             {"time_s": ".3f", "p50": ".1e", "p99": ".1e", "interactions_per_particle": ".0f",
+                              "rate": ".2e"}))
+        ratios = {k: v for k, v in row.get("ratios", {}).items() if v}
+        if ratios:
+            parts.append("At equal 99th-percentile error (each code's time-error curve interpolated): treesph is "
+                         + ", ".join(f"**{v:.1f}×** faster than {k.split('@')[0]} at {k.split('@')[1]}"
+                                     for k, v in ratios.items()) + ".\n")
+    for row in results["neighbors"]:
+        parts.append(f"### Neighbours\n\nN = {row['n']:.0e} uniform points in a periodic unit box, "
+                     f"{row['neighbors_per_particle']:.1f} neighbours each: treesph build + CSR lists (both "
+                     f"directions) {row['treesph_s']:.2f} s, scipy cKDTree build + query_pairs {row['ckdtree_s']:.2f} s: "
+                     f"**{row['ratio']:.1f}×**.\n")
+    write_page("tree", "Tree gravity and neighbours", (
+        "A 3D Plummer sphere (G = 1, no softening); errors against direct summation on 1000 random particles; "
+        "one thread; medians of 3 at N ≤ 1e5; the peers on the same particles in the same run.  Method: "
+        "[gravity](../schemes/gravity.md).\n\n" + "\n".join(parts)))
 
 
 if __name__ == "__main__":

@@ -1,11 +1,12 @@
 """Sod 1D at increasing resolution: L1 errors against N and against wall time.
 
-    python analysis/convergence.py [--sizes 50 100 200 400 800 1600] [--out analysis/out]
+    python analysis/convergence.py [--sizes 50 100 200 400 800 1600] [--out analysis/out] [--docs]
 
 Each run is runs/sod_1d.toml with initial_conditions.n_left = N (N left-state
 particles, N/8 on the right), t = 0.2; errors on |x - 1| < 0.5.  Prints the
 table and the fitted convergence rate (L1 ~ N^-p), writes a PNG with error
-against N and against wall-clock time.
+against N and against wall-clock time; --docs writes the table to
+docs/validation/sph.md ("Sod 1D convergence").
 """
 import argparse
 import os
@@ -20,6 +21,8 @@ from treesph.exact.norms import norms
 from treesph.simulation import Simulation
 
 RUNS = pathlib.Path(__file__).resolve().parents[1] / "runs"
+SPH_INTRO = ("Shock tubes, blasts and implosions against their exact solutions, and SPH's throughput; each "
+             "section is written by the script named in its stamp.  Method: [SPH](../schemes/sph.md).")
 
 
 def run_sod(n, outdir, scene="sod_1d.toml", **overrides):
@@ -40,6 +43,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sizes", type=int, nargs="+", default=[50, 100, 200, 400, 800, 1600])
     parser.add_argument("--out", default="analysis/out")
+    parser.add_argument("--docs", action="store_true", help="write the table to docs/validation/sph.md")
     args = parser.parse_args()
     os.makedirs(args.out, exist_ok=True)
     rows = []
@@ -54,6 +58,17 @@ def main():
     walls = np.array([r[1] for r in rows])
     rate = -np.polyfit(np.log(ns), np.log(l1), 1)[0]
     print(f"convergence rate of L1(rho): N^-{rate:.2f}")
+    if args.docs:
+        from report import table, write_page
+
+        body = table([{"n": int(n), "wall": w, **{k: v for k, v in r.items()}} for n, w, r in
+                      ((r[0], r[1], r[2]) for r in rows)],
+                     [("n", "particles"), ("wall", "wall [s]"), ("rho", "L1(ρ)"), ("v", "L1(v)"), ("P", "L1(P)"),
+                      ("u", "L1(u)")], {"wall": ".2f", "rho": ".2e", "v": ".2e", "P": ".2e", "u": ".2e"})
+        write_page("sph", "SPH", SPH_INTRO, {"Sod 1D convergence": (
+            "`runs/sod_1d.toml` (M4, α = 1, γ = 1.4) at increasing resolution, t = 0.2, L1 errors on "
+            "|x − 1| < 0.5 against the exact Riemann solution, one core:\n\n" + body +
+            f"\nL1(ρ) converges as **N^-{rate:.2f}**.")})
 
     import matplotlib
 

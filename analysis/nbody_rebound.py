@@ -30,6 +30,7 @@ def main():
                                                          str(ROOT / "runs" / "plummer_nbody.toml")])
     parser.add_argument("--samples", type=int, default=64)
     parser.add_argument("--out", default=str(ROOT / "analysis" / "out"))
+    parser.add_argument("--docs", action="store_true", help="write the table to docs/validation/nbody.md")
     args = parser.parse_args()
     os.makedirs(args.out, exist_ok=True)
     results = []
@@ -51,6 +52,30 @@ def main():
                   f"{last['energy_rebound']:.2e}, position difference {last['position_difference']:.2e}", flush=True)
     with open(os.path.join(args.out, "nbody_rebound.json"), "w") as f:
         json.dump(results, f, indent=1, default=float)
+    if args.docs:
+        from report import table, write_page
+
+        rows = []
+        for r in results:
+            last = r["rows"][-1]
+            factor = [x.split("=")[1] for x in r["sets"] if x.startswith("integrator.acceleration_factor")]
+            rows.append({"scene": f"`{pathlib.Path(r['scene']).name}`", "gravity": r["gravity"]["criterion"]
+                         if r["sets"][0].endswith("tree") else "direct",
+                         "eta": factor[0] if factor else r.get("info", {}).get("acceleration_factor", "scene's"),
+                         "steps": r["steps"], "agree": r["agree_1e-6_until"], "t": last["t"],
+                         "e_mine": last["energy_treesph"], "e_reb": last["energy_rebound"],
+                         "dx": last["position_difference"], "wall": r["wall_treesph_s"],
+                         "wall_reb": r["wall_rebound_s"]})
+        write_page("nbody", "N-body against REBOUND", (
+            "treesph's gravity and block-step leapfrog against REBOUND's IAS15 on the same bodies in Cartesian "
+            "form, no softening in either; position differences in units of the system's size (the outer "
+            "semi-major axis, or the Plummer virial radius), energies relative to the start; one core.\n\n"
+            + table(rows, [("scene", "scene"), ("gravity", "treesph gravity"), ("eta", "acceleration factor"),
+                           ("steps", "steps"), ("agree", "agree to 1e-6 until t ="), ("t", "end t"),
+                           ("e_mine", "treesph dE/E"), ("e_reb", "REBOUND dE/E"), ("dx", "position difference"),
+                           ("wall", "treesph [s]"), ("wall_reb", "REBOUND [s]")],
+                    {"agree": ".3g", "t": ".3g", "e_mine": ".1e", "e_reb": ".1e", "dx": ".1e", "wall": ".1f",
+                     "wall_reb": ".1f"})))
     import matplotlib
 
     matplotlib.use("Agg")

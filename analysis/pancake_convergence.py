@@ -8,7 +8,8 @@ stopped at a = 0.9 a_caustic (z = 276.8).  Errors against the Zeldovich
 solution: the largest position error of the dark matter and of the gas (in
 wavelengths), and where the gas flow still diverges (away from the forming
 pancake) the largest relative density and temperature errors.  Writes a JSON
-table and a PNG with every error against N and against wall-clock time.
+table and a PNG with every error against N and against wall-clock time; --docs writes
+the table to docs/validation/cosmology.md ("Zeldovich pancakes before the caustic").
 """
 import argparse
 import json
@@ -23,6 +24,8 @@ from treesph.simulation import Simulation
 
 RUNS = pathlib.Path(__file__).resolve().parents[1] / "runs"
 Z_END = 1.0 / (0.9 / 250.0) - 1.0
+COSMOLOGY_INTRO = ("Comoving runs against the Zeldovich solution; each section is written by the script named in its "
+                   "stamp.  Method: [cosmology](../schemes/cosmology.md).")
 
 
 def one(scene, n, outdir):
@@ -45,6 +48,7 @@ def main():
     parser.add_argument("--sizes-1d", type=int, nargs="+", default=[64, 128, 256, 512, 1024])
     parser.add_argument("--sizes-2d", type=int, nargs="+", default=[16, 32, 64, 128])
     parser.add_argument("--out", default=str(pathlib.Path(__file__).resolve().parent / "out"))
+    parser.add_argument("--docs", action="store_true", help="write the table to docs/validation/cosmology.md")
     args = parser.parse_args()
     os.makedirs(args.out, exist_ok=True)
     rows = []
@@ -57,6 +61,21 @@ def main():
                       f"{r['steps']:6d} steps | DM x {r['dm_position']:.2e}  gas x {r['gas_position']:.2e} "
                       f"(away {r['gas_position_away']:.2e}) | away: rho {r['density_away']:.2e} "
                       f"T {r['temperature_away']:.2e}", flush=True)
+    if args.docs:
+        from report import table, write_page
+
+        for r in rows:
+            r["run"] = f"{'1D' if '1d' in r['scene'] else '2D'}, {r['n_per_axis']}{'' if '1d' in r['scene'] else '²'}"
+        write_page("cosmology", "Cosmology", COSMOLOGY_INTRO, {"Zeldovich pancakes before the caustic": (
+            "`runs/pancake_1d.toml` and `runs/pancake_2d.toml` (gas + dark matter, the same particle count of "
+            "each) at a = 0.9 a_c (z = 276.8), errors against the Zeldovich solution: the largest position error "
+            "(wavelengths λ) of the dark matter and the gas, and where the gas flow still diverges (away from "
+            "the forming pancake) the largest relative density and temperature errors; one core.\n\n"
+            + table(rows, [("run", "run (per species)"), ("particles", "particles"), ("wall_s", "wall [s]"),
+                           ("steps", "steps"), ("dm_position", "DM position [λ]"), ("gas_position", "gas position [λ]"),
+                           ("density_away", "gas ρ, diverging"), ("temperature_away", "gas T, diverging")],
+                    {"wall_s": ".2f", "dm_position": ".1e", "gas_position": ".1e", "density_away": ".1e",
+                     "temperature_away": ".1e"}))})
     with open(os.path.join(args.out, "pancake_convergence.json"), "w") as f:
         json.dump(rows, f, indent=1)
     import matplotlib

@@ -14,7 +14,7 @@ with the locally essential tree), the imbalance (largest minus mean busy
 time of the ranks), the communication (time inside treesph's collectives,
 waiting included) and the total, and the parallel efficiency
 T(1) / (R T(R)) (weak scaling: T(1, N) / T(R, R N)).  Writes
-analysis/out/scaling.png and scaling.json.
+analysis/out/scaling.png and scaling.json; --docs the tables to docs/validation/scaling.md.
 """
 import argparse
 import json
@@ -108,6 +108,30 @@ def table(title, rows, base):
               f"({max(r['peak_rss_mb_per_rank']) * 2 ** 20 / max(r['particles_per_rank']):.0f} B/particle)")
 
 
+def docs(results, steps):
+    from report import table as markdown, write_page
+
+    rows = []
+    for kind, group in [(f"strong, N = {r[0]['n']:,}", r) for r in results["strong"].values()] + \
+            [(f"weak, N/rank ≈ {results['weak'][0]['n']:,}", results["weak"])]:
+        for r in group:
+            rows.append({"case": kind, **r, "memory": max(r["peak_rss_mb_per_rank"]) * 2 ** 20
+                         / max(r["particles_per_rank"])})
+    columns = [("case", "case"), ("ranks", "ranks"), ("n", "N"), ("tree", "tree"), ("density", "density"),
+               ("force", "force"), ("imbalance", "imbalance"), ("communication", "comm."), ("total", "total"),
+               ("speedup", "speed-up"), ("efficiency", "efficiency"), ("memory", "peak B/particle (largest rank)")]
+    fmt = {k: ".2f" for k in ("tree", "density", "force", "imbalance", "communication", "total", "speedup")}
+    fmt.update(efficiency=".0%", memory=".0f", n=",")
+    write_page("scaling", "MPI scaling", (
+        "`runs/sedov_gravity_3d.toml` (3D Sedov blast with tree self-gravity, Salmon–Warren criterion, SPH with "
+        f"M4), global time steps so every step moves every particle, {steps} timed steps; seconds per step of the "
+        "slowest rank in the layout of the seed's Warren et al. \"SPH Performance\" table, each rank count in its "
+        "own `mpiexec` on this machine.  Tree includes the domain decomposition; density the halo exchanges; force "
+        "the SPH forces and gravity with the locally essential tree; communication is the time inside treesph's "
+        "collectives (waiting included).  Peak memory per particle includes the interpreter.  Design: "
+        "[MPI](../mpi.md).\n\n" + markdown(rows, columns, fmt)))
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
@@ -115,6 +139,7 @@ def main():
     parser.add_argument("--sizes", type=int, nargs="+", default=[46, 100], help="n per axis (N = n^3)")
     parser.add_argument("--steps", type=int, default=4)
     parser.add_argument("--out", default="analysis/out")
+    parser.add_argument("--docs", action="store_true", help="write the tables to docs/validation/scaling.md")
     args = parser.parse_args()
     if args.worker:
         worker(args)
@@ -133,6 +158,8 @@ def main():
     results["weak"] = weak
     with open(os.path.join(args.out, "scaling.json"), "w") as f:
         json.dump(results, f, indent=1)
+    if args.docs:
+        docs(results, args.steps)
     import matplotlib
 
     matplotlib.use("Agg")

@@ -1,10 +1,11 @@
-"""The stability bench's summary table (README) from the JSON the cases wrote.
+"""The stability bench's summary tables from the JSON the cases wrote.
 
     treesph stability --out analysis/out          # every case, full versions (or one: treesph stability NAME)
-    python analysis/stability_summary.py [--out analysis/out] [--condensed]
+    python analysis/stability_summary.py [--out analysis/out] [--condensed] [--docs]
 
 Prints the case x method table (measure, value, threshold, verdict, wall time) and the
-Toro-test error table (L1 / L2 / Linf of rho, v, P per scheme).
+Toro-test error table (L1 / L2 / Linf of rho, v, P per scheme); --docs writes the condensed
+table, the full one and the Toro table to docs/validation/stability.md.
 """
 import argparse
 import json
@@ -17,7 +18,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 def condensed(results):
-    """The README's table: one row per case and method (negative stress: per series, the
+    """The condensed table: one row per case and method (negative stress: per series, the
     largest mismatch over its waves; Riemann: per scheme, the largest L1 over tests 1-5)."""
     lines = ["| case | method | measure | value | verdict | wall [s] |", "|---|---|---|---|---|---|"]
     for name, result in results.items():
@@ -52,7 +53,8 @@ def condensed(results):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default=str(ROOT / "analysis" / "out"))
-    ap.add_argument("--condensed", action="store_true", help="one row per case and method (the README's table)")
+    ap.add_argument("--condensed", action="store_true", help="one row per case and method")
+    ap.add_argument("--docs", action="store_true", help="write the tables to docs/validation/stability.md")
     args = ap.parse_args()
     results = {}
     for name in stability.CASES:
@@ -67,6 +69,20 @@ def main():
     if "riemann" in results:
         print()
         print(riemann.error_table(results["riemann"]))
+    if args.docs:
+        from report import write_page
+
+        walls = sum(r["wall"] for result in results.values() for r in result["rows"])
+        sections = {"Summary": ("One row per case and method: the largest value of its measure over the runs of "
+                                f"that row (full versions, one core, {walls / 60:.0f} minutes of runs).\n\n"
+                                + condensed(results)),
+                    "Every run": stability.summary_table(results)}
+        if "riemann" in results:
+            sections["Toro's tests: L1, L2, L∞ per scheme"] = riemann.error_table(results["riemann"])
+        write_page("stability", "Stability bench", (
+            "SPH's failure modes and treesph's remedies, measured by `treesph stability` (cases and method: "
+            "[stability bench](../stability.md)); the tables are formatted from the cases' JSON by "
+            "`analysis/stability_summary.py`."), sections)
 
 
 if __name__ == "__main__":

@@ -78,6 +78,7 @@ def main():
     ap.add_argument("--n", type=int, nargs="+", default=[1000, 4000])
     ap.add_argument("--kernels", nargs="+", default=["wendland_c4", "wendland_c2"])
     ap.add_argument("--out", default=str(ROOT / "analysis" / "out"))
+    ap.add_argument("--docs", action="store_true", help="--study: write the table to docs/validation/stars.md")
     args = ap.parse_args()
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -92,6 +93,21 @@ def main():
     else:
         ap.error("give OUTDIR or --study")
     (out / "star_stability.json").write_text(json.dumps(runs, indent=1))
+    if args.docs and args.study:
+        from report import table, write_page
+
+        write_page("stars", "Polytropic stars", (
+            "A relaxed n = 1.5 polytrope (`runs/star_stability.toml`: G = M = R = 1, tree gravity with softening "
+            "0.01 R, Morris–Monaghan viscosity; the star relaxed at fixed entropy from random points for 30 t_dyn "
+            "and cached) left alone for 10 dynamical times: the largest drift of its central density (mean SPH "
+            "density of the inner 5% of the mass) and of its total energy; wall time on one core, including the "
+            "relaxation when the cache was cold.  Targets: 2% and 1e-3.  Method: "
+            "[stars](../schemes/external.md#polytropic-stars-initial_conditions-star-relaxation).\n\n"
+            + table(runs, [("kernel", "kernel"), ("n", "N"), ("density_drift", "central density drift"),
+                           ("energy_drift", "energy drift"), ("final_virial", "final E_kin/|E_grav|"),
+                           ("wall_incl_relaxation", "wall [s]")],
+                    {"density_drift": ".2%", "energy_drift": ".1e", "final_virial": ".1e",
+                     "wall_incl_relaxation": ".0f"})))
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -19,7 +19,8 @@ disruption (no core: the self-bound remnant's peak density below
 tde.CORE_DENSITY_FRACTION = 2% of the star's initial central density), against Guillochon & Ramirez-Ruiz
 (2013): 0.9 and 1.85; both structures evolve with gamma = 5/3 gas, as theirs.
 With --resolution: Delta M / M and the dM/deps width at beta = 1 against N and
-wall time (tde_resolution.json, .png).  Writes tde.json and tde.png (or tde_scan.*).
+wall time (tde_resolution.json, .png).  Writes tde.json and tde.png (or tde_scan.*);
+--docs also writes the result to docs/validation/tde.md (the section of the mode run).
 """
 import argparse
 import json
@@ -95,6 +96,21 @@ def rebound_returns(snap, samples=200):
     return returned, idx
 
 
+def energy_error(snap):
+    """(E - E0) / |E0| of a snapshot: kinetic + thermal + self-gravity + the hole's potential against the
+    energy of t = 0 the run recorded in its header (the star's binding energy dominates E0)."""
+    from treesph.gravity.external import ExternalPotential
+
+    g = snap.raw
+    m, v, u, phi = (np.asarray(g[k], dtype=np.float64) for k in ("Masses", "Velocities", "InternalEnergy", "Potential"))
+    hole = ExternalPotential(snap.scene)
+    hole.accreted_mass = float(np.asarray(snap.black_hole["AccretedMass"]).ravel()[0])
+    e = np.sum(m * (0.5 * np.einsum("ij,ij->i", v, v) + u)) + 0.5 * np.sum(m * phi) + \
+        hole.potential_energy(np.asarray(g["Coordinates"]), m)
+    e0 = float(snap.header["treesph_reference_energy"])
+    return float((e - e0) / abs(e0))
+
+
 def one_run(outdir, out):
     snaps = sorted(pathlib.Path(outdir).glob("snapshot_*.hdf5"))
     if not snaps:
@@ -130,7 +146,8 @@ def one_run(outdir, out):
               "mass_lost": 1.0 - states[-1]["remnant_fraction"], "bound_to_hole": states[-1]["bound_to_hole"],
               "energy_spread": spread, "frozen_in_spread": dE, "spread_over_frozen_in": spread / dE,
               "fallback_slope": slope, "rebound_returned": int(ok.sum()), "rebound_bound": int(len(idx)),
-              "rebound_vs_kepler_median": agreement, "wall_rebound_s": wall_reb}
+              "rebound_vs_kepler_median": agreement, "wall_rebound_s": wall_reb,
+              "energy_error": energy_error(last)}
     print(f"{outdir}: beta = {ic['beta']}, n = {ic['polytropic_index']}, {len(m)} particles, pericentre at "
           f"t = {t_peri:.3g}; disrupted (E > 0) at t = {disrupted}; Delta M / M = {result['mass_lost']:.3f}, bound to "
           f"the hole {result['bound_to_hole']:.3f}; dM/deps width (std) {spread:.3g} = {spread / dE:.2f} Delta E; "
@@ -222,7 +239,7 @@ def scan(betas, polytropes, n, out):
           f"Ramirez-Ruiz 2013: 0.9 for n = 1.5, 1.85 for n = 3)")
     with open(os.path.join(out, "tde_scan.json"), "w") as f:
         json.dump({"rows": rows, "critical_beta": critical}, f, indent=1)
-    return rows
+    return rows, critical
 
 
 def resolution(sizes, out, beta=1.0):
@@ -289,15 +306,58 @@ def main():
     parser.add_argument("--n", type=int, default=1000)
     parser.add_argument("--resolution", type=int, nargs="*", help="particle numbers of a beta = 1 resolution study")
     parser.add_argument("--out", default=str(ROOT / "analysis" / "out"))
+    parser.add_argument("--docs", action="store_true", help="write the result to docs/validation/tde.md")
     args = parser.parse_args()
     if args.resolution:
-        resolution(args.resolution, args.out)
+        rows = resolution(args.resolution, args.out)
+        section = ("Resolution study", "β = 1, n = 1.5 (γ = 5/3), 10 time units after pericentre; wall time on one core "
+                   "including the star's relaxation:\n\n" + _table(rows, [
+                       ("particles", "particles"), ("wall_s", "wall [s]"), ("mass_lost", "ΔM/M"),
+                       ("core_peak_density", "bound piece's peak density / star's"),
+                       ("width_over_frozen_in", "dM/dε std / ΔE")],
+                       {"wall_s": ".0f", "mass_lost": ".2f", "core_peak_density": ".3f", "width_over_frozen_in": ".3f"}))
     elif args.scan:
-        scan(args.betas, args.polytropes, args.n, args.out)
+        rows, critical = scan(args.betas, args.polytropes, args.n, args.out)
+        brackets = "; ".join(f"n = {k}: ({a}, {b}]" for k, (a, b) in critical.items())
+        section = ("β scan", f"{args.n} particles, both structures with γ = 5/3 gas, 10 time units after pericentre; "
+                   "a star survives if its self-bound remnant keeps a core (peak density ≥ "
+                   f"{tde.CORE_DENSITY_FRACTION:.0%} of the star's initial central density), else ΔM/M = 1.  "
+                   f"Critical β brackets (last with a core, first without): {brackets} — Guillochon & Ramirez-Ruiz "
+                   "(2013): 0.9 (n = 1.5) and 1.85 (n = 3); Mainetti et al. (2017): 0.92 and 2.01.\n\n"
+                   + _table(rows, [("n", "polytrope n"), ("beta", "β"), ("mass_lost", "ΔM/M"),
+                                   ("bound_set", "self-bound set"), ("core_peak_density", "its peak density / star's"),
+                                   ("wall_s", "wall [s]")],
+                            {"mass_lost": ".2f", "bound_set": ".3f", "core_peak_density": ".3f", "wall_s": ".0f"}))
     elif args.outdir:
-        one_run(args.outdir, args.out)
+        r = one_run(args.outdir, args.out)
+        section = ("The main job", (
+            f"`{r['run']}`: β = {r['beta']}, n = {r['n']}, {r['particles']} particles, pericentre at t = "
+            f"{r['pericentre_time']:.3g}.\n\n" + _table([r], [
+                ("disruption_time", "disrupted (E > 0) at t ="), ("mass_lost", "ΔM/M (bound-set iteration)"),
+                ("bound_to_hole", "bound to the hole"), ("spread_over_frozen_in", "dM/dε std / ΔE"),
+                ("fallback_slope", "fallback late slope (−5/3)"),
+                ("rebound_vs_kepler_median", "REBOUND returns vs Kepler (median)"),
+                ("energy_error", "energy error / |E0|")],
+                {"disruption_time": ".3g", "mass_lost": ".3f", "bound_to_hole": ".3f",
+                 "spread_over_frozen_in": ".3f", "fallback_slope": ".2f", "rebound_vs_kepler_median": ".1e",
+                 "energy_error": ".1e"})))
     else:
         parser.error("give a run's output directory, or --scan")
+    if args.docs:
+        from report import write_page
+
+        write_page("tde", "Tidal disruption", TDE_INTRO, {section[0]: section[1]})
+
+
+TDE_INTRO = ("Stars torn apart by a 10⁶ M☉ hole (`runs/tde.toml`, solar units), analysed from their snapshots by "
+             "`analysis/tde.py`; each section is written by the mode named in its stamp.  Method: "
+             "[tidal disruption](../schemes/external.md#tidal-disruption-initial_conditions-tde-analysistdepy).")
+
+
+def _table(rows, columns, formats):
+    from report import table
+
+    return table(rows, columns, formats)
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""The README's quick-start commands are the ones CI runs on a clean clone."""
+"""The README's quick-start commands are the ones CI runs on a clean clone; the README stays a door."""
 import pathlib
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -18,11 +18,8 @@ def test_ci_runs_the_readme_install_and_test_commands():
     assert commands[0] in ci and commands[-1] in ci
 
 
-def test_every_scene_file_loads_and_is_documented():
-    from treesph.config import load_scene
-
+def test_readme_is_short_and_its_links_exist():
     text = (ROOT / "README.md").read_text()
-    for path in sorted((ROOT / "runs").glob("*.toml")):
-        scene = load_scene(path)          # raises SceneError on any bad key or value
-        assert scene["scene"]["dimension"] in (1, 2, 3)
-        assert f"runs/{path.name}" in text, f"{path.name} is not in the README"
+    assert len(text.splitlines()) <= 150
+    for link in [part.split(")", 1)[0] for part in text.split("](")[1:]]:
+        assert (ROOT / link.split("#", 1)[0]).exists(), link

@@ -2,24 +2,17 @@
 
 `Simulation` owns the particles (`state.py`), the timeline (`integrate/stepper.py`:
 kick-drift-kick leapfrog with hierarchical power-of-two block steps) and the
-components built once from the scene: the hydro driver (`hydro/driver.py`),
-self-gravity (`gravity/driver.py`), an external potential
-(`gravity/external.py`), a relaxation (`integrate/relaxation.py`).  Each
-component offers some of `begin(state, active)`, `compute(state, tree,
-active)`, `timestep(state, active)`, `end_step(state, active, t_begin, t_end)`,
-`energy(particles)`, `potential(particles, active)`, `before_step(state)`,
-`snapshot_datasets` / `snapshot_groups()` / `restore(snapshot)`; the loop calls
-whatever they offer, so new physics is a new component, not a branch here.
+components built once from the scene -- the hydro driver (`hydro/driver.py`),
+self-gravity (`gravity/driver.py`), an external potential (`gravity/external.py`),
+a relaxation (`integrate/relaxation.py`).  The loop calls whatever each offers of
+the small protocol in docs/architecture.md (`compute`, `timestep`, `end_step`,
+`energy`, ...), so new physics is a new component, not a branch here.
 
-One step:
-1. advance to the earliest step end; remove what the components swallow;
-   drift every particle with its mid-step velocity, predicting v and u of
-   every particle, and rho and h of inactive ones, as GADGET-2 does;
-2. rebuild or refit the tree (`tree/policy.py`); the components compute
-   density, forces and gravity of the active particles;
-3. close their steps (second half kick), choose new bins (`integrate/timestep.py`
-   combines every component's criterion; the limiter and wake-ups), write a
-   snapshot if this is an output time, open the new steps (first half kick).
+One step: advance to the earliest step end, let components remove particles
+(accretion), drift and predict everyone; rebuild or refit the tree
+(`tree/policy.py`) and let the components compute the active particles' forces;
+close their steps, choose new bins (`integrate/timestep.py` combines every
+component's criterion), write a snapshot at output times, open the new steps.
 """
 import time as wallclock
 
@@ -210,12 +203,10 @@ class Simulation:
         """Forces, bins and the first snapshot at t = 0 (a restart takes them from its
         snapshot), then the first half kick; `run` and `step` call this when needed."""
         state = self.state
-        p = state.particles
         self.output.prepare()
-        if self.hydro is not None and not self._restarted:
-            self.hydro.initialise(p)
-        if self.relaxation is not None:
-            self.relaxation.start(state)
+        for component in self.components:
+            if hasattr(component, "start"):
+                component.start(state, self._restarted)
         if not self._restarted:
             active = self.compute(None)
             self._new_bins(active)
@@ -248,8 +239,9 @@ class Simulation:
                 if hasattr(component, "invalidate"):
                     component.invalidate()
         active = stepper.drift(state, dt)
-        if self.hydro is not None:
-            self.hydro.update_eos(state.particles, ~active)  # the active get theirs after the density pass
+        for component in self.components:
+            if hasattr(component, "after_drift"):
+                component.after_drift(state, active)
         self.timings["integrate"] += wallclock.perf_counter() - t0
         active = self.compute(active)
         t0 = wallclock.perf_counter()
@@ -263,7 +255,8 @@ class Simulation:
 
     @property
     def finished(self):
-        return self.relaxation is not None and self.relaxation.done
+        """A component asked the run to stop (a relaxation that has converged)."""
+        return any(getattr(component, "done", False) for component in self.components)
 
     def run(self, until=None):
         """Run to `until` (default: run.end_time); returns self."""

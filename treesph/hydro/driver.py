@@ -86,11 +86,21 @@ class HydroDriver:
         self.scheme.attach(p)
 
     def initialise(self, p):
-        """Viscosity coefficients and the equation of state at t = 0 (not on a restart)."""
+        """Viscosity coefficients and the equation of state at t = 0."""
         self.scheme.initialise(p)
+
+    def start(self, state, restarted):
+        """Before the first step: a fresh run initialises (a restart has its snapshot's state)."""
+        if not restarted:
+            self.initialise(state.particles)
 
     def update_eos(self, p, mask):
         self.scheme.update_eos(p, mask)
+
+    def after_drift(self, state, active):
+        """Pressure and sound speed of the inactive particles at their predicted rho and u (the
+        active get theirs after the density pass)."""
+        self.scheme.update_eos(state.particles, ~active)
 
     def invalidate(self):
         """The particle set changed (accretion): no lists until the next force evaluation."""

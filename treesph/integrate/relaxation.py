@@ -29,8 +29,8 @@ class Relaxation:
         #: set at the output where the stop criterion is met
         self.done = False
 
-    def start(self, state):
-        """Before the first step (fresh run or restart): switch the fixed-entropy energy on."""
+    def start(self, state, restarted):
+        """Before the first step (fresh run or restart alike): switch the fixed-entropy energy on."""
         if not self.fix_entropy:
             return
         p = state.particles

@@ -310,6 +310,23 @@ cdef void _pull_boxes(TreeData* t, double* hmax) noexcept nogil:
                 hmax[c] = hmax[ch]
 
 
+cdef void _set_geometry(TreeData* t, int dim, int64_t n, object root_lo, object root_size, object box):
+    """The root box, the periods and the particle count (a built and an assembled tree alike)."""
+    cdef int a
+    t.dim = dim
+    t.n_particles = n
+    t.periodic = 0
+    t.root_side = 0.0
+    for a in range(3):
+        t.box[a] = float(box[a])
+        if t.box[a] > 0.0:
+            t.periodic = 1
+        t.root_lo[a] = float(root_lo[a])
+        t.root_size[a] = float(root_size[a])
+        if a < dim and t.root_size[a] > t.root_side:
+            t.root_side = t.root_size[a]
+
+
 cdef double* _dptr(object arr):
     return <double*>cnp.PyArray_DATA(arr)
 
@@ -347,18 +364,7 @@ cdef class HashedOctTree:
         self.mass = np.ascontiguousarray(np.asarray(mass, dtype=np.float64)[order])
 
         t = &self.data
-        t.dim = dim
-        t.n_particles = n
-        t.periodic = 0
-        t.root_side = 0.0
-        for a in range(3):
-            t.box[a] = float(box[a])
-            if t.box[a] > 0.0:
-                t.periodic = 1
-            t.root_lo[a] = float(root_lo[a])
-            t.root_size[a] = float(root_size[a])
-            if a < dim and t.root_size[a] > t.root_side:
-                t.root_side = t.root_size[a]
+        _set_geometry(t, dim, n, root_lo, root_size, box)
         t.pos = _dptr(self.pos)
         t.mass = _dptr(self.mass)
         t.pkey = <uint64_t*>cnp.PyArray_DATA(self.keys)
@@ -450,18 +456,7 @@ cdef class HashedOctTree:
         self.mass = np.ascontiguousarray(mass, dtype=np.float64)
         self.keys = np.zeros(n, dtype=np.uint64)
         t = &self.data
-        t.dim = dim
-        t.n_particles = n
-        t.periodic = 0
-        t.root_side = 0.0
-        for a in range(3):
-            t.box[a] = float(box[a])
-            if t.box[a] > 0.0:
-                t.periodic = 1
-            t.root_lo[a] = float(root_lo[a])
-            t.root_size[a] = float(root_size[a])
-            if a < dim and t.root_size[a] > t.root_side:
-                t.root_side = t.root_size[a]
+        _set_geometry(t, dim, n, root_lo, root_size, box)
         t.pos = _dptr(self.pos) if n else NULL
         t.mass = _dptr(self.mass) if n else NULL
         t.pkey = <uint64_t*>cnp.PyArray_DATA(self.keys)

@@ -1,0 +1,93 @@
+"""Validation pages written by the scripts that measure them (docs/validation/NAME.md).
+
+Every benchmark and validation script of analysis/ ends by calling
+`write_page(name, title, body)`: the page carries the script's tables, stamped
+with the commit (and whether the tree had uncommitted changes), the machine,
+the date and the command, so a figure in the docs always says what produced
+it.  Nobody edits these pages by hand; re-run the script.
+"""
+import datetime
+import os
+import pathlib
+import platform
+import subprocess
+import sys
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+PAGES = ROOT / "docs" / "validation"
+
+
+def _git(*args):
+    try:
+        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return ""
+
+
+def machine():
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+def stamp():
+    commit = _git("rev-parse", "--short", "HEAD") or "unknown"
+    dirty = _git("status", "--porcelain", "--untracked-files=no")
+    command = "python " + " ".join([os.path.relpath(sys.argv[0], ROOT)] + sys.argv[1:])
+    return (f"*Written by `{command}` at commit `{commit}`{' (with uncommitted changes)' if dirty else ''}, "
+            f"{datetime.date.today().isoformat()}, on {machine()}.  Do not edit: re-run the command.*")
+
+
+def table(rows, columns, formats=None):
+    """A Markdown table of dicts `rows` with `columns` (keys; a (key, header) pair renames one)."""
+    formats = formats or {}
+    keys = [c if isinstance(c, str) else c[0] for c in columns]
+    heads = [c if isinstance(c, str) else c[1] for c in columns]
+    lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+    for row in rows:
+        cells = []
+        for key in keys:
+            value = row.get(key, "")
+            fmt = formats.get(key)
+            if value is None or value == "":
+                cells.append("—")
+            elif fmt and isinstance(value, (int, float)):
+                cells.append(format(value, fmt))
+            elif isinstance(value, float):
+                cells.append(f"{value:.3g}")
+            else:
+                cells.append(str(value))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_page(name, title, body, sections=None):
+    """Write docs/validation/NAME.md; `sections` ({heading: markdown}) replace only those parts of
+    an existing page (so a script run in several modes keeps the others' tables)."""
+    PAGES.mkdir(parents=True, exist_ok=True)
+    path = PAGES / f"{name}.md"
+    parts = {}
+    if sections and path.exists():
+        heading = None
+        for line in path.read_text().splitlines(keepends=True):
+            if line.startswith("## "):
+                heading = line[3:].strip()
+                parts[heading] = ""
+            elif heading is not None:
+                parts[heading] += line
+    for heading, text in (sections or {}).items():
+        parts[heading] = f"\n{text.strip()}\n\n{stamp()}\n\n"
+    text = f"# {title}\n\n{body.strip()}\n\n"
+    if not sections:
+        text += f"{stamp()}\n"
+    for heading, part in parts.items():
+        text += f"## {heading}\n{part}"
+    path.write_text(text)
+    print(f"wrote {path}")
+    return path
