@@ -148,7 +148,11 @@ def main():
     args = parser.parse_args()
     os.makedirs(args.out, exist_ok=True)
     results = {"sedov": sedov(args.n_per_axis, args.end_time)}
-    if not args.skip_pysph:
+    have_pysph = subprocess.run([args.pysph_python, "-c", "import pysph"], capture_output=True).returncode == 0
+    if not args.skip_pysph and not have_pysph:
+        print(f"\nPySPH is not importable by {args.pysph_python} (pip install pysph, or --pysph-python): "
+              "the Sod comparison is skipped")
+    if not args.skip_pysph and have_pysph:
         results["sod_vs_pysph"] = [sod_side_by_side(args.pysph_python, n) for n in args.sod_sizes]
     if args.docs:
         docs(results)
