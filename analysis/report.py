@@ -38,7 +38,8 @@ def machine():
 
 def stamp():
     commit = _git("rev-parse", "--short", "HEAD") or "unknown"
-    dirty = _git("status", "--porcelain", "--untracked-files=no")
+    # the validation pages themselves do not count: a run of several scripts rewrites them in turn
+    dirty = _git("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)docs/validation")
     command = "python " + " ".join([os.path.relpath(sys.argv[0], ROOT)] + sys.argv[1:])
     return (f"*Written by `{command}` at commit `{commit}`{' (with uncommitted changes)' if dirty else ''}, "
             f"{datetime.date.today().isoformat()}, on {machine()}.  Do not edit: re-run the command.*")
