@@ -19,6 +19,7 @@ MODULES = [
     "treesph.tree.neighbors",
     "treesph.gravity.walk",
     "treesph.gravity.direct",
+    "treesph.gravity.kepler",
     "treesph.gravity.mesh",
     "treesph.gravity.shortrange",
     "treesph.hydro.sph",

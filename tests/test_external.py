@@ -38,7 +38,8 @@ def test_kepler_orbits_match_rebound(tmp_path):
 
     pos, vel = kepler_states([(1.0, 0.0), (1.0, 0.6), (2.0, 0.3)])
     end = 2 * np.pi                       # one period of the a = 1 orbits
-    sim = particles_around_a_hole(tmp_path, pos, vel, end, "integrator.acceleration_factor=0.0005").run()
+    sim = particles_around_a_hole(tmp_path, pos, vel, end, "integrator.acceleration_factor=0.0005",
+                                  "integrator.orbit=kick").run()
     reb = rebound.Simulation()
     reb.integrator = "ias15"
     reb.add(m=1.0)
@@ -54,6 +55,35 @@ def test_kepler_orbits_match_rebound(tmp_path):
     assert np.abs(mine[0] - pos[0]).max() < 1e-6
     de, _ = sim.conservation()
     assert abs(de) < 1e-7
+
+
+@pytest.mark.parametrize("e", [1.0, 0.7])
+def test_kepler_split_follows_rebound_through_pericentre_with_long_steps(tmp_path, e):
+    # a parabolic and an eccentric orbit about the hole, from 3 pericentre distances in to 3 out,
+    # with the Kepler split's steps 50x longer than the kick scheme's orbit criterion allows
+    import rebound
+
+    from treesph.scenes.tde import orbit_state
+
+    q = 1.0
+    x0, v0, t_peri = orbit_state(1.0, q, e, 3.0 * q)
+    interval = t_peri / 4
+    sim = particles_around_a_hole(tmp_path, x0[None, :], v0[None, :], 8 * interval, "integrator.orbit=kepler",
+                                  "integrator.kepler_orbit_factor=0.05", f"run.output_interval={interval!r}")
+    reb = rebound.Simulation()
+    reb.integrator = "ias15"
+    reb.add(m=1.0)
+    reb.add(m=0.0, x=x0[0], y=x0[1], z=x0[2], vx=v0[0], vy=v0[1], vz=v0[2])
+    for k in range(1, 9):
+        sim.run(until=k * interval)
+        reb.integrate(k * interval, exact_finish_time=1)
+        theirs = np.array([reb.particles[1].x, reb.particles[1].y, reb.particles[1].z])
+        mine = sim.particles.pos[0]
+        assert np.linalg.norm(mine - theirs) < 1e-6 * np.linalg.norm(theirs), (k, mine, theirs)
+    # the steps: the orbit criterion of the kick scheme would allow 1e-3 sqrt(r^3 / G M)
+    assert sim.step_number < 8 * interval / (10 * 1e-3 * np.sqrt(q ** 3))
+    de, _ = sim.conservation()
+    assert abs(de) < 1e-12
 
 
 def test_paczynski_wiita_circular_orbit_frequency(tmp_path):

@@ -163,8 +163,16 @@ SCHEMA = {
         "acceleration_factor": Field("float", 0.25, above=0.0,
                                      doc="f of dt <= f sqrt(h / |a|) (softening or spacing without hydro; "
                                          "f sqrt(|phi|) / |a| for unsoftened gravity)"),
+        "orbit": Field("str", "auto", allowed=["auto", "kepler", "kick"],
+                       doc="with an external hole: kepler = a Wisdom-Holman split, each particle's orbit about a "
+                           "point mass advanced exactly (universal-variable Kepler drift), self-gravity and "
+                           "pressure as kicks; kick = the hole's field as one more kick; auto = kepler for "
+                           "point_mass, kick otherwise"),
         "orbit_factor": Field("float", 1e-3, above=0.0,
-                              doc="with an external potential: dt <= this x sqrt(r^3 / (G M_hole))"),
+                              doc="orbit = kick: dt <= this x sqrt(r^3 / (G M_hole))"),
+        "kepler_orbit_factor": Field("float", 0.003, above=0.0,
+                                     doc="orbit = kepler: dt <= this x sqrt(r^3 / (G M_hole)), which bounds the "
+                                         "split's error (the hole's tidal field against the kicks)"),
         "max_timestep": Field("float", 0.0, minimum=0.0, doc="0 = the output interval"),
         "max_bins": Field("int", 40, minimum=1, maximum=50,
                           doc="deepest time bin: steps down to dt_max / 2**max_bins (fixed for a run)"),
@@ -366,6 +374,9 @@ def _cross_checks(scene):
                              f"{phys['boundary']!r}")
         if scene["cosmology"]["enabled"]:
             raise SceneError(f"external.kind = {ext['kind']!r} is for Newtonian runs; cosmology.enabled = true")
+        if scene["integrator"]["orbit"] == "kepler" and ext["kind"] != "point_mass":
+            raise SceneError(f"integrator.orbit = 'kepler' needs external.kind = 'point_mass' (the Kepler drift is "
+                             f"the point mass's exact orbit), got {ext['kind']!r}; use orbit = 'kick' or 'auto'")
         position = ext["position"]
         if len(position) != 3 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in position):
             raise SceneError(f"external.position = {position!r} must be three numbers")

@@ -65,6 +65,8 @@ class Simulation:
             from treesph.gravity.external import ExternalPotential
 
             self.external = ExternalPotential(scene)
+            if self.external.kepler:
+                self.stepper.orbit = self.external
         if scene["relaxation"]["enabled"]:
             from treesph.integrate.relaxation import Relaxation
 

@@ -39,7 +39,11 @@ class ExternalPotential:
         #: what has fallen in: mass and particle count (restarts read them from PartType5)
         self.accreted_mass = 0.0
         self.accreted_count = 0
-        self.orbit_factor = scene["integrator"]["orbit_factor"]
+        orbit = scene["integrator"]["orbit"]
+        #: the Wisdom-Holman split: the hole's field is in the drift (exact Kepler orbits), not in the kicks
+        self.kepler = orbit == "kepler" or (orbit == "auto" and self.kind == "point_mass")
+        self.kicks = not self.kepler
+        self.orbit_factor = scene["integrator"]["kepler_orbit_factor" if self.kepler else "orbit_factor"]
 
     @property
     def gm(self):
@@ -77,9 +81,21 @@ class ExternalPotential:
 
     # -- the component protocol --------------------------------------------------------------
     def compute(self, state, tree, active):
+        if self.kepler:
+            return                    # the Kepler drift carries the hole's field
         p = state.particles
         acc, _ = self.field(p.pos[active])
         p.acc[active] += acc
+
+    def drift(self, p, dt):
+        """The Kepler drift of every particle over dt (time units): positions and mid-step velocities
+        along their exact orbits about the hole (treesph/gravity/kepler.pyx)."""
+        from treesph.errors import RunError
+        from treesph.gravity.kepler import kepler_drift
+
+        failed = kepler_drift(p.pos, p.vel_half, self.position, self.gm, np.full(p.n, float(dt)))
+        if failed:
+            raise RunError(f"the Kepler drift failed for {failed} particle(s) (one on the hole?)")
 
     def potential(self, p, active):
         return self.field(p.pos[active])[1]
@@ -88,8 +104,10 @@ class ExternalPotential:
         return self.potential_energy(p.pos, p.mass)
 
     def timestep(self, state, active):
-        """The orbit about the hole: leapfrog's energy error is ~ (omega dt)^2 of the orbital
-        energy, which dwarfs a star's binding energy near pericentre: dt <= f sqrt(r^3 / G M)."""
+        """The orbit about the hole, dt <= f sqrt(r^3 / G M).  As a kick, leapfrog's energy error is
+        ~ (omega dt)^2 of the orbital energy, which dwarfs a star's binding energy near pericentre
+        (orbit_factor, 1e-3); in the Kepler split the orbit is exact and f only bounds the split's
+        error, the tidal field's change across a kick (kepler_orbit_factor)."""
         d = state.particles.pos[active] - self.position
         r3 = np.einsum("ij,ij->i", d, d) ** 1.5
         return self.orbit_factor * np.sqrt(r3 / self.gm)

@@ -6,7 +6,9 @@ u = u_half C + du/dt K_h for every particle, K_h and K_g its kick factors from
 the middle of its current step to now (int dt and int dt / a; both dt in
 Newtonian runs), C the exact adiabatic cooling of the expansion over the same
 interval ((a_mid / a)^(3 (gamma - 1)); 1 in Newtonian runs); for inactive particles also rho *= exp(-div v D) and
-h *= exp(div v D / d) (GADGET-2's drift of density and smoothing length).
+h *= exp(div v D / d) (GADGET-2's drift of density and smoothing length).  With move = False
+the positions (and v_half) were already advanced along their Kepler orbits about a point mass
+(treesph/gravity/kepler.pyx: the drift of a Wisdom-Holman split), and only the predictions run.
 """
 from libc.stdint cimport int64_t, uint8_t
 from libc.math cimport exp, floor
@@ -18,7 +20,7 @@ def drift_and_predict(double[:, ::1] pos, double[:, ::1] vel, const double[:, ::
                       const double[::1] div_v, const double[::1] kick_h, const double[::1] kick_g,
                       const double[::1] cooling,
                       const uint8_t[::1] active, double drift, const double[::1] box, int dim, bint hydro,
-                      bint split_gravity):
+                      bint split_gravity, bint move=True):
     cdef Py_ssize_t n = pos.shape[0], i
     cdef int a
     cdef double g, L, kh, kg
@@ -27,12 +29,13 @@ def drift_and_predict(double[:, ::1] pos, double[:, ::1] vel, const double[:, ::
             kh = kick_h[i]
             kg = kick_g[i]
             for a in range(3):
-                pos[i, a] += vel_half[i, a] * drift
-                L = box[a]
-                if L > 0.0 and (pos[i, a] < 0.0 or pos[i, a] >= L):
-                    pos[i, a] -= L * floor(pos[i, a] / L)
-                    if pos[i, a] >= L:  # a tiny negative wraps to L in floating point
-                        pos[i, a] = 0.0
+                if move:
+                    pos[i, a] += vel_half[i, a] * drift
+                    L = box[a]
+                    if L > 0.0 and (pos[i, a] < 0.0 or pos[i, a] >= L):
+                        pos[i, a] -= L * floor(pos[i, a] / L)
+                        if pos[i, a] >= L:  # a tiny negative wraps to L in floating point
+                            pos[i, a] = 0.0
                 vel[i, a] = vel_half[i, a] + acc[i, a] * kh
                 if split_gravity:
                     vel[i, a] += acc_grav[i, a] * kg

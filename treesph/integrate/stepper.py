@@ -47,6 +47,8 @@ class BlockStepper:
         self.ticks_per_output = self.ticks_per_dt_max * 2 ** k
         self.tick = self.dt_max / self.ticks_per_dt_max
         self.time_ticks = int(time_ticks)
+        #: a component whose drift moves the particles along exact orbits (the Kepler split), or None
+        self.orbit = None
 
     # -- the clock ---------------------------------------------------------------------------
     def tau(self, ticks):
@@ -113,13 +115,16 @@ class BlockStepper:
         t_next = self.time_ticks
         active = p.t_end == t_next
         drift = float(self.timeline.drift(self.tau(t_next) - dt, self.tau(t_next)))
+        if self.orbit is not None:
+            self.orbit.drift(p, drift)
         mid = 0.5 * (p.t_begin + p.t_end)
         kh, kg = self.kicks(mid, np.full(p.n, t_next))
         drift_and_predict(p.pos, p.vel, p.vel_half, p.acc, p.acc_grav, p.u, p.u_half, p.du_dt, p.rho, p.h,
                           p.div_v, np.ascontiguousarray(kh, dtype=np.float64),
                           np.ascontiguousarray(kg, dtype=np.float64),
                           np.ascontiguousarray(self.cooling(mid, np.full(p.n, t_next)), dtype=np.float64),
-                          active.view(np.uint8), drift, state.box3, state.dim, self.hydro, self.split_gravity)
+                          active.view(np.uint8), drift, state.box3, state.dim, self.hydro, self.split_gravity,
+                          self.orbit is None)
         return active
 
     def kick_open(self, p, active):

@@ -26,7 +26,8 @@ class TimestepCriteria:
     def __init__(self, scene, components, stepper, periods, dim, hydro):
         self.factor = scene["integrator"]["acceleration_factor"]
         self.components = [c for c in components if hasattr(c, "timestep")]
-        self.potentials = [c for c in components if hasattr(c, "potential")]
+        # the potentials of the fields the kicks carry (a Kepler split's hole is in the drift instead)
+        self.potentials = [c for c in components if hasattr(c, "potential") and getattr(c, "kicks", True)]
         self.stepper = stepper
         self.timeline = stepper.timeline
         self.hydro = hydro
