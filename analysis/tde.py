@@ -148,6 +148,9 @@ def one_run(outdir, out):
               "fallback_slope": slope, "rebound_returned": int(ok.sum()), "rebound_bound": int(len(idx)),
               "rebound_vs_kepler_median": agreement, "wall_rebound_s": wall_reb,
               "energy_error": energy_error(last)}
+    history = [(s["t"], s["remnant_fraction"]) for s in states]
+    final, change, converged = tde.remnant_convergence(history, float(np.sqrt(ic["star_radius"] ** 3 / (G * ic["star_mass"]))))
+    result.update(remnant_history=history, remnant_change=change, remnant_converged=converged)
     print(f"{outdir}: beta = {ic['beta']}, n = {ic['polytropic_index']}, {len(m)} particles, pericentre at "
           f"t = {t_peri:.3g}; disrupted (E > 0) at t = {disrupted}; Delta M / M = {result['mass_lost']:.3f}, bound to "
           f"the hole {result['bound_to_hole']:.3f}; dM/deps width (std) {spread:.3g} = {spread / dE:.2f} Delta E; "
@@ -337,10 +340,14 @@ def main():
                 ("bound_to_hole", "bound to the hole"), ("spread_over_frozen_in", "dM/dε std / ΔE"),
                 ("fallback_slope", "fallback late slope (−5/3)"),
                 ("rebound_vs_kepler_median", "REBOUND returns vs Kepler (median)"),
-                ("energy_error", "energy error / |E0|")],
+                ("energy_error", "energy error / |E0|"), ("remnant_change", "ΔM/M change, last 10 t_dyn")],
                 {"disruption_time": ".3g", "mass_lost": ".3f", "bound_to_hole": ".3f",
                  "spread_over_frozen_in": ".3f", "fallback_slope": ".2f", "rebound_vs_kepler_median": ".1e",
-                 "energy_error": ".1e"})))
+                 "energy_error": ".1e", "remnant_change": "+.3f"})
+            + "\nThe self-bound remnant against time (ΔM/M = 1 − the bound fraction; the iteration of "
+            "`treesph.scenes.tde.remnant_of`, thermal energy left out):\n\n" + _table(
+                [{"t": t, "f": f} for t, f in r["remnant_history"][::2]], [("t", "t"), ("f", "self-bound fraction")],
+                {"t": ".3g", "f": ".3f"})))
     else:
         parser.error("give a run's output directory, or --scan")
     if args.docs:

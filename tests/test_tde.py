@@ -109,6 +109,19 @@ def test_tde_scene_errors_name_the_key():
         load_scene(ROOT / "runs" / "tde.toml", sets=["hydro.eos=isothermal"])
     with pytest.raises(SceneError, match="units.system = 'solar' has G = 1"):
         load_scene(ROOT / "runs" / "tde.toml", sets=["gravity.G=2.0"])
+    with pytest.raises(SceneError, match="initial_conditions.beta = 0.0 must be > 0"):
+        load_scene(ROOT / "runs" / "tde.toml", sets=["initial_conditions.beta=0.0"])
+    # r_t = 100 R_sun, accretion radius 10: beta = 12 puts the pericentre at 8.3 R_sun, inside it
+    with pytest.raises(SceneError, match=r"pericentre r_t / beta = 8.333 lies inside external.accretion_radius"):
+        load_scene(ROOT / "runs" / "tde.toml", sets=["initial_conditions.beta=12.0"])
+    # a 1e8 M_sun hole: r_t = 464 R_sun, r_s = 2 G M / c^2 = 424 R_sun; beta = 1.2 dives inside r_s
+    with pytest.raises(SceneError, match="inside the hole's Schwarzschild radius"):
+        load_scene(ROOT / "runs" / "tde.toml", sets=["external.kind=paczynski_wiita", "external.mass=1e8",
+                                                     "external.accretion_radius=0.0", "initial_conditions.beta=1.2"])
+    with pytest.raises(SceneError, match="initial_conditions.n_particles = 1,000,000,000,000: the run needs about"):
+        load_scene(ROOT / "runs" / "tde.toml", sets=["initial_conditions.n_particles=1000000000000"])
+    with pytest.raises(SceneError, match="integrator.orbit = 'kepler' needs external.kind = 'point_mass'"):
+        load_scene(ROOT / "runs" / "tde.toml", sets=["external.kind=paczynski_wiita", "integrator.orbit=kepler"])
 
 
 def test_anisotropic_hydro_is_refused_for_stars():

@@ -41,6 +41,11 @@ def _run(args):
         if comm.rank == 0:
             print(f"treesph: run stopped: {exc}", file=sys.stderr)
         return 1
+    from treesph.scenes import GENERATORS
+
+    generator = GENERATORS[sim.scene["scene"]["initial_conditions"]]
+    if hasattr(generator, "summary") and comm.rank == 0:
+        print(generator.summary(sim), flush=True)      # what the scene's science is (from its snapshots)
     return 0
 
 

@@ -238,6 +238,8 @@ def validate_scene(raw, source="scene", default_name="scene"):
                          f"{', '.join(repr(g) for g in sorted(GENERATORS))}")
     generator = GENERATORS[name]
     try:
+        if scene["units"]["system"] == "solar":
+            _solar_units(scene)       # first: the generators' checks may need c or the time unit
         scene["initial_conditions"] = validate_table(ics, generator.PARAMETERS, "initial_conditions")
         generator.check(scene)
         _cross_checks(scene)
@@ -274,8 +276,6 @@ def validate_scene(raw, source="scene", default_name="scene"):
                          f"{scene['hydro']['eos']!r}; use relaxation.entropy = 'evolved'")
     run = scene["run"]
     cosmo = scene["cosmology"]
-    if scene["units"]["system"] == "solar":
-        _solar_units(scene, source)
     if cosmo["enabled"]:
         _cosmological(scene, source)
     elif run["end_time"] <= 0.0:
@@ -334,15 +334,15 @@ def _cosmological(scene, source):
                          f"{cosmo['omega_matter']}, {cosmo['omega_lambda']}")
 
 
-def _solar_units(scene, source):
+def _solar_units(scene):
     """Solar masses, solar radii and G = 1: the velocity unit is sqrt(G M_sun / R_sun) (437 km/s),
     the time unit sqrt(R_sun^3 / (G M_sun)) (1593 s), from astropy's constants."""
     from astropy import constants
 
     if scene["gravity"]["G"] != 1.0:
-        raise SceneError(f"{source}: units.system = 'solar' has G = 1; got gravity.G = {scene['gravity']['G']}")
+        raise SceneError(f"units.system = 'solar' has G = 1; got gravity.G = {scene['gravity']['G']}")
     if scene["cosmology"]["enabled"]:
-        raise SceneError(f"{source}: units.system = 'solar' is for Newtonian runs; cosmology.enabled = true")
+        raise SceneError("units.system = 'solar' is for Newtonian runs; cosmology.enabled = true")
     length = constants.R_sun.cgs.value
     mass = constants.M_sun.cgs.value
     scene["units"].update(length_in_cm=length, mass_in_g=mass,

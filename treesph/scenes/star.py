@@ -76,6 +76,9 @@ def check(scene):
         raise SceneError(f"initial_conditions = 'star' needs hydro.eos = 'ideal', got {scene['hydro']['eos']!r}")
     if ic["polytropic_index"] <= 0.0:
         raise SceneError(f"initial_conditions.polytropic_index = {ic['polytropic_index']}: a gas star needs n > 0")
+    from treesph.resources import check_memory
+
+    check_memory(ic["n_particles"], "initial_conditions.n_particles")
     if ic["relaxed"] and scene["relaxation"]["enabled"]:
         raise SceneError("initial_conditions.relaxed = true starts from an already relaxed star: set "
                          "relaxation.enabled = false (or relaxed = false to relax this run)")

@@ -45,13 +45,29 @@ def check(scene):
     if ic["polytropic_index"] <= 0.0 or scene["hydro"]["eos"] != "ideal":
         raise SceneError(f"initial_conditions = 'tde' needs initial_conditions.polytropic_index > 0 (got "
                          f"{ic['polytropic_index']}) and hydro.eos = 'ideal' (got {scene['hydro']['eos']!r})")
+    from treesph.resources import check_memory
+
+    check_memory(ic["n_particles"], "initial_conditions.n_particles")
     if not ic["start_distance"] * ic["beta"] > 1.0:
         raise SceneError(f"initial_conditions.start_distance = {ic['start_distance']} r_t must lie outside the "
                          f"pericentre r_t / beta = {1.0 / ic['beta']:.4g} r_t")
     e = ic["eccentricity"]
+    r_t = ic["star_radius"] * (scene["external"]["mass"] / ic["star_mass"]) ** (1.0 / 3.0)
+    r_p = r_t / ic["beta"]
+    ext = scene["external"]
+    if ext["accretion_radius"] > 0.0 and r_p <= ext["accretion_radius"]:
+        raise SceneError(f"initial_conditions.beta = {ic['beta']}: the pericentre r_t / beta = {r_p:.4g} lies inside "
+                         f"external.accretion_radius = {ext['accretion_radius']:g}; allowed: beta < "
+                         f"{r_t / ext['accretion_radius']:.4g}, or a smaller accretion radius")
+    if ext["kind"] == "paczynski_wiita":
+        from astropy.constants import c
+
+        r_s = 2.0 * scene["gravity"]["G"] * ext["mass"] / (float(c.cgs.value) / scene["units"]["velocity_in_cm_per_s"]) ** 2
+        if r_p <= r_s:
+            raise SceneError(f"initial_conditions.beta = {ic['beta']}: the pericentre {r_p:.4g} lies inside the "
+                             f"hole's Schwarzschild radius r_s = {r_s:.4g}; allowed: beta < {r_t / r_s:.4g}")
     if e < 1.0:
-        r_t = ic["star_radius"] * (scene["external"]["mass"] / ic["star_mass"]) ** (1.0 / 3.0)
-        apo = r_t / ic["beta"] * (1.0 + e) / (1.0 - e)
+        apo = r_p * (1.0 + e) / (1.0 - e)
         if ic["start_distance"] * r_t > apo:
             raise SceneError(f"initial_conditions.start_distance = {ic['start_distance']} r_t lies beyond the "
                              f"orbit's apocentre ({apo / r_t:.3g} r_t)")
@@ -106,17 +122,22 @@ def build(scene):
 
 # -- diagnostics of a snapshot ----------------------------------------------------------------
 def remnant(snap, iterations=50):
-    """The self-bound remnant of the star: mask, centre of mass and velocity.
-
-    Iterates bound = 1/2 |v - v_c|^2 + phi_bound < 0, phi_bound the potential of the
-    currently bound particles alone (the tree with the others' masses set to zero, so
-    particles may rejoin), v_c their mean velocity; starts from the snapshot's full
-    self-gravity potential."""
-    from treesph.tree.api import Tree
-
+    """The self-bound remnant of the star in a snapshot: mask, centre of mass and velocity
+    (see `remnant_of`)."""
     g = snap.raw
     x, v, m, phi = (np.asarray(g[k], dtype=np.float64) for k in ("Coordinates", "Velocities", "Masses", "Potential"))
     gravity = snap.scene["gravity"]
+    return remnant_of(x, v, m, phi, gravity["softening"], gravity["G"], iterations)
+
+
+def remnant_of(x, v, m, phi, softening, G, iterations=50):
+    """The self-bound set, the field's standard iteration: a particle is bound when 1/2 |v - v_c|^2
+    + phi_bound < 0, phi_bound the potential of the currently bound particles alone (the tree with
+    the others' masses set to zero, so particles may rejoin), v_c their mean velocity; starts from
+    the full self-gravity potential phi.  Thermal energy is left out (as Guillochon & Ramirez-Ruiz
+    2013 and Mainetti et al. 2017 do for the remnant).  Returns (mask, centre of mass, velocity)."""
+    from treesph.tree.api import Tree
+
     bound = np.ones(len(m), dtype=bool)
     for _ in range(iterations):
         if not bound.any():
@@ -127,12 +148,53 @@ def remnant(snap, iterations=50):
             break
         bound = new
         if bound.any():
-            _, phi = Tree(x, m * bound).gravity(theta=0.5, softening=gravity["softening"], G=gravity["G"])
+            _, phi = Tree(x, m * bound).gravity(theta=0.5, softening=softening, G=G)
     if not bound.any():
         return bound, None, None
     xc = np.sum(m[bound, None] * x[bound], axis=0) / m[bound].sum()
     vc = np.sum(m[bound, None] * v[bound], axis=0) / m[bound].sum()
     return bound, xc, vc
+
+
+def remnant_history(outdir):
+    """[(t, self-bound fraction of the star's mass)] over a run's snapshots."""
+    import pathlib
+
+    from treesph.io import load
+
+    out = []
+    for path in sorted(pathlib.Path(outdir).glob("snapshot_*.hdf5")):
+        snap = load(path)
+        bound, _, _ = remnant(snap)
+        m = np.asarray(snap.raw["Masses"])
+        out.append((float(snap.header["Time"]), float(m[bound].sum() / m.sum())))
+    return out
+
+
+#: the remnant has converged when its mass changes by less than this fraction of the star's per
+#: CONVERGENCE_WINDOW dynamical times
+CONVERGENCE_CHANGE, CONVERGENCE_WINDOW = 0.01, 10.0
+
+
+def remnant_convergence(history, t_dyn):
+    """(final bound fraction, its change over the last CONVERGENCE_WINDOW t_dyn or None, converged)."""
+    t_end, final = history[-1]
+    earlier = [f for t, f in history if t <= t_end - CONVERGENCE_WINDOW * t_dyn]
+    if not earlier:
+        return final, None, False
+    change = final - earlier[-1]
+    return final, change, abs(change) < CONVERGENCE_CHANGE
+
+
+def summary(sim):
+    """The line a finished encounter prints: the self-bound remnant and whether it has converged."""
+    history = remnant_history(sim.output_dir)
+    final, change, converged = remnant_convergence(history, float(sim.info.get("dynamical_time", 1.0)))
+    trend = ("no snapshot 10 t_dyn earlier to judge convergence" if change is None else
+             f"{change:+.3f} over the last {CONVERGENCE_WINDOW:g} t_dyn: "
+             + ("converged" if converged else f"not converged (|change| >= {CONVERGENCE_CHANGE:g})"))
+    return (f"self-bound remnant at t = {history[-1][0]:.4g}: {final:.3f} of the star's mass "
+            f"(Delta M / M = {1.0 - final:.3f}); {trend}")
 
 
 def orbital_energies(snap):
