@@ -25,6 +25,11 @@ from treesph.scenes.star import central_density
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DENSITY_TARGET, ENERGY_TARGET = 0.02, 1e-3
+RELAXATIONS = (("damping", "global", 30.0), ("damping", "individual", 30.0), ("damping", "global", 15.0),
+               ("damping", "individual", 15.0), ("shift", "global", 5.0), ("shift", "global", 10.0))
+STARS_INTRO = ("Relaxed polytropes left alone; each section is written by the run of `analysis/star_stability.py` "
+               "named in its stamp.  Method: [stars](../schemes/external.md#polytropic-stars-initial_conditions-star-"
+               "relaxation).")
 
 
 def history(outdir):
@@ -52,22 +57,31 @@ def drifts(rows):
             "duration": rows[-1]["t"] - rows[0]["t"], "final_virial": rows[-1]["virial"]}
 
 
-def study(ns, kernels, out):
+def study(ns, kernels, out, relaxations=(("damping", "global", 30.0),)):
+    """The stability scene for each kernel, N and relaxation (method, time steps, duration in t_dyn),
+    each star relaxed into its own cache (so the wall time includes the relaxation)."""
     results = []
-    for kernel in kernels:
-        for n in ns:
-            outdir = out / f"star_stability_{kernel}_{n}"
-            t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "treesph", "run", str(ROOT / "runs" / "star_stability.toml"),
-                            "--out", str(outdir), "--set", f"initial_conditions.n_particles={n}", "--set",
-                            f"hydro.kernel={kernel}"], check=True, stdout=subprocess.DEVNULL)
-            wall = time.perf_counter() - t0
-            rows = history(outdir)
-            results.append({"kernel": kernel, "n": n, "wall_incl_relaxation": wall, **drifts(rows), "rows": rows})
-            r = results[-1]
-            print(f"{kernel:12s} N = {n:6d}: central density drift {r['density_drift']:.2%}, energy "
-                  f"{r['energy_drift']:.2e} over {r['duration']:.3g} t_dyn; wall {wall:.0f} s (incl. relaxation "
-                  f"if the cache was cold)", flush=True)
+    for method, timestep, relax_time in relaxations:
+        for kernel in kernels:
+            for n in ns:
+                label = f"{kernel}_{n}_{method}_{timestep}_{relax_time:g}"
+                outdir = out / f"star_stability_{label}"
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "treesph", "run", str(ROOT / "runs" / "star_stability.toml"),
+                                "--out", str(outdir), "--set", f"initial_conditions.n_particles={n}",
+                                "--set", f"hydro.kernel={kernel}", "--set", f"initial_conditions.relax_method={method}",
+                                "--set", f"initial_conditions.relax_timestep={timestep}",
+                                "--set", f"initial_conditions.relax_time={relax_time}",
+                                "--set", f"initial_conditions.star_cache={out / ('stars_' + label)}"],
+                               check=True, stdout=subprocess.DEVNULL)
+                wall = time.perf_counter() - t0
+                rows = history(outdir)
+                results.append({"kernel": kernel, "n": n, "relaxation": f"{method}, {timestep} steps, {relax_time:g} t_dyn",
+                                "wall_incl_relaxation": wall, **drifts(rows), "rows": rows})
+                r = results[-1]
+                print(f"{kernel:12s} N = {n:6d} ({r['relaxation']}): central density drift {r['density_drift']:.2%}, "
+                      f"energy {r['energy_drift']:.2e} over {r['duration']:.3g} t_dyn; wall {wall:.0f} s (incl. "
+                      f"relaxation)", flush=True)
     return results
 
 
@@ -79,10 +93,14 @@ def main():
     ap.add_argument("--kernels", nargs="+", default=["wendland_c4", "wendland_c2"])
     ap.add_argument("--out", default=str(ROOT / "analysis" / "out"))
     ap.add_argument("--docs", action="store_true", help="--study: write the table to docs/validation/stars.md")
+    ap.add_argument("--relaxations", action="store_true",
+                    help="--study: compare relaxation methods (damping / shift, global / individual steps, duration)")
     args = ap.parse_args()
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    if args.study:
+    if args.study and args.relaxations:
+        runs = study(args.n, args.kernels, out, RELAXATIONS)
+    elif args.study:
         runs = study(args.n, args.kernels, out)
     elif args.outdir:
         rows = history(args.outdir)
@@ -93,21 +111,31 @@ def main():
     else:
         ap.error("give OUTDIR or --study")
     (out / "star_stability.json").write_text(json.dumps(runs, indent=1))
-    if args.docs and args.study:
+    if args.docs and args.study and args.relaxations:
         from report import table, write_page
 
-        write_page("stars", "Polytropic stars", (
+        write_page("stars", "Polytropic stars", STARS_INTRO, {"Relaxation methods": (
+            "How the star is relaxed (`initial_conditions.relax_method`, `relax_timestep`, `relax_time`) against "
+            "how still it then stays: the relaxed star of `runs/star_stability.toml` left alone for 10 t_dyn, the "
+            "largest drift of its central density and total energy; wall time on one core, relaxation included."
+            "\n\n" + table(runs, [("relaxation", "relaxation"), ("kernel", "kernel"), ("n", "N"),
+                                   ("density_drift", "central density drift"), ("energy_drift", "energy drift"),
+                                   ("wall_incl_relaxation", "wall [s]")],
+                            {"density_drift": ".2%", "energy_drift": ".1e", "wall_incl_relaxation": ".0f"}))})
+    elif args.docs and args.study:
+        from report import table, write_page
+
+        write_page("stars", "Polytropic stars", STARS_INTRO, {"Stability against resolution and kernel": (
             "A relaxed n = 1.5 polytrope (`runs/star_stability.toml`: G = M = R = 1, tree gravity with softening "
             "0.01 R, Morris–Monaghan viscosity; the star relaxed at fixed entropy from random points for 30 t_dyn "
             "and cached) left alone for 10 dynamical times: the largest drift of its central density (mean SPH "
             "density of the inner 5% of the mass) and of its total energy; wall time on one core, including the "
-            "relaxation when the cache was cold.  Targets: 2% and 1e-3.  Method: "
-            "[stars](../schemes/external.md#polytropic-stars-initial_conditions-star-relaxation).\n\n"
+            "relaxation.  Targets: 2% and 1e-3.\n\n"
             + table(runs, [("kernel", "kernel"), ("n", "N"), ("density_drift", "central density drift"),
                            ("energy_drift", "energy drift"), ("final_virial", "final E_kin/|E_grav|"),
                            ("wall_incl_relaxation", "wall [s]")],
                     {"density_drift": ".2%", "energy_drift": ".1e", "final_virial": ".1e",
-                     "wall_incl_relaxation": ".0f"})))
+                     "wall_incl_relaxation": ".0f"}))})
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

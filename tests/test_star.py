@@ -93,6 +93,20 @@ def test_relaxation_settles_a_small_star(tmp_path):
     assert again.damping_time == pytest.approx(0.3 * star.dynamical_time)
 
 
+def test_shifting_relaxation_moves_particles_from_rest(tmp_path):
+    # relaxation.method = "shift": every step starts from rest, so velocities are zero at every
+    # output and the residual force measure falls as the particles settle (measured 1.4e-3 at
+    # 0.25 t_dyn to 2e-5 at 5 t_dyn with 2000 particles)
+    sim = Simulation.from_scene(ROOT / "runs" / "star_relax.toml", quiet=True, run={"output_dir": str(tmp_path)},
+                                sets=["initial_conditions.n_particles=500", "relaxation.method=shift",
+                                      "run.end_time=2.0", "run.output_interval=0.25", "relaxation.stop_ratio=1e-12"])
+    sim.initialise()
+    first = sim.relaxation.shift_ratio(sim)
+    sim.run()
+    assert np.abs(sim.particles.vel).max() == 0.0
+    assert sim.relaxation.shift_ratio(sim) < 0.2 * first
+
+
 def test_relaxed_star_left_alone_is_stable(tmp_path):
     """The issue's check: a relaxed star (random start, fixed-entropy damping for 30 t_dyn) left
     alone for 10 t_dyn keeps its central density to 2% and its energy to 1e-3.  Measured with

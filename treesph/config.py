@@ -146,6 +146,11 @@ SCHEMA = {
     },
     "relaxation": {
         "enabled": Field("bool", False, doc="damp velocities toward equilibrium (e.g. a star before an encounter)"),
+        "method": Field("str", "damping", allowed=["damping", "shift"],
+                        doc="damping: velocities decay as exp(-t / damping_time); shift: every step starts from "
+                            "rest, so each particle moves by a dt^2 / 2 along its force (steepest descent, as "
+                            "Phantom's relax-o-matic, Lau et al. 2022) and the stop ratio measures that "
+                            "motion's kinetic energy, sum m |a dt|^2 / 2 / |E_grav|"),
         "damping_time": Field("float", 0.0, minimum=0.0,
                               doc="e-folding time of the damping, code units; 0 = 0.3 x the scene's dynamical time"),
         "stop_ratio": Field("float", 1e-7, above=0.0,

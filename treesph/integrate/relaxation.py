@@ -23,6 +23,7 @@ class Relaxation:
                              "give relaxation.damping_time > 0")
         relax["damping_time"] = self.damping_time    # resolved, so a restart (no scene info) keeps it
         self.stop_ratio = relax["stop_ratio"]
+        self.shift = relax["method"] == "shift"
         self.hydro = hydro
         self.fix_entropy = hydro is not None and relax["entropy"] == "fixed"
         self.gamma = scene["hydro"]["gamma"]
@@ -47,13 +48,27 @@ class Relaxation:
         self.hydro.fixed_entropy = True
 
     def end_step(self, state, active, t_begin, t_end):
-        """Damp the velocities of the particles whose steps just closed."""
+        """Damp the velocities of the particles whose steps just closed (shift: to rest)."""
         clock = state.clock
         p = state.particles
+        if self.shift:
+            p.vel[active] = 0.0
+            return
         p.vel[active] *= np.exp(-(clock.tau(t_end) - clock.tau(t_begin)) / self.damping_time)[:, None]
+
+    def shift_ratio(self, sim):
+        """sum m |a dt|^2 / 2 / |E_grav|: the kinetic energy the next step's forces would give (collective)."""
+        p = sim.particles
+        dt = sim.stepper.dt_max / 2.0 ** p.bin
+        kinetic = float(sim.comm.sum(0.5 * np.sum(p.mass * np.einsum("ij,ij->i", p.acc, p.acc) * dt * dt)))
+        grav = float(sim.comm.sum(sum(c.energy(p) for c in sim.diagnostics.potentials)))
+        return kinetic / abs(grav) if grav != 0.0 else float("inf")
 
     def after_output(self, sim):
         """The stop test (a star placed at rest starts with E_kin = 0: judged after a damping time)."""
-        ratio = sim.virial_ratio()
+        if self.shift:
+            ratio, what = self.shift_ratio(sim), "|a dt|^2 / 2 / |E_grav|"
+        else:
+            ratio, what = sim.virial_ratio(), "E_kin / |E_grav|"
         self.done = sim.time >= self.damping_time and ratio < self.stop_ratio
-        sim.say(f"relaxation: E_kin / |E_grav| = {ratio:.3g}" + (" - relaxed" if self.done else ""))
+        sim.say(f"relaxation: {what} = {ratio:.3g}" + (" - relaxed" if self.done else ""))

@@ -51,6 +51,10 @@ RELAXATION_PARAMETERS = {
     "relax_time": Field("float", 30.0, above=0.0, doc="longest relaxation of the cached star, in dynamical times"),
     "relax_stop_ratio": Field("float", 1e-7, above=0.0, doc="the cached star's relaxation stop ratio"),
     "star_cache": Field("str", "out/stars", doc="where relaxed stars are kept"),
+    "relax_method": Field("str", "damping", allowed=["damping", "shift"],
+                          doc="how the cached star is relaxed (relaxation.method: damping at 0.3 t_dyn, or shifting)"),
+    "relax_timestep": Field("str", "global", allowed=["global", "individual"],
+                            doc="time steps of the relaxation (individual: the envelope is not bound to the core's)"),
 }
 PARAMETERS.update(RELAXATION_PARAMETERS)
 
@@ -100,7 +104,8 @@ def unit_sphere(n, start, seed):
     return pos[np.linalg.norm(pos, axis=1) < 1.0]
 
 
-def relaxation_scene(scene, index, mass, radius, n_particles, relax_time, stop_ratio, seed=1):
+def relaxation_scene(scene, index, mass, radius, n_particles, relax_time, stop_ratio, seed=1, method="damping",
+                     timestep="global"):
     """The relaxation run of a star with `scene`'s hydro, gravity, viscosity, conductivity,
     conservative smoothing and artificial stress (a random start, damping e-folding time
     0.3 t_dyn at fixed entropy, global steps); the cache key is its JSON."""
@@ -118,18 +123,20 @@ def relaxation_scene(scene, index, mass, radius, n_particles, relax_time, stop_r
         "asph": dict(scene["asph"]),
         "gravity": dict(scene["gravity"]),
         "units": {"system": "solar"} if scene["units"]["system"] == "solar" else dict(scene["units"]),
-        "relaxation": {"enabled": True, "stop_ratio": stop_ratio, "entropy": "fixed", "damping_time": 0.3 * t_dyn},
-        "integrator": {"timestep": "global"},
+        "relaxation": {"enabled": True, "stop_ratio": stop_ratio, "entropy": "fixed", "damping_time": 0.3 * t_dyn,
+                       **({"method": method} if method != "damping" else {})},
+        "integrator": {"timestep": timestep},
         "run": {"end_time": relax_time * t_dyn, "output_interval": 0.5 * t_dyn},
     }
 
 
-def relaxed_star(scene, index, mass, radius, n_particles, relax_time, stop_ratio, cache, seed=1):
+def relaxed_star(scene, index, mass, radius, n_particles, relax_time, stop_ratio, cache, seed=1, method="damping",
+                 timestep="global"):
     """Path of the relaxed star's snapshot, relaxing (and caching) it if needed."""
     from treesph.config import validate_scene
     from treesph.simulation import Simulation
 
-    raw = relaxation_scene(scene, index, mass, radius, n_particles, relax_time, stop_ratio, seed)
+    raw = relaxation_scene(scene, index, mass, radius, n_particles, relax_time, stop_ratio, seed, method, timestep)
     key = hashlib.sha1(json.dumps(raw, sort_keys=True, default=str).encode()).hexdigest()[:12]
     cache = pathlib.Path(cache)
     path = cache / f"star_{key}.hdf5"
@@ -168,7 +175,7 @@ def prepare(scene):
     ic = scene["initial_conditions"]
     if ic["relaxed"]:
         relaxed_star(scene, ic["polytropic_index"], ic["mass"], ic["radius"], ic["n_particles"], ic["relax_time"],
-                     ic["relax_stop_ratio"], ic["star_cache"], ic["seed"])
+                     ic["relax_stop_ratio"], ic["star_cache"], ic["seed"], ic["relax_method"], ic["relax_timestep"])
 
 
 def build(scene):
@@ -178,7 +185,8 @@ def build(scene):
     if ic["relaxed"]:
         info["relaxed_star"] = str(relaxed_star(scene, ic["polytropic_index"], ic["mass"], ic["radius"],
                                                 ic["n_particles"], ic["relax_time"], ic["relax_stop_ratio"],
-                                                ic["star_cache"], ic["seed"]))
+                                                ic["star_cache"], ic["seed"], ic["relax_method"],
+                                                ic["relax_timestep"]))
         return load_relaxed(info["relaxed_star"]), np.full(3, np.inf), info
     pos = unit_sphere(ic["n_particles"], ic["start"], ic["seed"])
     r0 = np.linalg.norm(pos, axis=1)

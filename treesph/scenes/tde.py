@@ -77,7 +77,8 @@ def relaxed_star(scene):
     """Path of this encounter's relaxed star (relaxed and cached on first use)."""
     ic = scene["initial_conditions"]
     return star.relaxed_star(scene, ic["polytropic_index"], ic["star_mass"], ic["star_radius"], ic["n_particles"],
-                             ic["relax_time"], ic["relax_stop_ratio"], ic["star_cache"])
+                             ic["relax_time"], ic["relax_stop_ratio"], ic["star_cache"], method=ic["relax_method"],
+                             timestep=ic["relax_timestep"])
 
 
 def orbit_state(GM, r_p, e, r0):
