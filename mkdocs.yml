@@ -22,6 +22,7 @@ nav:
   - Stability bench: stability.md
   - MPI and job sizing: mpi.md
   - Snapshots and restarts: snapshots.md
+  - Running long jobs: long-jobs.md
   - Python API: api.md
   - Architecture: architecture.md
   - Validation:

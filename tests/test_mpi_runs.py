@@ -93,6 +93,17 @@ def test_restart_across_rank_counts(tmp_path):
     assert straight.step_number == one.step_number
 
 
+def test_two_rank_restart_is_bit_for_bit(tmp_path):
+    # 2 ranks straight against 2 ranks stopped at the first output and restarted (the domains' split
+    # keys and the particles' work travel in the snapshot, the tree is rebuilt after every output)
+    sets = ["initial_conditions.n_per_axis=24", "run.end_time=0.03"]
+    parallel("sedov_3d.toml", tmp_path / "straight", sets)
+    parallel(None, tmp_path / "restarted", [], restart=tmp_path / "straight" / "snapshot_0001.hdf5")
+    a = by_id(load(tmp_path / "straight" / "snapshot_0003.hdf5"))
+    b = by_id(load(tmp_path / "restarted" / "snapshot_0003.hdf5"))
+    assert [name for name in a if not np.array_equal(a[name], b[name])] == []
+
+
 def test_load_balance_of_a_clustered_distribution():
     res = run_mpi([ROOT / "tests" / "mpi" / "balance.py"])
     assert res.returncode == 0, res.stdout + res.stderr

@@ -101,6 +101,20 @@ def test_restart_is_bit_for_bit(tmp_path, hydro):
     assert (tmp_path / "b" / "snapshot_0004.hdf5").exists()
 
 
+def test_restarts_in_a_row_are_bit_for_bit_at_32_cubed(tmp_path):
+    # the shipped 3D Sedov blast (32^3, individual steps, the tree refit between rebuilds): a restart
+    # from the first output and a second restart from the third end exactly as the straight run
+    straight = Simulation.from_scene(RUNS / "sedov_3d.toml", quiet=True, run={"output_dir": str(tmp_path / "a")}).run()
+    once = Simulation.from_snapshot(tmp_path / "a" / "snapshot_0001.hdf5", quiet=True,
+                                    run={"output_dir": str(tmp_path / "b")}).run()
+    twice = Simulation.from_snapshot(tmp_path / "b" / "snapshot_0003.hdf5", quiet=True,
+                                     run={"output_dir": str(tmp_path / "c")}).run()
+    a = by_id(straight.particles)
+    for other in (once, twice):
+        b = by_id(other.particles)
+        assert [field for field in a if not np.array_equal(a[field], b[field])] == []
+
+
 def test_non_finite_values_stop_the_run_and_keep_the_last_snapshot(tmp_path):
     sim = small_sod(tmp_path).run(until=0.05)
     sim.particles.u_half[17] = np.nan

@@ -56,7 +56,8 @@ def test_stretch_mapped_star_follows_lane_emden(tmp_path):
     fraction = (np.arange(p.n) + 0.5) / p.n
     # the map is exact: the k-th particle out encloses (k + 1/2) / N of the mass
     assert np.abs(star.enclosed_mass(r[order]) / star.mass - fraction).max() < 1e-12
-    random = Simulation.from_scene(ROOT / "runs" / "star_relax.toml", quiet=True, run={"output_dir": str(tmp_path)},
+    random = Simulation.from_scene(ROOT / "runs" / "star_relax.toml", quiet=True,
+                                   run={"output_dir": str(tmp_path / "random")},
                                    sets=["initial_conditions.n_particles=1500"]).particles
     assert random.n == 1500
     r_random = np.sort(np.linalg.norm(random.pos, axis=1))

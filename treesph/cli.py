@@ -1,6 +1,7 @@
 """The `treesph` command: run | info.
 
-    treesph run SCENE.toml [--out DIR] [--set section.key=value ...] [--restart SNAPSHOT]
+    treesph run SCENE.toml [--out DIR] [--set section.key=value ...] [--overwrite]
+    treesph run --restart SNAPSHOT [--out DIR] [--set section.key=value ...]
     treesph info SNAPSHOT
 """
 import argparse
@@ -20,9 +21,9 @@ def _run(args):
         sets.append(f"run.output_dir={args.out!r}")
     try:
         if args.restart:
-            sim = Simulation.from_snapshot(args.restart, sets=sets, comm=comm)
+            sim = Simulation.from_snapshot(args.restart, sets=sets, comm=comm, overwrite=args.overwrite)
         else:
-            sim = Simulation.from_scene(args.scene, sets=sets, comm=comm)
+            sim = Simulation.from_scene(args.scene, sets=sets, comm=comm, overwrite=args.overwrite)
     except (SceneError, RunError, ValueError, FileNotFoundError, OSError) as exc:
         if comm.rank == 0:
             print(f"treesph: error: {exc}", file=sys.stderr)
@@ -34,6 +35,7 @@ def _run(args):
               f"hydro {sim.scene['physics']['hydro']}, gravity {sim.scene['physics']['gravity']}, "
               f"end {sim.diagnostics.clock(sim.stepper.end_ticks * sim.stepper.tick)}, {sim.stepper.n_outputs} "
               f"outputs to {sim.output_dir}/", flush=True)
+    _checkpoint_on_signals(sim)
     try:
         sim.run()
     except RunError as exc:
@@ -41,12 +43,31 @@ def _run(args):
         if comm.rank == 0:
             print(f"treesph: run stopped: {exc}", file=sys.stderr)
         return 1
+    if sim.checkpoint_path is not None:
+        if comm.rank == 0:
+            print(f"treesph: continue with: treesph run --restart {sim.checkpoint_path}", flush=True)
+        return 0
     from treesph.scenes import GENERATORS
 
     generator = GENERATORS[sim.scene["scene"]["initial_conditions"]]
     if hasattr(generator, "summary") and comm.rank == 0:
         print(generator.summary(sim), flush=True)      # what the scene's science is (from its snapshots)
     return 0
+
+
+def _checkpoint_on_signals(sim):
+    """SIGTERM, SIGUSR1 (a batch system's wall-time warning: Slurm's --signal) and SIGINT stop the run at
+    the end of its current step with a checkpoint; a second signal stops it at once."""
+    import signal
+
+    def handler(signum, frame):
+        if sim.stop_request is not None:
+            raise SystemExit(128 + signum)
+        sim.stop_request = signal.Signals(signum).name
+
+    for name in ("SIGTERM", "SIGUSR1", "SIGINT"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), handler)
 
 
 def _stability(args):
@@ -81,7 +102,7 @@ def _info(args):
 
     try:
         snap = Snapshot(args.snapshot)
-    except (OSError, KeyError) as exc:
+    except (OSError, KeyError, ValueError) as exc:
         print(f"treesph: error: cannot read {args.snapshot!r} as a treesph snapshot: {exc}", file=sys.stderr)
         return 2
     print(f"{args.snapshot}: scene {snap.scene['scene']['name']!r}, {snap.dim}D, {snap.n} gas particles")
@@ -104,7 +125,11 @@ def main(argv=None):
     run.add_argument("scene", nargs="?", help="scene file (runs/*.toml)")
     run.add_argument("--out", help="output directory (overrides run.output_dir)")
     run.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a scene value")
-    run.add_argument("--restart", metavar="SNAPSHOT", help="continue from a snapshot of an earlier run")
+    run.add_argument("--restart", metavar="SNAPSHOT", help="continue from a snapshot of an earlier run (its scene "
+                     "is in the snapshot; change what may change with --set)")
+    run.add_argument("--overwrite", action="store_true",
+                     help="replace the snapshots already in the output directory (otherwise refused; a restart "
+                          "in its own directory moves the later ones aside)")
     info = sub.add_parser("info", help="print a snapshot's header and field summary")
     info.add_argument("snapshot")
     bench = sub.add_parser("stability", help="run the stability bench (all cases, or one)")
@@ -115,6 +140,9 @@ def main(argv=None):
     if args.command == "run":
         if not args.scene and not args.restart:
             parser.error("run needs a SCENE file or --restart SNAPSHOT")
+        if args.scene and args.restart:
+            parser.error(f"give a SCENE file ({args.scene}) or --restart SNAPSHOT, not both: a restart takes its "
+                         "scene from the snapshot (change keys with --set)")
         return _run(args)
     if args.command == "stability":
         return _stability(args)

@@ -52,6 +52,7 @@ OPTIONAL_FIELDS = {
     "moment": (9, np.float64),              # the neighbour moment S of treesph/hydro/asph.pyx
     "stretch": (0, np.float64),             # longest semi-axis / h: 1 / sqrt(smallest eigenvalue of M)
     "entropy": (0, np.float64),             # A = P / rho^gamma, held fixed by a fixed-entropy relaxation
+    "tree_key": (0, np.uint64),             # a checkpoint's: each particle's key at the tree's last build
 }
 IDENTITY9 = np.eye(3).ravel()
 
@@ -88,6 +89,12 @@ class ParticleSet:
             values[:] = 1.0
         setattr(self, name, values)
         self.names.append(name)
+
+    def disable(self, name):
+        """Switch an optional field off (its memory goes)."""
+        if name in OPTIONAL_FIELDS and name in self.names:
+            self.names.remove(name)
+            delattr(self, name)
 
     def reorder(self, order):
         """Permute every field by `order` (new position k holds old particle order[k])."""

@@ -14,6 +14,7 @@ One step: advance to the earliest step end, let components remove particles
 close their steps, choose new bins (`integrate/timestep.py` combines every
 component's criterion), write a snapshot at output times, open the new steps.
 """
+import pathlib
 import time as wallclock
 
 import numpy as np
@@ -23,7 +24,7 @@ from treesph.diagnostics import Clock, Diagnostics, Health
 from treesph.errors import RunError
 from treesph.integrate.stepper import BlockStepper
 from treesph.integrate.timestep import TimestepCriteria
-from treesph.io.output import SnapshotOutput
+from treesph.io.output import SnapshotOutput, prepare_directory
 from treesph.parallel.comm import communicator
 from treesph.state import State
 from treesph.tree.policy import TreeBuilder
@@ -39,15 +40,18 @@ class Simulation:
     are accreted: keep `sim.particles`, not `sim.particles.rho`, across steps."""
 
     def __init__(self, scene, particles, periods, info=None, *, time_ticks=0, output_number=0,
-                 step_number=0, reference=None, restarted=False, quiet=False, comm=None):
+                 step_number=0, reference=None, restarted=False, quiet=False, comm=None, overwrite=False,
+                 output_checked=False, checkpoint=False):
         self.comm = communicator(comm)
         self.scene = scene
+        self.quiet = quiet
+        if not output_checked:
+            self._notes(prepare_directory(scene, self.comm, overwrite=overwrite))
         self.dim = scene["scene"]["dimension"]
         self.periods = np.asarray(periods, dtype=np.float64)
         if scene["physics"]["boundary"] == "open":
             self.periods[:] = np.inf
         self.info = info or {}
-        self.quiet = quiet
         self.timeline = make_timeline(scene)
         has_hydro = scene["physics"]["hydro"] != "none"
         self.stepper = BlockStepper(scene, self.timeline, time_ticks, hydro=has_hydro)
@@ -79,44 +83,62 @@ class Simulation:
         self.health = Health(self)
         self.reference = reference or {}
         self._restarted = restarted
+        self._open_steps = checkpoint        # a checkpoint's steps are open: no first half kick
         self._initialised = False
+        #: set (to a signal's name) to stop at the end of the current step with a checkpoint
+        self.stop_request = None
+        #: the checkpoint the run stopped with, or None
+        self.checkpoint_path = None
         self.timings = {"tree": 0.0, "hydro": 0.0, "gravity": 0.0, "integrate": 0.0, "output": 0.0}
         self.updates = 0
 
     # -- construction --------------------------------------------------------------------
     @classmethod
-    def from_scene(cls, path, sets=(), quiet=False, comm=None, **overrides):
+    def from_scene(cls, path, sets=(), quiet=False, comm=None, overwrite=False, **overrides):
         """Read and validate a scene file, build its initial conditions.
 
         overrides: section=dict, e.g. ``run={"end_time": 0.1}``; sets: strings
-        "section.key=value" as on the command line; comm: an MPI communicator.
+        "section.key=value" as on the command line; comm: an MPI communicator;
+        overwrite: replace snapshots already in run.output_dir (else they are refused).
         """
-        return cls.from_config(load_scene(path, sets=sets, overrides=overrides), quiet=quiet, comm=comm)
+        return cls.from_config(load_scene(path, sets=sets, overrides=overrides), quiet=quiet, comm=comm,
+                               overwrite=overwrite)
 
     @classmethod
-    def from_config(cls, scene, quiet=False, comm=None):
+    def from_config(cls, scene, quiet=False, comm=None, overwrite=False):
         """A run of a validated scene (`treesph.config.validate_scene`)."""
         from treesph.scenes import GENERATORS
 
         comm = communicator(comm)
+        notes = prepare_directory(scene, comm, overwrite=overwrite)    # before any initial condition is built
         generator = GENERATORS[scene["scene"]["initial_conditions"]]
         if hasattr(generator, "prepare"):
             # one-off work the build needs (a relaxed star in the cache): rank 0 does it first
             comm.on_root_first(lambda: generator.prepare(scene),
                                f"preparing initial_conditions = {scene['scene']['initial_conditions']!r}")
         particles, periods, info = generator.build(scene)
-        return cls(scene, comm.share(particles), periods, info, quiet=quiet, comm=comm)
+        sim = cls(scene, comm.share(particles), periods, info, quiet=quiet, comm=comm, output_checked=True)
+        sim._notes(notes)
+        return sim
 
     @classmethod
-    def from_snapshot(cls, path, sets=(), quiet=False, comm=None, **overrides):
-        """Continue a run from any of its snapshots (overrides as in `from_scene`)."""
+    def from_snapshot(cls, path, sets=(), quiet=False, comm=None, overwrite=False, **overrides):
+        """Continue a run from any of its snapshots (overrides as in `from_scene`).  It continues in
+        the snapshot's own directory by default, where the snapshots after it are moved aside."""
         from treesph.io.restart import check_restart, read_restart
 
         comm = communicator(comm)
         scene, particles, periods, snap, state = read_restart(path, sets, overrides, comm)
-        sim = cls(scene, particles, periods, restarted=True, quiet=quiet, comm=comm, **state)
+        notes = prepare_directory(scene, comm, restart=(pathlib.Path(path).parent, state["output_number"] - 1),
+                                  overwrite=overwrite)
+        sim = cls(scene, particles, periods, restarted=True, quiet=quiet, comm=comm, output_checked=True, **state)
+        sim._notes(notes)
         check_restart(sim, snap)
         return sim
+
+    def _notes(self, notes):
+        for note in notes:
+            self.say(f"output: {note}")
 
     # -- properties ----------------------------------------------------------------------
     @property
@@ -205,7 +227,6 @@ class Simulation:
         """Forces, bins and the first snapshot at t = 0 (a restart takes them from its
         snapshot), then the first half kick; `run` and `step` call this when needed."""
         state = self.state
-        self.output.prepare()
         for component in self.components:
             if hasattr(component, "start"):
                 component.start(state, self._restarted)
@@ -216,7 +237,8 @@ class Simulation:
             self._output()
         else:
             active = np.ones(state.particles.n, dtype=bool)
-        self.stepper.kick_open(state.particles, active)
+        if not self._open_steps:
+            self.stepper.kick_open(state.particles, active)
         self._initialised = state.initialised = True
         self._clock = Clock()
         self._steps_at_start = state.step_number
@@ -268,6 +290,11 @@ class Simulation:
         end = stepper.end_ticks if until is None else min(stepper.end_ticks, int(round(until / stepper.tick)))
         while stepper.time_ticks < end and not self.finished:
             self.step()
+            if self.comm.any(self.stop_request is not None):      # every rank stops at the same step
+                self.checkpoint_path = self.output.write(self, checkpoint=True)
+                self.say(f"stopped ({self.stop_request or 'another rank was signalled'}) at {self.diagnostics.clock()}, "
+                         f"step {self.step_number}: checkpoint {self.checkpoint_path}")
+                break
         if not self.quiet:
             self.say(self.diagnostics.summary(wallclock.perf_counter() - self._clock.start))
         return self
@@ -280,6 +307,7 @@ class Simulation:
     def _output(self):
         t0 = wallclock.perf_counter()
         path = self.output.write(self)
+        self.tree.invalidate()         # a restart from this snapshot builds a fresh tree: so does this run
         self.timings["output"] += wallclock.perf_counter() - t0
         if self.relaxation is not None:
             self.relaxation.after_output(self)

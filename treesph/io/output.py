@@ -8,12 +8,91 @@ the output and step numbers, the energy and momentum of t = 0).  Under MPI
 rank 0 gathers the particles and writes one file; the others wait at a
 barrier, so the file is complete before anyone reports it or restarts from it.
 """
+import datetime
+import os
 import pathlib
+import re
+import shutil
 
 import numpy as np
 
-from treesph.io.snapshot import CORE_DATASETS, write_snapshot
+from treesph.io.snapshot import CHECKPOINT_DATASETS, CORE_DATASETS, write_snapshot
 from treesph.particles import DARK_MATTER, GAS
+from treesph.schema import SceneError
+
+SNAPSHOT = re.compile(r"snapshot_(\d{4,})(\.\d+)?\.hdf5$")
+
+
+def _snapshots(directory):
+    """{number: [paths]} of the snapshots in a directory (single and multi-file)."""
+    found = {}
+    for path in pathlib.Path(directory).glob("snapshot_*.hdf5"):
+        match = SNAPSHOT.match(path.name)
+        if match:
+            found.setdefault(int(match.group(1)), []).append(path)
+    return found
+
+
+def prepare_directory(scene, comm, restart=None, overwrite=False):
+    """Check and prepare run.output_dir before any initial conditions are built (collective; the
+    work is rank 0's, its verdict everyone's).
+
+    The directory must be creatable and writable.  Stale temporary files of interrupted writes are
+    removed.  A directory holding snapshots is refused unless `overwrite` (then they are removed
+    first), or unless this run is a restart continuing in its source's own directory: snapshots
+    after the restart point are then moved aside into `superseded-<time>/`, never overwritten.
+    `restart`: (source directory, source snapshot number) of a restart, or None."""
+    directory = pathlib.Path(scene["run"]["output_dir"])
+    message = None
+    notes = []
+    if comm.rank == 0:
+        try:
+            message = _prepare(directory, restart, overwrite, notes)
+        except OSError as exc:
+            message = (f"run.output_dir = {str(directory)!r} cannot be used: {exc.strerror or exc} "
+                       f"({type(exc).__name__}); give a directory that can be created and written (--out)")
+    comm.raise_if_any(message, SceneError)
+    return notes
+
+
+def _prepare(directory, restart, overwrite, notes):
+    if directory.exists() and not directory.is_dir():
+        return f"run.output_dir = {str(directory)!r} is a file, not a directory; give another --out"
+    directory.mkdir(parents=True, exist_ok=True)
+    probe = directory / f".treesph_write_probe_{os.getpid()}"
+    probe.write_bytes(b"")
+    probe.unlink()
+    for stale in directory.glob(".snapshot_*.hdf5.tmp"):
+        stale.unlink()
+        notes.append(f"removed {stale.name}, the remains of an interrupted write")
+    found = _snapshots(directory)
+    if restart is not None and pathlib.Path(restart[0]).resolve() == directory.resolve():
+        later = sorted(k for k in found if k > restart[1])
+        if later and overwrite:
+            for k in later:
+                for path in found[k]:
+                    path.unlink()
+            notes.append(f"removed snapshots {later[0]:04d}-{later[-1]:04d} after the restart point (--overwrite)")
+        elif later:
+            aside = directory / f"superseded-{datetime.datetime.now().strftime('%Y%m%dT%H%M%S')}"
+            aside.mkdir()
+            for k in later:
+                for path in found[k]:
+                    path.rename(aside / path.name)
+            notes.append(f"moved snapshots {later[0]:04d}-{later[-1]:04d}, written after the restart point, "
+                         f"aside to {aside}")
+        return None
+    if found and not overwrite:
+        numbers = sorted(found)
+        return (f"run.output_dir = {str(directory)!r} already holds snapshots (snapshot_{numbers[0]:04d} to "
+                f"snapshot_{numbers[-1]:04d}) of another run; give another --out (run.output_dir), or --overwrite "
+                "to replace them")
+    if found:
+        for paths in found.values():
+            for path in paths:
+                path.unlink()
+        notes.append(f"removed {len(found)} earlier snapshot(s) (--overwrite)")
+    return None
 
 
 class SnapshotOutput:
@@ -23,10 +102,6 @@ class SnapshotOutput:
         #: the number the next snapshot gets
         self.number = int(number)
         self.comm = comm
-
-    def prepare(self):
-        if self.comm.rank == 0:
-            self.directory.mkdir(parents=True, exist_ok=True)
 
     def path(self, number=None):
         return self.directory / f"snapshot_{self.number if number is None else number:04d}.hdf5"
@@ -41,29 +116,69 @@ class SnapshotOutput:
             gas += getattr(component, "snapshot_datasets_all_types", ())
         return {GAS: gas, DARK_MATTER: dark}
 
-    def write(self, sim):
-        """Write the snapshot of this output time (collective); returns its path."""
+    def write(self, sim, checkpoint=False):
+        """Write the snapshot of this output time, or (checkpoint) a restart point between outputs,
+        checkpoint_STEP.hdf5, that carries the open steps' mid-step velocities and energies (collective);
+        returns its path."""
         state, stepper = sim.state, sim.stepper
         p = state.particles
-        stepper.open_all_at_output(p)
-        path = self.path()
-        header = {"time_ticks": stepper.time_ticks, "tick": stepper.tick, "output_number": self.number,
-                  "step": state.step_number, "max_bins": stepper.max_bins,
+        if checkpoint:
+            path = self.directory / f"checkpoint_{state.step_number:08d}.hdf5"
+            number = self.number - 1            # the last regular output: a restart continues their numbering
+        else:
+            stepper.open_all_at_output(p)
+            path, number = self.path(), self.number
+        header = {"time_ticks": stepper.time_ticks, "tick": stepper.tick, "output_number": number,
+                  "step": state.step_number, "max_bins": stepper.max_bins, "checkpoint": int(checkpoint),
                   "reference_energy": sim.reference["energy"],
                   "reference_momentum": np.asarray(sim.reference["momentum"], dtype=np.float64)}
+        header.update(sim.tree.snapshot_header(checkpoint))
+        if "tree_root_lo" in header:
+            p.enable("tree_key")
+            p.tree_key[:] = sim.tree.build_keys()
         groups = {}
         for component in sim.components:
             if hasattr(component, "snapshot_groups"):
                 groups.update(component.snapshot_groups())
         whole = self.comm.gather_particles(p)
+        message = None
         if self.comm.rank == 0:
+            message = self._write(path, whole, stepper, state, header, groups, sim, checkpoint)
+        # every rank learns whether the file is complete before anyone reports or restarts from it
+        self.comm.raise_if_any(message)
+        if not checkpoint:
+            self.number += 1
+        return path
+
+    def _write(self, path, whole, stepper, state, header, groups, sim, checkpoint):
+        """Write one snapshot; the error message (the temporary file removed) or None."""
+        datasets = self.datasets(sim.components)
+        if checkpoint:
+            extra = list(CHECKPOINT_DATASETS) + (["TreesphTreeKey"] if "tree_root_lo" in header else [])
+            datasets = {kind: list(names) + extra for kind, names in datasets.items()}
+        need = 1.2 * sum(getattr(whole, name).nbytes for name in whole.names) + 2 ** 20
+        try:
+            free = shutil.disk_usage(self.directory).free
+        except OSError:
+            free = None
+        last = self.path(self.number - 1) if self.number > 0 else None
+        kept = f"; the last snapshot written, {last}, is intact" if last is not None else ""
+        if free is not None and free < need:
+            return (f"not enough disk space for {path.name} in {self.directory}: it needs about "
+                    f"{need / 2 ** 20:.1f} MB, {free / 2 ** 20:.1f} MB are free{kept}")
+        try:
             write_snapshot(path, whole, time=stepper.time, scene=self.scene, units=self.scene["units"],
-                           periods=state.periods, state=header, datasets=self.datasets(sim.components),
+                           periods=state.periods, state=header, datasets=datasets,
                            support=sim.hydro.support if sim.hydro is not None else None,
                            cosmology=cosmology_header(stepper, self.scene), groups=groups)
-        self.comm.barrier()  # the file is complete before anyone reports or restarts from it
-        self.number += 1
-        return path
+        except (OSError, RuntimeError) as exc:
+            tmp = path.with_name("." + path.name + ".tmp")
+            try:
+                tmp.unlink()
+            except OSError:
+                pass
+            return f"writing {path} failed: {exc}{kept}"
+        return None
 
 
 def cosmology_header(stepper, scene):

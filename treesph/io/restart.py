@@ -16,7 +16,26 @@ import numpy as np
 
 from treesph.io.snapshot import OPTIONAL_DATASETS, Snapshot
 from treesph.particles import ParticleSet
-from treesph.schema import apply_overrides
+from treesph.schema import SceneError, apply_overrides
+
+
+#: what a restart may change: when and where the run ends and writes, how it reports, and the accuracy
+#: knobs the time steps and the tree walk re-read every step; everything else is the run's physics or
+#: its timeline, and a restart that changed it would be a different run from a state that is not its own
+SAFE_TO_CHANGE = ("run.end_time", "run.output_dir", "run.progress_interval", "cosmology.z_end",
+                  "integrator.courant", "integrator.acceleration_factor", "integrator.orbit_factor",
+                  "integrator.kepler_orbit_factor", "integrator.limiter", "gravity.theta", "gravity.tolerance",
+                  "relaxation.stop_ratio")
+
+
+def _flatten(table, prefix=""):
+    out = {}
+    for key, value in table.items():
+        if isinstance(value, dict):
+            out.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
 
 
 def read_restart(path, sets, overrides, comm):
@@ -24,9 +43,27 @@ def read_restart(path, sets, overrides, comm):
     from treesph.config import validate_scene
 
     snap = Snapshot(path)
+    needed = [f"treesph_{k}" for k in ("time_ticks", "tick", "output_number", "step", "max_bins",
+                                      "reference_energy", "reference_momentum")]
+    missing = [k for k in needed if k not in snap.header]
+    if missing:
+        raise ValueError(f"{path}: Header lacks {', '.join(missing)}: a restart needs a snapshot treesph wrote")
     raw = apply_overrides(json.loads(json.dumps(snap.scene)), sets, overrides)
     scene = validate_scene(raw, str(path), default_name=snap.scene["scene"]["name"])
+    before, after = _flatten(snap.scene), _flatten(scene)
+    changed = sorted(key for key in before if key in after and before[key] != after[key]
+                     and key not in SAFE_TO_CHANGE and not key.startswith("run.output_interval"))
+    if changed:
+        key = changed[0]
+        raise SceneError(f"{path}: a restart cannot change {key} ({before[key]!r} -> {after[key]!r})"
+                         + (f" nor {', '.join(changed[1:])}" if len(changed) > 1 else "")
+                         + f"; a restart may change only {', '.join(SAFE_TO_CHANGE)}")
+    time = float(snap.header["treesph_time_ticks"]) * float(snap.header["treesph_tick"])
+    if scene["run"]["end_time"] <= time * (1.0 + 1e-12):
+        raise SceneError(f"{path}: run.end_time = {scene['run']['end_time']:g} is not after the snapshot's time "
+                         f"{time:g}; give a later run.end_time to continue")
     # each rank reads a block of rows of each type (the first tree build redistributes)
+    check_particles(snap, path)
     particles = ParticleSet.from_fields(snap.particle_fields(comm.rank, comm.size), scene["scene"]["dimension"])
     h = snap.header
     periods = np.asarray(h["BoxLengths"][:particles.dim], dtype=np.float64)
@@ -34,10 +71,38 @@ def read_restart(path, sets, overrides, comm):
     if int(h["treesph_max_bins"]) != scene["integrator"]["max_bins"]:
         raise ValueError("integrator.max_bins cannot change on a restart (the timeline depends on it)")
     state = {"time_ticks": int(h["treesph_time_ticks"]), "output_number": int(h["treesph_output_number"]) + 1,
+             "checkpoint": bool(h.get("treesph_checkpoint", 0)),
              "step_number": int(h["treesph_step"]),
              "reference": {"energy": float(h["treesph_reference_energy"]),
                            "momentum": np.asarray(h["treesph_reference_momentum"], dtype=np.float64)}}
     return scene, particles, periods, snap, state
+
+
+def check_particles(snap, path):
+    """What a restart would silently mis-run: duplicate IDs, non-positive masses, positions outside a
+    periodic box (ValueError naming the particle)."""
+    ids = np.concatenate([np.asarray(c.get("ParticleIDs", np.zeros(0, dtype=np.int64)))
+                          for c in (snap.raw, snap.raw_dark_matter)])
+    unique, counts = np.unique(ids, return_counts=True)
+    if np.any(counts > 1):
+        raise ValueError(f"{path}: particle ID {int(unique[np.argmax(counts > 1)])} appears {int(counts.max())} times; "
+                         "IDs must be unique")
+    box = np.asarray(snap.header.get("BoxLengths", np.zeros(3)), dtype=np.float64)
+    for columns in (snap.raw, snap.raw_dark_matter):
+        if not len(columns.get("ParticleIDs", ())):
+            continue
+        mass = np.asarray(columns["Masses"])
+        if np.any(~(mass > 0)):
+            i = int(np.flatnonzero(~(mass > 0))[0])
+            raise ValueError(f"{path}: particle ID {int(columns['ParticleIDs'][i])} has mass {float(mass[i])!r}; masses "
+                             "must be > 0")
+        x = np.asarray(columns["Coordinates"])
+        for a in np.flatnonzero(box > 0):
+            outside = (x[:, a] < 0.0) | (x[:, a] > box[a])
+            if outside.any():
+                i = int(np.flatnonzero(outside)[0])
+                raise ValueError(f"{path}: particle ID {int(columns['ParticleIDs'][i])} lies outside the periodic box "
+                                 f"on axis {'xyz'[a]} ({float(x[i, a])!r} not in [0, {box[a]:g}])")
 
 
 def check_restart(sim, snap):
@@ -52,6 +117,7 @@ def check_restart(sim, snap):
     if not math.isclose(sim.stepper.tick, float(snap.header["treesph_tick"]), rel_tol=1e-15):
         raise ValueError("the output interval or max time step changed since the snapshot was written; "
                          "a restart must keep the timeline (run.output_interval, integrator.max_timestep)")
+    sim.tree.restore(snap, sim.state)
     for component in sim.components:
         if hasattr(component, "restore"):
             component.restore(snap)

@@ -65,16 +65,23 @@ DATASETS = {
     "TimeBin": "bin",
     "StepBegin": "t_begin",
     "StepEnd": "t_end",
+    "TreesphWork": "work",             # the cost of the last force evaluation: the domains balance it
+    "TreesphVelocityHalf": "vel_half",  # checkpoints only: the open steps' mid-step velocities
+    "TreesphEnergyHalf": "u_half",      # and internal energies
+    "TreesphTreeKey": "tree_key",       # serial checkpoints: each particle's key at the tree's last build
     "SmoothingMetric": "shape",        # asph/tensor only: the unimodular metric M (N x 3 x 3)
     "VelocityGradient": "velocity_gradient",   # asph/tensor only: dv_a/dx_b (N x 3 x 3)
 }
 
 #: what the integrator owns, for every particle type
 CORE_DATASETS = ("Coordinates", "Velocities", "Masses", "ParticleIDs", "Acceleration", "TimeBin", "StepBegin",
-                 "StepEnd")
+                 "StepEnd", "TreesphWork")
+
+#: what a checkpoint between outputs adds: the state of the steps still open
+CHECKPOINT_DATASETS = ("TreesphVelocityHalf", "TreesphEnergyHalf")
 
 #: datasets only some runs write (a restart without them starts those fields afresh)
-OPTIONAL_DATASETS = ("SmoothingMetric", "VelocityGradient")
+OPTIONAL_DATASETS = ("SmoothingMetric", "VelocityGradient", "TreesphWork", "TreesphTreeKey") + CHECKPOINT_DATASETS
 
 def _flatten(table, prefix=""):
     out = {}
@@ -225,13 +232,30 @@ class Snapshot:
         import astropy.units as u
 
         self.path = str(path)
+        if not pathlib.Path(path).is_file():
+            raise FileNotFoundError(f"snapshot {self.path} does not exist")
         parts = snapshot_parts(path)
-        with h5py.File(parts[0], "r") as f:
-            self.header = {k: _decode(v) for k, v in f["Header"].attrs.items()}
-            params = f["Parameters"].attrs
-            self.scene = json.loads(_decode(params["scene_json"]))
-            self.unit_values = {k: float(params[k]) for k in
-                                ("UnitLength_in_cm", "UnitMass_in_g", "UnitVelocity_in_cm_per_s")}
+        try:
+            with h5py.File(parts[0], "r") as f:
+                if "Header" not in f:
+                    raise ValueError(f"{parts[0]} is not a snapshot: it has no Header group")
+                self.header = {k: _decode(v) for k, v in f["Header"].attrs.items()}
+                if "Parameters" not in f or "scene_json" not in f["Parameters"].attrs:
+                    raise ValueError(f"{parts[0]} was not written by treesph: it has no Parameters/scene_json "
+                                     "(the scene a restart and the readers need)")
+                params = f["Parameters"].attrs
+                try:
+                    self.scene = json.loads(_decode(params["scene_json"]))
+                except json.JSONDecodeError as exc:
+                    raise ValueError(f"{parts[0]}: its Parameters/scene_json is corrupt ({exc})") from None
+                missing = [k for k in ("UnitLength_in_cm", "UnitMass_in_g", "UnitVelocity_in_cm_per_s")
+                           if k not in params]
+                if missing:
+                    raise ValueError(f"{parts[0]}: Parameters lacks {', '.join(missing)}")
+                self.unit_values = {k: float(params[k]) for k in
+                                    ("UnitLength_in_cm", "UnitMass_in_g", "UnitVelocity_in_cm_per_s")}
+        except OSError as exc:
+            raise ValueError(f"{parts[0]} cannot be read as HDF5: {exc}") from None
         chunks = {0: {}, 1: {}, 5: {}}
         for part in parts:
             with h5py.File(part, "r") as f:
@@ -333,8 +357,14 @@ def snapshot_parts(path):
     stem = path.name[:-len(".hdf5")] if path.name.endswith(".hdf5") else path.name
     base, _, number = stem.rpartition(".")
     if base and number.isdigit():
-        with h5py.File(path, "r") as f:
-            n = int(f["Header"].attrs["NumFilesPerSnapshot"])
+        # a name like x.1.hdf5 is part of a set only if its header says so (NumFilesPerSnapshot > 1)
+        try:
+            with h5py.File(path, "r") as f:
+                n = int(f["Header"].attrs["NumFilesPerSnapshot"]) if "Header" in f else 1
+        except OSError:
+            return [path]
+        if n <= 1:
+            return [path]
         parts = [path.with_name(f"{base}.{k}.hdf5") for k in range(n)]
         missing = [str(p) for p in parts if not p.exists()]
         if missing:

@@ -344,17 +344,20 @@ cdef class HashedOctTree:
     leaf_size : most particles in a leaf (above the deepest key level)
     tiebreak : (N,) integers ordering particles with equal keys (optional)
     split_keys : cell keys that must be split whatever their count (optional)
+    keys : (N,) uint64 the particles' keys, instead of computing them from pos3 (optional)
     """
 
     def __init__(self, pos3, mass, int dim, root_lo, root_size, box, Py_ssize_t leaf_size, tiebreak=None,
-                 split_keys=None, _empty=False):
+                 split_keys=None, keys=None, _empty=False):
         if _empty:  # HashedOctTree.assemble fills the object
             return
         cdef Py_ssize_t n = pos3.shape[0]
         cdef int a
         self.dim = dim
         self.leaf_size = leaf_size
-        keys = positions_to_keys(pos3, root_lo, root_size, dim)
+        # keys: the particles' keys at an earlier build (a restart rebuilding the tree a run had refit
+        # since): the cells follow them, the boxes and moments the positions
+        keys = positions_to_keys(pos3, root_lo, root_size, dim) if keys is None else np.asarray(keys, dtype=np.uint64)
         # particles sharing a full-depth key keep a deterministic order: by
         # `tiebreak` (particle IDs in a simulation) when given, else by input position
         order = np.argsort(keys, kind="stable") if tiebreak is None else np.lexsort((tiebreak, keys))

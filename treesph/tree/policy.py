@@ -5,8 +5,12 @@ their domains: `treesph/parallel/tree.py`); a refit keeps the cells and the
 order and recomputes the boxes (and moments, when gravity asks) of the
 drifted particles, which is enough while few particles move.  The run
 rebuilds when at least REBUILD_ACTIVE_FRACTION of the particles are active
-or REBUILD_AFTER_STEPS steps have passed since the last build.  Which tree
-(a local one, or the distributed one) is chosen once, from the communicator.
+or REBUILD_AFTER_STEPS steps have passed since the last build, and at the
+first step after every output: a restart from that output (which has no tree)
+then builds the tree the straight run builds, so restarts are exact at any
+size.  Which tree (a local one, or the distributed one) is chosen once, from
+the communicator; under MPI the domains' split keys and the particles' work
+go into every snapshot, so a restart on the same ranks decomposes alike.
 """
 import numpy as np
 
@@ -30,6 +34,7 @@ class TreeBuilder:
         self.box3 = box3
         self.hot = None
         self.distributed = None
+        self.stale = True
         self.built_at_step = -1
         if comm.parallel:
             from treesph.parallel.decomposition import Domains
@@ -37,25 +42,65 @@ class TreeBuilder:
             self.domains = Domains(comm.size)
 
     def invalidate(self):
-        """The particle set changed (accretion): rebuild next time."""
-        self.hot = None
+        """The particle set changed (accretion), or an output was written: rebuild next time (the old
+        tree stays readable until then)."""
+        self.stale = True
+
+    def snapshot_header(self, checkpoint=False):
+        """What a restart needs to continue as this run would: under MPI the domains' split keys; in a
+        serial checkpoint between outputs, the current tree's root box and build step (its particles'
+        build-time keys go in the TreesphTreeKey dataset), so the restart refits the same tree."""
+        out = {}
+        if self.comm.parallel and self.domains.split_keys is not None:
+            out["split_keys"] = np.asarray(self.domains.split_keys, dtype=np.uint64)
+        if checkpoint and not self.comm.parallel and not self.stale and self.hot is not None:
+            out.update(tree_root_lo=self.root_lo, tree_root_size=self.root_size, tree_built_at=self.built_at_step)
+        return out
+
+    def build_keys(self):
+        """Each particle's key at the tree's last build (a checkpoint's TreesphTreeKey)."""
+        return self.hot.keys
+
+    def restore(self, snapshot, state):
+        h = snapshot.header
+        keys = h.get("treesph_split_keys")
+        if self.comm.parallel and keys is not None and len(keys) == self.comm.size - 1:
+            self.domains.split_keys = np.asarray(keys, dtype=np.uint64)
+        if "treesph_tree_root_lo" in h and "TreesphTreeKey" in snapshot.raw and not self.comm.parallel:
+            # the tree the run was refitting: the cells of its build-time keys, the particles in its order
+            p = state.particles
+            by_id = np.argsort(np.asarray(snapshot.raw["ParticleIDs"]), kind="stable")
+            position = np.searchsorted(np.asarray(snapshot.raw["ParticleIDs"])[by_id], p.ids)
+            build_keys = np.asarray(snapshot.raw["TreesphTreeKey"])[by_id][position]
+            self.root_lo = np.asarray(h["treesph_tree_root_lo"], dtype=np.float64)
+            self.root_size = np.asarray(h["treesph_tree_root_size"], dtype=np.float64)
+            tree = HashedOctTree(p.pos, p.mass, self.dim, self.root_lo, self.root_size, self.box3, DEFAULT_LEAF_SIZE,
+                                 tiebreak=p.ids, keys=build_keys)
+            if not np.array_equal(tree.order, np.arange(p.n)):
+                p.reorder(tree.order)
+            self.hot = tree
+            self.built_at_step = int(h["treesph_tree_built_at"])
+            self.stale = False
+        state.particles.disable("tree_key")
 
     def update(self, state, active_fraction):
         """Rebuild or refit the tree for this step; True if rebuilt (particles then reordered,
         and under MPI moved between ranks)."""
         p = state.particles
-        if (self.hot is not None and active_fraction < REBUILD_ACTIVE_FRACTION
+        if (not self.stale and active_fraction < REBUILD_ACTIVE_FRACTION
                 and state.step_number - self.built_at_step < REBUILD_AFTER_STEPS):
             self.hot.refit(p.pos)
             if self.distributed is not None:
                 self.distributed.moved(p.pos)
             return False
         self.built_at_step = state.step_number
+        self.stale = False
         pos = p.pos[:, :self.dim]
         if self.comm.parallel:
             self._build_distributed(p, pos)
             return True
         lo, size = _root_box(pos, self.periods)
+        self.root_lo, self.root_size = lo, size
         tree = HashedOctTree(p.pos, p.mass, self.dim, lo, size, self.box3, DEFAULT_LEAF_SIZE, tiebreak=p.ids)
         order = tree.order
         if not np.array_equal(order, np.arange(p.n)):
