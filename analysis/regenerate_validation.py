@@ -31,7 +31,7 @@ COMMANDS = {
             [PY, "analysis/tde.py", "--resolution", "500", "1000", "2000", "4000", "--docs"]],
     "stability": [[PY, "-m", "treesph", "stability", "--out", "analysis/out"],
                   [PY, "analysis/stability_summary.py", "--docs"]],
-    "scaling": [[PY, "analysis/scaling.py", "--docs"]],
+    "scaling": [[PY, "analysis/scaling.py", "--sizes", "100", "46", "--docs"]],
 }
 
 

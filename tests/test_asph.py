@@ -265,9 +265,9 @@ def test_bad_asph_settings_are_named():
     with pytest.raises(SceneError, match="viscosity.suppressed.*physics.hydro = 'sph'"):
         load_scene(RUNS / "sod_1d.toml", sets=["viscosity.suppressed=true"])
     with pytest.raises(SceneError, match="viscosity.closing_energy = 1.2 must be >= viscosity.closing_momentum"):
-        load_scene(RUNS / "sod_1d.toml", sets=["physics.hydro=asph", "viscosity.suppressed=true",
-                                               "viscosity.closing_energy=1.2"])
+        load_scene(RUNS / "sedov_2d.toml", sets=["physics.hydro=asph", "viscosity.suppressed=true",
+                                                 "viscosity.closing_energy=1.2"])
     with pytest.raises(SceneError, match="asph.axis_ratio_min"):
-        load_scene(RUNS / "sod_1d.toml", sets=["physics.hydro=asph", "asph.axis_ratio_min=0"])
+        load_scene(RUNS / "sedov_2d.toml", sets=["physics.hydro=asph", "asph.axis_ratio_min=0"])
     with pytest.raises(SceneError, match="physics.hydro.*asph"):
         load_scene(RUNS / "sod_1d.toml", sets=["physics.hydro=ellipsoidal"])

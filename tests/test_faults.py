@@ -132,7 +132,7 @@ def run_until_output_then_signal(cmd, sig, output="snapshot_0001.hdf5"):
     return proc.returncode, "".join(lines) + out, err
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGUSR1, signal.SIGINT])
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGUSR1, signal.SIGINT, signal.SIGHUP])
 def test_a_signal_checkpoints_and_the_run_resumes_bit_for_bit(tmp_path, sig):
     sets = ["--set", "initial_conditions.n_left=200", "--set", "run.end_time=0.2", "--set", "run.output_interval=0.02"]
     straight = Simulation.from_scene(RUNS / "sod_1d.toml", quiet=True, sets=[s for s in sets if s != "--set"],
@@ -206,3 +206,65 @@ def test_a_single_file_named_like_a_part_is_read_as_itself(tmp_path):
     (tmp_path / "pair.0.hdf5").write_bytes((tmp_path / "snapshot_0000.hdf5").read_bytes())
     (tmp_path / "pair.1.hdf5").write_bytes((tmp_path / "snapshot_0002.hdf5").read_bytes())
     assert load(tmp_path / "pair.1.hdf5").header["Time"] == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize("scene,sets,message", [
+    ("tde.toml", ["external.position=[nan, 0, 0]"], r"external.position\[0\] = nan must be finite"),
+    ("tde.toml", ["external.position=[1, 2]"], r"external.position = \[1, 2\] must have 3 elements"),
+    ("triple_nbody.toml", ["initial_conditions.masses=[1.0, 'x', 1.0]"], r"initial_conditions.masses\[1\] = 'x' must be"),
+    ("sedov_3d.toml", ["run.output_interval=1e-7"], r"makes 500,000 snapshots .* more than run.max_outputs = 10,000"),
+    ("sod_1d.toml", ["cosmology.enabled=true", "cosmology.z_start=10.0"],
+     r"cosmology.enabled with initial_conditions = 'shocktube'.*cosmological scenes: 'zeldovich'"),
+    ("sod_1d.toml", ["physics.hydro=asph"], r"physics.hydro = 'asph' in 1D is SPH"),
+    ("sedov_3d.toml", ["initial_conditions.n_per_axis=100000"],
+     r"particle count \(initial_conditions\) = 1,000,000,000,000,000: the run needs about"),
+])
+def test_impossible_scenes_are_refused_before_anything_runs(scene, sets, message):
+    from treesph.config import load_scene
+
+    with pytest.raises(SceneError, match=message):
+        load_scene(RUNS / scene, sets=sets)
+
+
+def test_a_cold_gas_with_the_balsara_switch_stays_finite(tmp_path):
+    sim = Simulation.from_scene(RUNS / "sedov_3d.toml", quiet=True, run={"output_dir": str(tmp_path),
+                                "end_time": 0.002, "output_interval": 0.002},
+                                initial_conditions={"n_per_axis": 10}, viscosity={"switch": "balsara"})
+    sim.particles.u[:] = 0.0
+    sim.run()
+    assert np.isfinite(sim.particles.balsara).all()
+
+
+def test_a_swapped_or_corrupt_star_cache_is_rebuilt_and_named(tmp_path, capsys):
+    from treesph.scenes import star
+
+    scene = Simulation.from_scene(RUNS / "star_stability.toml", quiet=True, run={"output_dir": str(tmp_path / "a")},
+                                  sets=["initial_conditions.n_particles=300", "initial_conditions.relax_time=1.0",
+                                        f"initial_conditions.star_cache={tmp_path / 'stars'}"]).scene
+    ic = scene["initial_conditions"]
+    args = (scene, ic["polytropic_index"], ic["mass"], ic["radius"], 300, 1.0, ic["relax_stop_ratio"], ic["star_cache"])
+    path = star.relaxed_star(*args)
+    other = star.relaxed_star(scene, ic["polytropic_index"], ic["mass"], ic["radius"], 400, 1.0,
+                              ic["relax_stop_ratio"], ic["star_cache"])
+    path.write_bytes(other.read_bytes())                  # a cache swapped for another star
+    capsys.readouterr()
+    again = star.relaxed_star(*args)
+    assert (f"the cached star {path} was made for other settings (initial_conditions.n_particles = 400, wanted 300)"
+            in capsys.readouterr().out)
+    assert again == path and star.load_relaxed(path).n == 300
+    path.write_bytes(b"not hdf5 at all")                   # a corrupt one
+    star.relaxed_star(*args)
+    assert f"the cached star {path} cannot be read" in capsys.readouterr().out
+
+
+def test_scene_file_errors_name_the_file(tmp_path):
+    from treesph.config import load_scene
+
+    binary = tmp_path / "scene.toml"
+    binary.write_bytes(bytes(range(256)))
+    with pytest.raises(SceneError, match=rf"{binary}: not a text file"):
+        load_scene(binary)
+    section = tmp_path / "section.toml"
+    section.write_text((RUNS / "sod_1d.toml").read_text() + "\n[foo]\nbar = 1\n")
+    with pytest.raises(SceneError, match=rf"{section}: unknown section \[foo\]; allowed sections: .*hydro"):
+        load_scene(section)

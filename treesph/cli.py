@@ -56,8 +56,9 @@ def _run(args):
 
 
 def _checkpoint_on_signals(sim):
-    """SIGTERM, SIGUSR1 (a batch system's wall-time warning: Slurm's --signal) and SIGINT stop the run at
-    the end of its current step with a checkpoint; a second signal stops it at once."""
+    """SIGTERM, SIGUSR1 (a batch system's wall-time warning: Slurm's --signal), SIGINT and SIGHUP (a lost
+    session; installed after MPI's own handlers, which would otherwise swallow it) stop the run at the
+    end of its current step with a checkpoint; a second signal stops it at once."""
     import signal
 
     def handler(signum, frame):
@@ -65,7 +66,7 @@ def _checkpoint_on_signals(sim):
             raise SystemExit(128 + signum)
         sim.stop_request = signal.Signals(signum).name
 
-    for name in ("SIGTERM", "SIGUSR1", "SIGINT"):
+    for name in ("SIGTERM", "SIGUSR1", "SIGINT", "SIGHUP"):
         if hasattr(signal, name):
             signal.signal(getattr(signal, name), handler)
 

@@ -140,7 +140,7 @@ SCHEMA = {
         "kind": Field("str", "none", allowed=["none", "point_mass", "paczynski_wiita"],
                       doc="a black hole outside the particle set (treesph/gravity/external.py)"),
         "mass": Field("float", 1.0, above=0.0, doc="its mass, code units"),
-        "position": Field("list", [0.0, 0.0, 0.0], doc="where it sits (fixed)"),
+        "position": Field("list", [0.0, 0.0, 0.0], items=Field("float"), length=3, doc="where it sits (fixed)"),
         "accretion_radius": Field("float", 0.0, minimum=0.0,
                                   doc="particles closer than this are removed and counted; 0 = none"),
     },
@@ -205,6 +205,9 @@ SCHEMA = {
         "output_interval": Field("float", 0.0, minimum=0.0, doc="0 = end_time / 10"),
         "output_dir": Field("str", "", doc="default: out/<name>"),
         "progress_interval": Field("float", 5.0, above=0.0, doc="seconds between progress lines"),
+        "max_outputs": Field("int", 10000, minimum=1,
+                             doc="refuse a run.end_time / run.output_interval above this (a guard against a "
+                                 "mistyped interval filling the disk); raise it deliberately for long runs"),
     },
     "units": {
         "system": Field("str", "custom", allowed=["custom", "solar"],
@@ -223,6 +226,8 @@ def load_scene(path, sets=(), overrides=None):
         raise SceneError(f"scene file {str(path)!r} does not exist")
     try:
         raw = tomllib.loads(path.read_text())
+    except UnicodeDecodeError:
+        raise SceneError(f"{path}: not a text file (a scene file is TOML text)") from None
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path}: not valid TOML: {exc}") from exc
     apply_overrides(raw, sets, overrides)
@@ -246,6 +251,11 @@ def validate_scene(raw, source="scene", default_name="scene"):
         if scene["units"]["system"] == "solar":
             _solar_units(scene)       # first: the generators' checks may need c or the time unit
         scene["initial_conditions"] = validate_table(ics, generator.PARAMETERS, "initial_conditions")
+        if hasattr(generator, "particle_count"):
+            from treesph.resources import check_memory
+
+            # before anything is allocated: the lattice of n_per_axis = 100000 is refused, not attempted
+            check_memory(generator.particle_count(scene), "the scene's particle count (initial_conditions)")
         generator.check(scene)
         _cross_checks(scene)
     except SceneError as exc:
@@ -291,6 +301,10 @@ def validate_scene(raw, source="scene", default_name="scene"):
         raise SceneError(f"{source}: run.output_interval = {run['output_interval']} exceeds run.end_time = "
                          f"{run['end_time']}")
     n_out = round(run["end_time"] / run["output_interval"])
+    if n_out > run["max_outputs"]:
+        raise SceneError(f"{source}: run.output_interval = {run['output_interval']:g} makes {n_out:,} snapshots of "
+                         f"run.end_time = {run['end_time']:g}, more than run.max_outputs = {run['max_outputs']:,}; "
+                         "give a longer interval (or raise run.max_outputs)")
     if abs(n_out * run["output_interval"] - run["end_time"]) > 1e-9 * run["end_time"]:
         raise SceneError(f"{source}: run.end_time = {run['end_time']} must be a whole number of "
                          f"run.output_interval = {run['output_interval']} (outputs fall on synchronisation points)")
@@ -306,6 +320,11 @@ def _cosmological(scene, source):
     if cosmo["z_end"] >= cosmo["z_start"]:
         raise SceneError(f"{source}: cosmology.z_end = {cosmo['z_end']} must be below cosmology.z_start = "
                          f"{cosmo['z_start']}")
+    name = scene["scene"]["initial_conditions"]
+    if not getattr(GENERATORS[name], "COMOVING", False):
+        comoving = ", ".join(repr(k) for k, g in sorted(GENERATORS.items()) if getattr(g, "COMOVING", False))
+        raise SceneError(f"{source}: cosmology.enabled with initial_conditions = {name!r}: its initial conditions "
+                         f"are not a comoving field; cosmological scenes: {comoving}")
     if scene["physics"]["boundary"] != "periodic":
         raise SceneError(f"{source}: cosmology.enabled needs physics.boundary = 'periodic', got "
                          f"{scene['physics']['boundary']!r}")
@@ -382,9 +401,10 @@ def _cross_checks(scene):
         if scene["integrator"]["orbit"] == "kepler" and ext["kind"] != "point_mass":
             raise SceneError(f"integrator.orbit = 'kepler' needs external.kind = 'point_mass' (the Kepler drift is "
                              f"the point mass's exact orbit), got {ext['kind']!r}; use orbit = 'kick' or 'auto'")
-        position = ext["position"]
-        if len(position) != 3 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in position):
-            raise SceneError(f"external.position = {position!r} must be three numbers")
+
+    if phys["hydro"] in ("asph", "tensor") and scene["scene"]["dimension"] == 1:
+        raise SceneError(f"physics.hydro = {phys['hydro']!r} in 1D is SPH (a 1D kernel has no shape): use "
+                         "physics.hydro = 'sph'")
     visc = scene["viscosity"]
     if visc["suppressed"] and phys["hydro"] not in ("asph", "tensor"):
         raise SceneError(f"viscosity.suppressed = true needs physics.hydro = 'asph' or 'tensor' (the criterion "

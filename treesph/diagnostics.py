@@ -113,7 +113,7 @@ class Health:
     the last good snapshot (collective: every rank stops together)."""
 
     #: in the order a NaN spreads: a particle's own state first, then what its neighbours computed from it
-    QUANTITIES = ("u", "vel", "rho", "h", "pressure", "acc", "du_dt")
+    QUANTITIES = ("u", "vel", "rho", "h", "pressure", "sound_speed", "alpha", "balsara", "acc", "du_dt")
 
     def __init__(self, sim):
         self.sim = sim

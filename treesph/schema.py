@@ -22,7 +22,7 @@ class Field:
     """One scene key: its kind, default, bounds and documentation."""
 
     def __init__(self, kind, default=REQUIRED, *, allowed=None, minimum=None, above=None, maximum=None,
-                 doc=""):
+                 doc="", items=None, length=None):
         self.kind = kind          # "int", "float", "str", "bool", "table", "list"
         self.default = default
         self.allowed = allowed
@@ -30,6 +30,9 @@ class Field:
         self.above = above
         self.maximum = maximum
         self.doc = doc
+        #: lists: a Field every element must pass (its bounds apply to each), and the length required
+        self.items = items
+        self.length = length
 
     def check(self, value, where):
         kind = self.kind
@@ -51,6 +54,12 @@ class Field:
         elif kind == "list":
             if not isinstance(value, list):
                 raise SceneError(f"{where} = {value!r} must be a list")
+            if self.length is not None and len(value) != self.length:
+                raise SceneError(f"{where} = {value!r} must have {self.length} elements, got {len(value)}")
+            if self.items is not None:
+                # every element on its own: a NaN or a wrong type in a list is named with its index
+                value = [self.items.check(item, f"{where}[{k}]") for k, item in enumerate(value)]
+            return value
         if self.allowed is not None and value not in self.allowed:
             raise SceneError(f"{where} = {value!r} is not allowed; choose one of "
                              f"{', '.join(repr(a) for a in self.allowed)}")
@@ -82,6 +91,8 @@ def validate_table(raw, schema, where):
         raise SceneError(f"{where} must be a table, got {raw!r}")
     unknown = sorted(set(raw) - set(schema))
     if unknown:
+        if not where:
+            raise SceneError(f"unknown section [{unknown[0]}]; allowed sections: {', '.join(sorted(schema))}")
         raise SceneError(f"{where}: unknown key {unknown[0]!r}; allowed keys: {', '.join(sorted(schema))}")
     out = {}
     for key, field in schema.items():

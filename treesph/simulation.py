@@ -22,6 +22,7 @@ import numpy as np
 from treesph.config import load_scene
 from treesph.diagnostics import Clock, Diagnostics, Health
 from treesph.errors import RunError
+from treesph.integrate.cosmology import make_timeline
 from treesph.integrate.stepper import BlockStepper
 from treesph.integrate.timestep import TimestepCriteria
 from treesph.io.output import SnapshotOutput, prepare_directory
@@ -141,33 +142,13 @@ class Simulation:
             self.say(f"output: {note}")
 
     # -- properties ----------------------------------------------------------------------
-    @property
-    def particles(self):
-        return self.state.particles
-
-    @property
-    def time(self):
-        return self.stepper.time
-
-    @property
-    def time_ticks(self):
-        return self.stepper.time_ticks
-
-    @property
-    def step_number(self):
-        return self.state.step_number
-
-    @property
-    def output_dir(self):
-        return self.output.directory
-
-    @property
-    def box3(self):
-        return self.state.box3
-
-    @property
-    def damping_time(self):
-        return self.relaxation.damping_time if self.relaxation is not None else 0.0
+    particles = property(lambda self: self.state.particles, doc="the run's ParticleSet (see the class docstring)")
+    time = property(lambda self: self.stepper.time, doc="the time variable (t, or a^alpha - a_start^alpha)")
+    time_ticks = property(lambda self: self.stepper.time_ticks)
+    step_number = property(lambda self: self.state.step_number)
+    output_dir = property(lambda self: self.output.directory)
+    box3 = property(lambda self: self.state.box3, doc="period per axis, 0 where open")
+    damping_time = property(lambda self: self.relaxation.damping_time if self.relaxation is not None else 0.0)
 
     def total_energy(self):
         return self.diagnostics.total_energy()
@@ -322,17 +303,6 @@ class Simulation:
             return
         wall = self._clock.mark()
         self.say(self.diagnostics.progress(wall, self.state.step_number - self._steps_at_start))
-
-
-def make_timeline(scene):
-    """Newtonian time, or the comoving timeline in tau = a^alpha of a cosmological scene."""
-    from treesph.integrate.cosmology import CodeUnits, CosmologicalTimeline, Timeline, make_background
-
-    cosmo = scene.get("cosmology", {})
-    if not cosmo.get("enabled"):
-        return Timeline()
-    return CosmologicalTimeline(make_background(cosmo), 1.0 / (1.0 + cosmo["z_start"]),
-                                1.0 / (1.0 + cosmo["z_end"]), cosmo["alpha"], units=CodeUnits.from_scene(cosmo))
 
 
 __all__ = ["Simulation", "RunError"]

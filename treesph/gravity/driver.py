@@ -53,6 +53,11 @@ class SelfGravity:
         p = state.particles
         self.reference = p.acc + p.acc_grav if self.split else p.acc.copy()
 
+    def last_accelerations(self, state):
+        """The relative Salmon-Warren tolerance's scale: last step's accelerations, once there are any
+        (None: the first force evaluation, where a Barnes-Hut pre-pass supplies it)."""
+        return self.reference if self.settings["criterion"] == "sw" and state.initialised else None
+
     def energy(self, p):
         """The local part of 1/2 sum m phi."""
         return 0.5 * np.sum(p.mass * p.potential)
@@ -88,7 +93,7 @@ class TreeGravity(SelfGravity):
         p = state.particles
         hot = tree.hot
         support = np.full(p.n, SPLINE_SUPPORT_PER_EPS * g["softening"])
-        ref = self.reference if g["criterion"] == "sw" and state.initialised else None
+        ref = self.last_accelerations(state)
         if g["criterion"] == "sw" and ref is None:
             ref, _, _, _ = tree_gravity(hot, support, g["G"], 0.7, "bh", 0.0, None, DEFAULT_GRAVITY_GROUP)
         acc, pot, work, _ = tree_gravity(hot, support, g["G"], g["theta"], g["criterion"], g["tolerance"],
@@ -102,7 +107,7 @@ class DistributedGravity(SelfGravity):
         g = self.settings
         p = state.particles
         dim = state.dim
-        ref = self.reference if g["criterion"] == "sw" and state.initialised else None
+        ref = self.last_accelerations(state)
         acc3 = np.zeros((p.n, 3))
         acc, pot = tree.distributed.gravity(theta=g["theta"], softening=g["softening"], criterion=g["criterion"],
                                             tolerance=g["tolerance"], G=g["G"],

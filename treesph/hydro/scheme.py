@@ -166,7 +166,10 @@ class SPHScheme:
         if self.use_balsara:
             curl = np.linalg.norm(p.curl_v[mask], axis=1)
             div = np.abs(p.div_v[mask])
-            p.balsara[mask] = div / (div + curl + 1e-4 * p.sound_speed[mask] / p.h[mask])
+            denominator = div + curl + 1e-4 * p.sound_speed[mask] / p.h[mask]
+            # a cold gas at rest has no flow to judge: the full viscosity (1), not 0/0
+            with np.errstate(invalid="ignore", divide="ignore"):
+                p.balsara[mask] = np.where(denominator > 0.0, div / denominator, 1.0)
 
     def forces(self, p, act):
         """Accelerations, du/dt and signal velocities of the active particles, over the last lists."""

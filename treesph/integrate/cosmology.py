@@ -162,6 +162,15 @@ class CosmologicalTimeline(Timeline):
         return self.alpha * a ** self.alpha * self.hubble(tau)
 
 
+def make_timeline(scene):
+    """Newtonian time, or the comoving timeline in tau = a^alpha of a cosmological scene."""
+    cosmo = scene.get("cosmology", {})
+    if not cosmo.get("enabled"):
+        return Timeline()
+    return CosmologicalTimeline(make_background(cosmo), 1.0 / (1.0 + cosmo["z_start"]),
+                                1.0 / (1.0 + cosmo["z_end"]), cosmo["alpha"], units=CodeUnits.from_scene(cosmo))
+
+
 def growth_factor(background, a):
     """Linear growth D(a) of matter + Lambda (+ curvature) models, normalised to D = a early on:
     D = (5 Om / 2) E(a) int_0^a da' / (a' E(a'))^3 (Heath 1977).  Returns D and f = dlnD/dlna."""

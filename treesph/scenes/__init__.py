@@ -2,7 +2,11 @@
 
 * ``PARAMETERS``: the schema of its ``[initial_conditions]`` table,
 * ``check(scene)``: cross-checks against the rest of the scene (SceneError),
-* ``build(scene)``: (ParticleSet, periods (d,) with inf on open axes, info dict).
+* ``build(scene)``: (ParticleSet, periods (d,) with inf on open axes, info dict);
+
+and optionally ``particle_count(scene)`` (how many particles build would make: the memory check
+runs before it), ``prepare(scene)`` (one-off work, rank 0 first under MPI), ``summary(sim)`` (the
+line `treesph run` prints after the run) and ``COMOVING = True`` (cosmology.enabled may use it).
 """
 from treesph.scenes import box, homologous, kelvin_helmholtz, nbody, noh, sedov, shocktube, star, tde, vortex, zeldovich
 

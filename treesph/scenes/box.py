@@ -29,6 +29,11 @@ def check(scene):
                          f"{scene['physics']['boundary']!r}")
 
 
+def particle_count(scene):
+    """How many particles build() makes (the memory check runs before it)."""
+    return scene["initial_conditions"]["n_side"] ** scene["scene"]["dimension"]
+
+
 def build(scene):
     ic = scene["initial_conditions"]
     dim = scene["scene"]["dimension"]

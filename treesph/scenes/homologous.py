@@ -34,6 +34,11 @@ def check(scene):
                          f"t = -1 / initial_conditions.hubble_rate = {-1.0 / ic['hubble_rate']:.4g}")
 
 
+def particle_count(scene):
+    """At most this many particles (the lattice points of the cube around the sphere)."""
+    return scene["initial_conditions"]["n_across"] ** scene["scene"]["dimension"]
+
+
 def build(scene):
     ic = scene["initial_conditions"]
     dim = scene["scene"]["dimension"]

@@ -36,6 +36,12 @@ def profile(y, ic):
     return mcnally_profile(y, 1.0, ic["density_ratio"], 0.5, -0.5, ic["width"])
 
 
+def particle_count(scene):
+    """About this many particles: n per row and n rows of the light stream, the dense one denser."""
+    ic = scene["initial_conditions"]
+    return int(ic["n_across"] ** 2 * (1.0 + max(ic["density_ratio"], 1.0)))
+
+
 def build(scene):
     ic = scene["initial_conditions"]
     n = ic["n_across"]

@@ -21,7 +21,8 @@ PARAMETERS = {
     "n_particles": Field("int", 256, minimum=2, doc="plummer: number of particles"),
     "seed": Field("int", 1, minimum=0, doc="plummer: random seed"),
     "cutoff": Field("float", 10.0, above=1.0, doc="plummer: outermost radius, in scale lengths"),
-    "masses": Field("list", [1.0, 1.0, 1.0], doc="triple: m1, m2 (inner binary), m3"),
+    "masses": Field("list", [1.0, 1.0, 1.0], items=Field("float", above=0.0), length=3,
+                    doc="triple: m1, m2 (inner binary), m3"),
     "inner_a": Field("float", 0.1, above=0.0, doc="triple: semi-major axis of the inner binary"),
     "inner_e": Field("float", 0.0, minimum=0.0, maximum=0.99, doc="triple: its eccentricity"),
     "outer_a": Field("float", 1.0, above=0.0, doc="triple: semi-major axis of the outer orbit"),
@@ -105,6 +106,12 @@ def triple(masses, inner_a, inner_e, outer_a, outer_e, inclination_deg, G):
     pos[2] = mb / (mb + m3) * r_out
     vel[2] = mb / (mb + m3) * v_out
     return pos, vel, np.array([m1, m2, m3], dtype=np.float64)
+
+
+def particle_count(scene):
+    """How many bodies build() makes."""
+    ic = scene["initial_conditions"]
+    return ic["n_particles"] if ic["model"] == "plummer" else 3
 
 
 def build(scene):

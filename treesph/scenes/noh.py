@@ -27,6 +27,11 @@ def check(scene):
         raise SceneError(f"initial_conditions = 'noh' needs hydro.eos = 'ideal', got {scene['hydro']['eos']!r}")
 
 
+def particle_count(scene):
+    """At most this many particles (the lattice points of the cube around the sphere or disc)."""
+    return scene["initial_conditions"]["n_across"] ** scene["scene"]["dimension"]
+
+
 def build(scene):
     ic = scene["initial_conditions"]
     dim = scene["scene"]["dimension"]

@@ -35,6 +35,11 @@ def _m4(q):
     return np.where(q < 2.0, w, 0.0)
 
 
+def particle_count(scene):
+    """How many particles build() makes (the memory check runs before it)."""
+    return scene["initial_conditions"]["n_per_axis"] ** scene["scene"]["dimension"]
+
+
 def build(scene):
     ic = scene["initial_conditions"]
     dim = scene["scene"]["dimension"]

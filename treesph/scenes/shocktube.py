@@ -36,6 +36,14 @@ def check(scene):
         raise SceneError(f"initial_conditions = 'shocktube' needs hydro.eos = 'ideal', got {scene['hydro']['eos']!r}")
 
 
+def particle_count(scene):
+    """About this many particles: the left lattice, and the right one at the density ratio."""
+    ic = scene["initial_conditions"]
+    dim = scene["scene"]["dimension"]
+    left = ic["n_left"] * (ic["transverse_left"] if dim > 1 else 1) ** (dim - 1)
+    return int(left * (1.0 + ic["right_density"] / ic["left_density"]))
+
+
 def build(scene):
     ic = scene["initial_conditions"]
     dim = scene["scene"]["dimension"]

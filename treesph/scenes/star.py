@@ -141,7 +141,14 @@ def relaxed_star(scene, index, mass, radius, n_particles, relax_time, stop_ratio
     cache = pathlib.Path(cache)
     path = cache / f"star_{key}.hdf5"
     if path.exists():
-        return path
+        problem = cache_problem(path, raw)
+        if problem is None:
+            return path
+        # a damaged or swapped cache file is moved aside (not deleted: it may be someone's) and rebuilt
+        aside = path.with_name(path.name + ".rejected")
+        os.replace(path, aside)
+        print(f"treesph: the cached star {path} {problem}; moved it to {aside.name} and relaxing the star again",
+              flush=True)
     cache.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=cache) as tmp:
         raw["run"]["output_dir"] = tmp
@@ -152,6 +159,28 @@ def relaxed_star(scene, index, mass, radius, n_particles, relax_time, stop_ratio
         shutil.copyfile(last, staged)
         os.replace(staged, path)          # atomic: a concurrent builder finds a whole file or none
     return path
+
+
+def cache_problem(path, raw):
+    """Why a cache file is not the relaxed star of relaxation scene `raw` (None if it is): unreadable,
+    or made for other settings (its stored scene's star and physics differ from the request's)."""
+    from treesph.io import load
+
+    try:
+        snap = load(path)
+        count = snap.n
+    except (OSError, ValueError, KeyError) as exc:
+        return f"cannot be read ({exc})"
+    stored = snap.scene
+    for section in ("initial_conditions", "physics", "hydro", "viscosity", "gravity"):
+        want = raw.get(section, {})
+        have = stored.get(section, {})
+        differ = sorted(k for k, v in want.items() if have.get(k) != v)
+        if differ:
+            return f"was made for other settings ({section}.{differ[0]} = {have.get(differ[0])!r}, wanted {want[differ[0]]!r})"
+    if raw["initial_conditions"].get("start", "random") == "random" and count != raw["initial_conditions"]["n_particles"]:
+        return f"holds {count} particles, not the {raw['initial_conditions']['n_particles']} requested"
+    return None
 
 
 def load_relaxed(path):

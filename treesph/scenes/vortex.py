@@ -59,6 +59,11 @@ def angular_momentum(pos, vel, mass):
     return float(np.sum(mass * (d[:, 0] * vel[:, 1] - d[:, 1] * vel[:, 0])))
 
 
+def particle_count(scene):
+    """At most this many particles (the lattice of the box)."""
+    return scene["initial_conditions"]["n_per_axis"] ** 2
+
+
 def build(scene):
     ic = scene["initial_conditions"]
     n = ic["n_per_axis"]

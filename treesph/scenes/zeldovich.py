@@ -21,6 +21,9 @@ from treesph.integrate.cosmology import CodeUnits, CosmologicalTimeline, growth_
 from treesph.particles import DARK_MATTER, GAS, ParticleSet
 from treesph.scenes.lattice import cubic
 
+#: a comoving field: cosmology.enabled scenes take it
+COMOVING = True
+
 PARAMETERS = {
     "n_per_axis": Field("int", 64, minimum=2, doc="particles per axis of each species"),
     "box_length": Field("float", 10.0, above=0.0, doc="comoving, code units (Mpc/h by default), every axis"),
@@ -76,6 +79,11 @@ def _random_displacement(n, dim, box, slope, delta_rms, seed, shift):
     delta = np.fft.irfftn(delta_k * phase, s=shape, axes=tuple(range(dim)))
     scale = delta_rms / delta.std() if delta.std() > 0 else 0.0
     return np.stack([p.ravel() for p in psi], axis=1) * scale, delta.ravel() * scale
+
+
+def particle_count(scene):
+    """At most this many particles: a lattice of gas and one of dark matter."""
+    return 2 * scene["initial_conditions"]["n_per_axis"] ** scene["scene"]["dimension"]
 
 
 def build(scene):
