@@ -365,6 +365,64 @@ def sigkill_and_restart_at_32_cubed(d):
     return expect_ok(res, same)
 
 
+def _readable(path):
+    """A snapshot is whole if every particle field reads back with the Header's count."""
+    try:
+        with h5py.File(path, "r") as f:
+            count = int(f["Header"].attrs["NumPart_ThisFile"][0])
+            return all(f["PartType0"][k].shape[0] == count and np.isfinite(f["PartType0"][k][...]).all()
+                       for k in f["PartType0"])
+    except (OSError, KeyError):
+        return False
+
+
+@case
+def sigkill_at_random_points_during_writes(d, kills=12, seed=2026):
+    """SIGKILL a run that writes often (Sedov 16^3 to t = 0.03, a snapshot every 4e-4) at random moments, restart
+    it from its newest snapshot each time (the restart is killed in turn): every file carrying a
+    snapshot's name must read back whole, no earlier snapshot may change, and the run finished after
+    the last kill must equal the straight run bit for bit."""
+    scene = ["--set", "initial_conditions.n_per_axis=16", "--set", "run.end_time=0.03",
+             "--set", "run.output_interval=0.0004"]
+    straight = run(PY + ["run", str(RUNS / "sedov_3d.toml"), "--out", str(d / "a")] + scene, d, timeout=600)
+    assert straight["code"] == 0, straight["err"]
+    rng = np.random.default_rng(seed)
+    out, seen, during_write, killed = d / "b", {}, 0, 0
+    cmd = PY + ["run", str(RUNS / "sedov_3d.toml"), "--out", str(out)] + scene
+    for _ in range(kills):
+        proc = subprocess.Popen(cmd, cwd=d, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(rng.uniform(1.0, 3.0))          # start-up is ~1 s; a 16^3 snapshot is written every ~0.1 s
+        if proc.poll() is not None:                # finished before the kill: nothing left to interrupt
+            break
+        proc.kill()
+        proc.wait()
+        killed += 1
+        during_write += any(out.glob(".*.tmp"))
+        now = digests(out)
+        broken = [name for name in now if name.startswith("snapshot_") and not _readable(out / name)]
+        if broken:
+            return f"BAD: {broken[0]} is not whole after a SIGKILL"
+        changed = [name for name, digest in seen.items() if now.get(name) not in (None, digest)]
+        if changed:
+            return f"BAD: {changed[0]} changed after a restart"
+        seen.update(now)
+        snapshots = sorted(out.glob("snapshot_*.hdf5"))
+        if snapshots:
+            cmd = PY + ["run", "--restart", str(snapshots[-1])]
+    if killed < kills // 2:
+        return f"BAD: the run finished after {killed} kills (too fast to test)"
+    final_name = max((d / "a").glob("snapshot_*.hdf5")).name
+    res = run(cmd, d, timeout=600) if not (out / final_name).exists() else {"code": 0, "out": "", "err": ""}
+
+    def same():
+        final = max((d / "a").glob("snapshot_*.hdf5")).name
+        with h5py.File(d / "a" / final) as fa, h5py.File(out / final) as fb:
+            differ = [k for k in fa["PartType0"] if not np.array_equal(fa["PartType0"][k][...], fb["PartType0"][k][...])]
+        print(f"    {killed} kills, {during_write} while a snapshot was being written; final {final}")
+        return f"differs from the straight run in {differ}" if differ else None
+    return expect_ok(res, same)
+
+
 @case
 def a_nan_on_one_rank_stops_both(d):
     res = run(mpiexec()[:-2] + [str(ROOT / "tests" / "mpi" / "fail_rank.py"), "nan", str(d / "o")], d, timeout=120)

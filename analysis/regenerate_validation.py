@@ -32,6 +32,7 @@ COMMANDS = {
     "stability": [[PY, "-m", "treesph", "stability", "--out", "analysis/out"],
                   [PY, "analysis/stability_summary.py", "--docs"]],
     "scaling": [[PY, "analysis/scaling.py", "--sizes", "100", "46", "--docs"]],
+    "faults": [[PY, "analysis/fault_audit.py", "--docs"]],
 }
 
 
