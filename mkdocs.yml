@@ -37,5 +37,6 @@ nav:
       - Tidal disruption: validation/tde.md
       - Stability bench: validation/stability.md
       - MPI scaling: validation/scaling.md
+      - Bad input and faults: validation/faults.md
   - Testing: testing.md
   - References: references.md
