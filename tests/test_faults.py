@@ -115,7 +115,7 @@ def test_stale_temporary_files_are_removed_at_start(tmp_path):
 def test_a_scene_file_with_restart_is_refused(tmp_path):
     sod(tmp_path).run()
     res = subprocess.run([sys.executable, "-m", "treesph", "run", str(RUNS / "sod_1d.toml"), "--restart",
-                          str(tmp_path / "snapshot_0001.hdf5")], capture_output=True, text=True, timeout=120)
+                          str(tmp_path / "snapshot_0001.hdf5")], check=False, capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and "not both" in res.stderr
 
 
@@ -144,7 +144,7 @@ def test_a_signal_checkpoints_and_the_run_resumes_bit_for_bit(tmp_path, sig):
     checkpoint = sorted((tmp_path / "run").glob("checkpoint_*.hdf5"))
     assert len(checkpoint) == 1 and f"--restart {checkpoint[0]}" in out
     res = subprocess.run([sys.executable, "-m", "treesph", "run", "--restart", str(checkpoint[0])],
-                         capture_output=True, text=True, timeout=300)
+                         check=False, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     from treesph.io import load
 
@@ -164,6 +164,30 @@ def test_a_signal_under_mpi_stops_every_rank_with_one_checkpoint(tmp_path):
     assert code == 0, err
     assert "stopped (SIGTERM)" in out
     assert len(list((tmp_path / "run").glob("checkpoint_*.hdf5"))) == 1
+
+
+def test_a_checkpoint_between_outputs_under_mpi_resumes_bit_for_bit(tmp_path):
+    """The stop is requested between outputs of a blast on individual steps, while the run refits its
+    tree: the 2-rank restart from the checkpoint equals the straight 2-rank run bit for bit."""
+    from mpi_helpers import json_lines, mpiexec, run_mpi
+
+    from treesph.io import load
+
+    sets = ["--set", "initial_conditions.n_per_axis=16", "--set", "run.end_time=0.02",
+            "--set", "run.output_interval=0.004"]
+    ranks = [mpiexec(), "-n", "2", sys.executable, "-m", "treesph", "run"]
+    straight = subprocess.run(ranks + [str(RUNS / "sedov_3d.toml"), "--out", str(tmp_path / "straight"), *sets],
+                              check=False, capture_output=True, text=True, timeout=300)
+    assert straight.returncode == 0, straight.stderr
+    res = run_mpi([pathlib.Path(__file__).parent / "mpi" / "checkpoint_midway.py", "sedov_3d.toml", tmp_path / "run",
+                   0.0065, *sets])
+    assert res.returncode == 0, res.stderr
+    checkpoint = json_lines(res.stdout)[0]["checkpoint"]
+    res = subprocess.run(ranks + ["--restart", checkpoint], check=False, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    a = load(tmp_path / "straight" / "snapshot_0005.hdf5").raw
+    b = load(tmp_path / "run" / "snapshot_0005.hdf5").raw
+    assert [name for name in a if not np.array_equal(a[name], b[name])] == []
 
 
 def test_a_restart_refuses_what_would_break_it(tmp_path):
