@@ -216,7 +216,29 @@ def write_snapshot(path, particles, *, time, scene, units, periods, state, datas
             for key in ("Omega0", "OmegaLambda", "HubbleParam"):
                 params.attrs[key] = header.attrs[key]
             params.attrs["ComovingIntegrationOn"] = 1     # GADGET-3/4's flag
+    _durable_replace(tmp, path)
+
+
+def _durable_replace(tmp, path):
+    """Rename a finished file over its final name so that a crash of the node, not only of the
+    process, leaves either the old state or the whole new file: the data reach the disk (fsync)
+    before the rename, and the directory entry after it."""
+    fd = os.open(tmp, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
     os.replace(tmp, path)
+    try:
+        fd = os.open(path.parent, os.O_RDONLY)
+    except OSError:                 # a directory that cannot be opened (some network file systems)
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 class Snapshot:
