@@ -183,6 +183,9 @@ def test_a_checkpoint_between_outputs_under_mpi_resumes_bit_for_bit(tmp_path):
                    0.0065, *sets])
     assert res.returncode == 0, res.stderr
     checkpoint = json_lines(res.stdout)[0]["checkpoint"]
+    # the stop fell between outputs (every 0.004): the checkpoint is not a copy of an output
+    checkpoint_time = float(load(checkpoint).header["Time"])
+    assert 0.004 < checkpoint_time < 0.008 and abs(checkpoint_time - 0.004) > 1e-6, checkpoint_time
     res = subprocess.run(ranks + ["--restart", checkpoint], check=False, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     a = load(tmp_path / "straight" / "snapshot_0005.hdf5").raw
