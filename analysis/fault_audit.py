@@ -3,10 +3,12 @@
     python analysis/fault_audit.py [--docs] [--only NAME ...]
 
 Each case runs the `treesph` command (serial, or `mpiexec -n 2`) in a scratch directory and is
-judged from the outside: "clear error" (exit 1 or 2, a message naming what is wrong, no traceback,
-no signal death), "ok" (the run did what it should, checked where it matters: files kept, the
+judged from the outside: "clear error" (a non-zero exit below 128, a message naming what is wrong,
+no traceback, no signal death), "ok" (the run did what it should, checked where it matters: files kept, the
 answer bit for bit), or BAD (a traceback, a crash, a hang, a wrong answer, lost data).  The disk-full
-cases need a small tmpfs (root and mount); without one they are reported as not run.
+cases need a small tmpfs (root and mount); without one they are reported as not run.  They meet
+the free-space check made before each write; an ENOSPC in the middle of a write (a disk filled by
+someone else) is exercised in tests/test_faults.py by a writer made to fail half way.
 """
 import argparse
 import hashlib
@@ -34,12 +36,25 @@ def mpiexec():
 
 
 def run(cmd, cwd, timeout=300):
+    """Run a command in its own process group, so that a hang is killed with all its children
+    (mpiexec's ranks included) rather than left running behind the audit."""
     t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
     try:
-        res = subprocess.run(cmd, check=False, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+        out, err = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
         return {"code": None, "out": "", "err": "timeout", "wall": time.perf_counter() - t0}
-    return {"code": res.returncode, "out": res.stdout, "err": res.stderr, "wall": time.perf_counter() - t0}
+    return {"code": proc.returncode, "out": out, "err": err, "wall": time.perf_counter() - t0}
+
+
+def same_particles(a, b):
+    """None if two snapshots hold the same particle data bit for bit, else what differs."""
+    with h5py.File(a) as fa, h5py.File(b) as fb:
+        differ = [k for k in fa["PartType0"] if not np.array_equal(fa["PartType0"][k][...], fb["PartType0"][k][...])]
+    return f"{pathlib.Path(b).name} differs from the straight run in {differ}" if differ else None
 
 
 def digests(directory):
@@ -222,6 +237,11 @@ def tmpfs(d, size="2500k"):
     return mount if res.returncode == 0 else None
 
 
+def umount(mount):
+    if subprocess.run(["umount", str(mount)], check=False, capture_output=True).returncode != 0:
+        subprocess.run(["umount", "-l", str(mount)], check=False, capture_output=True)   # still busy: detach
+
+
 @case
 def disk_full(d):
     mount = tmpfs(d)
@@ -235,7 +255,7 @@ def disk_full(d):
             verdict = "BAD: the temporary file stayed"
         return verdict
     finally:
-        subprocess.run(["umount", str(mount)], check=False)
+        umount(mount)
 
 
 @case
@@ -248,7 +268,7 @@ def disk_full_under_mpi(d):
                                "--set", "initial_conditions.n_per_axis=16"], d)
         return expect_error(res, "not enough disk space")
     finally:
-        subprocess.run(["umount", str(mount)], check=False)
+        umount(mount)
 
 
 # -- snapshots and restarts --------------------------------------------------------------------
@@ -316,12 +336,16 @@ def single_file_named_like_a_part(d):
 
 
 def _signal(sig, mpi=False):
+    """A batch system's warning signal mid-run: a checkpoint, a clean exit, and a restart from the
+    checkpoint (on the same launcher) that ends bit for bit where the uninterrupted run ends."""
     def fn(d):
-        cmd = (mpiexec() if mpi else PY) + ["run", str(RUNS / "sod_1d.toml"), "--out", str(d / "o"),
-                                            "--set", "initial_conditions.n_left=400", "--set", "run.end_time=0.4",
-                                            "--set", "run.output_interval=0.02"]
-        proc = subprocess.Popen(cmd, cwd=d, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                start_new_session=True)
+        launcher = mpiexec() if mpi else PY
+        scene = [str(RUNS / "sod_1d.toml"), "--set", "initial_conditions.n_left=400", "--set", "run.end_time=0.4",
+                 "--set", "run.output_interval=0.02"]
+        straight = run(launcher + ["run"] + scene + ["--out", str(d / "a")], d)
+        assert straight["code"] == 0, straight["err"]
+        proc = subprocess.Popen(launcher + ["run"] + scene + ["--out", str(d / "o")], cwd=d, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, start_new_session=True)
         for line in proc.stdout:
             if "output snapshot_0001" in line:
                 os.killpg(proc.pid, sig) if mpi else proc.send_signal(sig)
@@ -332,7 +356,9 @@ def _signal(sig, mpi=False):
             return f"BAD: exit {proc.returncode}" + (" with a traceback" if "Traceback" in err else "")
         if len(checkpoints) != 1 or "--restart" not in out:
             return "BAD: no checkpoint"
-        return expect_ok(run(PY + ["run", "--restart", str(checkpoints[0])], d))
+        final = max((d / "a").glob("snapshot_*.hdf5")).name
+        return expect_ok(run(launcher + ["run", "--restart", str(checkpoints[0])], d),
+                         lambda: same_particles(d / "a" / final, d / "o" / final))
     fn.__name__ = f"{signal.Signals(sig).name.lower()}{'_under_mpi' if mpi else ''}"
     return fn
 
@@ -358,11 +384,7 @@ def sigkill_and_restart_at_32_cubed(d):
     last = max((d / "b").glob("snapshot_*.hdf5"))
     res = run(PY + ["run", "--restart", str(last)], d, timeout=600)
 
-    def same():
-        with h5py.File(d / "a" / "snapshot_0005.hdf5") as fa, h5py.File(d / "b" / "snapshot_0005.hdf5") as fb:
-            differ = [k for k in fa["PartType0"] if not np.array_equal(fa["PartType0"][k][...], fb["PartType0"][k][...])]
-        return f"differs from the straight run in {differ}" if differ else None
-    return expect_ok(res, same)
+    return expect_ok(res, lambda: same_particles(d / "a" / "snapshot_0005.hdf5", d / "b" / "snapshot_0005.hdf5"))
 
 
 def _readable(path):
@@ -378,49 +400,66 @@ def _readable(path):
 
 @case
 def sigkill_at_random_points_during_writes(d, kills=12, seed=2026):
-    """SIGKILL a run that writes often (Sedov 16^3 to t = 0.03, a snapshot every 4e-4) at random moments, restart
-    it from its newest snapshot each time (the restart is killed in turn): every file carrying a
-    snapshot's name must read back whole, no earlier snapshot may change, and the run finished after
-    the last kill must equal the straight run bit for bit."""
-    scene = ["--set", "initial_conditions.n_per_axis=16", "--set", "run.end_time=0.03",
-             "--set", "run.output_interval=0.0004"]
+    """SIGKILL a run that writes often (Sedov 16^3 to t = 0.2, a snapshot every 8e-4) twelve times,
+    restarting it from its newest snapshot each time (the restart is killed in turn).  Every other
+    kill lands at a random moment; the others wait for a snapshot's temporary file to appear and kill
+    while it is being written.  Every file carrying a snapshot's name must read back whole, no
+    snapshot may change or vanish, and the run finished after the last kill must equal the straight
+    run bit for bit."""
+    scene = ["--set", "initial_conditions.n_per_axis=16", "--set", "run.end_time=0.2",
+             "--set", "run.output_interval=0.0008"]       # ~12 s of stepping here, 250 snapshots
     straight = run(PY + ["run", str(RUNS / "sedov_3d.toml"), "--out", str(d / "a")] + scene, d, timeout=600)
     assert straight["code"] == 0, straight["err"]
     rng = np.random.default_rng(seed)
     out, seen, during_write, killed = d / "b", {}, 0, 0
     cmd = PY + ["run", str(RUNS / "sedov_3d.toml"), "--out", str(out)] + scene
-    for _ in range(kills):
+    for attempt in range(kills):
+        started = time.time()
         proc = subprocess.Popen(cmd, cwd=d, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        time.sleep(rng.uniform(1.0, 3.0))          # start-up is ~1 s; a 16^3 snapshot is written every ~0.1 s
+        time.sleep(rng.uniform(1.0, 2.0))          # start-up is ~1 s; a 16^3 snapshot is written every ~0.05 s
+        if attempt % 2:                            # targeted: wait for a write to begin
+            deadline = time.time() + 3.0
+            while time.time() < deadline and proc.poll() is None and not _writing(out, started):
+                time.sleep(0.002)
         if proc.poll() is not None:                # finished before the kill: nothing left to interrupt
             break
         proc.kill()
         proc.wait()
         killed += 1
-        during_write += any(out.glob(".*.tmp"))
+        during_write += _writing(out, started)
         now = digests(out)
         broken = [name for name in now if name.startswith("snapshot_") and not _readable(out / name)]
         if broken:
             return f"BAD: {broken[0]} is not whole after a SIGKILL"
-        changed = [name for name, digest in seen.items() if now.get(name) not in (None, digest)]
+        lost = [name for name in seen if name not in now]
+        if lost:
+            return f"BAD: {lost[0]} vanished after a restart"
+        changed = [name for name, digest in seen.items() if now[name] != digest]
         if changed:
             return f"BAD: {changed[0]} changed after a restart"
         seen.update(now)
         snapshots = sorted(out.glob("snapshot_*.hdf5"))
         if snapshots:
             cmd = PY + ["run", "--restart", str(snapshots[-1])]
-    if killed < kills // 2:
-        return f"BAD: the run finished after {killed} kills (too fast to test)"
-    final_name = max((d / "a").glob("snapshot_*.hdf5")).name
-    res = run(cmd, d, timeout=600) if not (out / final_name).exists() else {"code": 0, "out": "", "err": ""}
+    if killed < kills:
+        return f"BAD: the run finished after {killed} of {kills} kills (too fast to test)"
+    if during_write == 0:
+        return "BAD: no kill landed during a write (the test did not test it)"
+    final = max((d / "a").glob("snapshot_*.hdf5")).name
+    res = run(cmd, d, timeout=600)
+    return (expect_ok(res, lambda: same_particles(d / "a" / final, out / final)),
+            f"{killed} kills, {during_write} while a snapshot was being written")
 
-    def same():
-        final = max((d / "a").glob("snapshot_*.hdf5")).name
-        with h5py.File(d / "a" / final) as fa, h5py.File(out / final) as fb:
-            differ = [k for k in fa["PartType0"] if not np.array_equal(fa["PartType0"][k][...], fb["PartType0"][k][...])]
-        print(f"    {killed} kills, {during_write} while a snapshot was being written; final {final}")
-        return f"differs from the straight run in {differ}" if differ else None
-    return expect_ok(res, same)
+
+def _writing(out, since):
+    """Whether a snapshot's temporary file has been started by the current process."""
+    for tmp in out.glob(".*.tmp"):
+        try:
+            if tmp.stat().st_mtime >= since:
+                return True
+        except FileNotFoundError:                  # renamed between the listing and the stat
+            pass
+    return False
 
 
 @case
@@ -442,6 +481,9 @@ def main():
     ap.add_argument("--only", nargs="+")
     ap.add_argument("--docs", action="store_true", help="write the table to docs/validation/faults.md")
     args = ap.parse_args()
+    unknown = sorted(set(args.only or ()) - set(CASES))
+    if unknown:
+        ap.error(f"--only: no case named {unknown[0]!r}; the cases are: {', '.join(CASES)}")
     rows = []
     for name, fn in CASES.items():
         if args.only and name not in args.only:
@@ -452,8 +494,10 @@ def main():
                 verdict = fn(pathlib.Path(tmp))
             except Exception as exc:  # noqa: BLE001 - the audit itself broke: a bad case
                 verdict = f"BAD: the case raised {type(exc).__name__}: {exc}"
-            rows.append({"case": name.replace("_", " "), "verdict": verdict, "wall": time.perf_counter() - t0})
-            print(f"{name:42s} {verdict} ({rows[-1]['wall']:.1f} s)", flush=True)
+            verdict, note = verdict if isinstance(verdict, tuple) else (verdict, "")
+            rows.append({"case": name.replace("_", " "), "verdict": verdict, "note": note,
+                         "wall": time.perf_counter() - t0})
+            print(f"{name:42s} {verdict} {note} ({rows[-1]['wall']:.1f} s)", flush=True)
     bad = sum(r["verdict"].startswith("BAD") for r in rows)
     errors = sum(r["verdict"] == "clear error" for r in rows)
     ok = sum(r["verdict"] == "ok" for r in rows)
@@ -463,12 +507,14 @@ def main():
 
         write_page("faults", "Bad input and faults", (
             "The bad-input and fault audit (`analysis/fault_audit.py`): each case runs the `treesph` command "
-            "(serial or `mpiexec -n 2`) and is judged from outside — a clear error (exit 1 or 2, the key, value "
-            "or file named, no traceback), ok (checked: files kept, the answer bit for bit), or BAD.  "
+            "(serial or `mpiexec -n 2`) and is judged from outside — a clear error (a non-zero exit below 128, "
+            "the key, value or file named, no traceback), ok (checked: files kept, the answer bit for bit), or BAD.  "
             f"**{len(rows)} cases: {errors} clear errors, {ok} ok, {bad} bad.**  The fast classes are also tests "
-            "(`tests/test_faults.py`).  What treesph does in each situation: "
+            "(`tests/test_faults.py`).  The disk-full cases meet the free-space check made before each write; "
+            "a write that fails half way (ENOSPC from a disk someone else filled) is tested there with a writer "
+            "made to fail.  What treesph does in each situation: "
             "[running long jobs](../long-jobs.md).\n\n"
-            + table(rows, [("case", "case"), ("verdict", "verdict"), ("wall", "wall [s]")], {"wall": ".1f"})))
+            + table(rows, [("case", "case"), ("verdict", "verdict"), ("note", "measured"), ("wall", "wall [s]")], {"wall": ".1f"})))
     return 1 if bad else 0
 
 

@@ -14,11 +14,8 @@ AUDIT = pathlib.Path(__file__).resolve().parents[1] / "analysis" / "fault_audit.
 def test_the_fault_audit_finds_nothing_bad():
     res = subprocess.run([sys.executable, str(AUDIT)], capture_output=True, text=True, timeout=3600, check=False)
     assert res.returncode == 0, res.stdout[-4000:] + res.stderr[-2000:]
-    assert " 0 bad" in res.stdout
+    assert " 0 bad" in res.stdout, res.stdout[-4000:]
+    # the repeated SIGKILL case must have run all its kills, some of them during a write
+    line = next(row for row in res.stdout.splitlines() if row.startswith("sigkill_at_random_points_during_writes"))
+    assert " ok 12 kills" in line, line
 
-
-@pytest.mark.slow
-def test_sigkill_at_random_points_during_writes_loses_nothing():
-    res = subprocess.run([sys.executable, str(AUDIT), "--only", "sigkill_at_random_points_during_writes"],
-                         capture_output=True, text=True, timeout=1200, check=False)
-    assert res.returncode == 0 and " 1 ok" in res.stdout, res.stdout + res.stderr[-2000:]
