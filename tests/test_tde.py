@@ -130,3 +130,47 @@ def test_anisotropic_hydro_is_refused_for_stars():
     for scene in ("tde.toml", "star_relax.toml"):
         with pytest.raises(SceneError, match="physics.hydro = 'asph' is not supported"):
             Simulation.from_scene(ROOT / "runs" / scene, sets=["physics.hydro=asph"], quiet=True)
+
+
+def star_beside_a_distant_hole(tmp_path, cache, conserve):
+    """A 500-particle star on individual steps, the Kepler split about a 1e-3 hole 1e4 radii away:
+    the hole's field barely acts (its impulse is G M_hole M t / r^2 = 1e-11 t), so the star's
+    momentum is what its own forces conserve."""
+    return Simulation.from_scene(ROOT / "runs" / "star_stability.toml", quiet=True, sets=[
+        "initial_conditions.n_particles=500", f"initial_conditions.star_cache={cache}",
+        "external.kind=point_mass", "external.mass=1e-3", "external.position=[1e4, 0, 0]",
+        "integrator.orbit=kepler", f"integrator.conserve_momentum={str(conserve).lower()}",
+        "run.end_time=3.0", "run.output_interval=1.0"], run={"output_dir": str(tmp_path / str(conserve))})
+
+
+def test_the_kepler_split_removes_the_asynchronous_impulse(tmp_path, cache):
+    """With individual steps a pair's two impulses are applied at different times; the bookkeeping
+    removes their net sum at each synchronisation, so the momentum at outputs is exact."""
+    drift = {}
+    for conserve in (True, False):
+        sim = star_beside_a_distant_hole(tmp_path, cache, conserve)
+        sim.initialise()
+        p0 = sim.total_momentum().copy()
+        sim.run()
+        assert len(np.unique(sim.particles.bin)) > 1          # individual steps did happen
+        expected = 1e-3 * sim.particles.mass.sum() * 3.0 / 1e8   # the hole's pull, along +x
+        drift[conserve] = np.linalg.norm(sim.total_momentum() - p0 - [expected, 0.0, 0.0])
+    # measured 5.4e-3 without the bookkeeping and 1.7e-17 with it (the star's momentum scale ~0.5)
+    assert drift[True] < 1e-12, drift
+    assert drift[False] > 1e-5, drift
+
+
+def test_a_kepler_split_checkpoint_resumes_bit_for_bit(tmp_path, cache):
+    """A checkpoint between outputs carries the open impulse of the bookkeeping: the resumed run
+    equals the straight run in every field."""
+    straight = star_beside_a_distant_hole(tmp_path / "a", cache, True).run()
+    sim = star_beside_a_distant_hole(tmp_path / "b", cache, True)
+    sim.run(until=1.37)
+    assert np.any(sim.stepper.impulse != 0.0)
+    sim.stop_request = "SIGTERM"
+    sim.run()
+    Simulation.from_snapshot(sim.checkpoint_path, quiet=True).run()
+    a = load(tmp_path / "a" / "True" / "snapshot_0003.hdf5").raw
+    b = load(tmp_path / "b" / "True" / "snapshot_0003.hdf5").raw
+    assert straight.time == pytest.approx(3.0)
+    assert [name for name in a if not np.array_equal(a[name], b[name])] == []

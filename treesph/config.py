@@ -178,6 +178,11 @@ SCHEMA = {
         "kepler_orbit_factor": Field("float", 0.003, above=0.0,
                                      doc="orbit = kepler: dt <= this x sqrt(r^3 / (G M_hole)), which bounds the "
                                          "split's error (the hole's tidal field against the kicks)"),
+        "conserve_momentum": Field("bool", True,
+                                   doc="orbit = kepler: whenever every particle's step ends together, remove the "
+                                       "net impulse self-gravity and pressure gave since the last such moment (the "
+                                       "individual steps' asynchrony, which the orbital speed turns into an orbital "
+                                       "energy error) by one velocity shift of every particle"),
         "max_timestep": Field("float", 0.0, minimum=0.0, doc="0 = the output interval"),
         "max_bins": Field("int", 40, minimum=1, maximum=50,
                           doc="deepest time bin: steps down to dt_max / 2**max_bins (fixed for a run)"),

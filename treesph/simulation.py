@@ -72,6 +72,7 @@ class Simulation:
             self.external = ExternalPotential(scene)
             if self.external.kepler:
                 self.stepper.orbit = self.external
+                self.stepper.conserve_momentum = scene["integrator"]["conserve_momentum"]
         if scene["relaxation"]["enabled"]:
             from treesph.integrate.relaxation import Relaxation
 
@@ -199,6 +200,7 @@ class Simulation:
     def _end_steps(self, active):
         p = self.state.particles
         t_begin, t_end = self.stepper.kick_close(p, active)
+        self.stepper.remove_net_impulse(self.state)
         for component in self.components:
             if hasattr(component, "end_step"):
                 component.end_step(self.state, active, t_begin, t_end)

@@ -49,6 +49,10 @@ class BlockStepper:
         self.time_ticks = int(time_ticks)
         #: a component whose drift moves the particles along exact orbits (the Kepler split), or None
         self.orbit = None
+        #: remove the internal forces' net impulse at synchronisations (set with the Kepler split)
+        self.conserve_momentum = False
+        #: the impulse sum(m a dt) the kicks gave since the last synchronisation (this rank's particles)
+        self.impulse = np.zeros(3)
 
     # -- the clock ---------------------------------------------------------------------------
     def tau(self, ticks):
@@ -138,6 +142,8 @@ class BlockStepper:
             p.vel_half[active] += p.acc_grav[active] * kg[:, None]
         p.u_half[active] = (p.u[active] * self.cooling(np.full(steps.shape, self.time_ticks),
                                                        self.time_ticks + 0.5 * steps) + p.du_dt[active] * kh)
+        if self.conserve_momentum:
+            self._count_impulse(p, active, kh, kg)
 
     def kick_close(self, p, active):
         """Second half kick of the steps ending now; returns their (t_begin, t_end) in ticks."""
@@ -147,7 +153,37 @@ class BlockStepper:
         if self.split_gravity:
             p.vel[active] += p.acc_grav[active] * kg[:, None]
         p.u[active] = p.u_half[active] * self.cooling(0.5 * (t_b + t_e), t_e) + p.du_dt[active] * kh
+        if self.conserve_momentum:
+            self._count_impulse(p, active, kh, kg)
         return t_b, t_e
+
+    def _count_impulse(self, p, active, kh, kg):
+        mass = p.mass[active]
+        self.impulse += (mass * kh) @ p.acc[active]
+        if self.split_gravity:
+            self.impulse += (mass * kg) @ p.acc_grav[active]
+
+    def remove_net_impulse(self, state):
+        """At a synchronisation (every particle's step ends now; called after the closing kicks), shift
+        every velocity by -P/M, P the net impulse of the kicks since the last one (collective).
+
+        Self-gravity and pressure conserve momentum pair by pair, but with individual steps the two
+        halves of a pair's impulse are applied at different times with different forces: the star's
+        centre of mass gains a spurious dP, and in the hole's frame the orbital energy changes by
+        V . dP, with V the orbital speed (~100 times the star's own speeds for a 1e6 M_sun hole),
+        which dominates the energy error.  The shift is Galilean: the star's internal motion is
+        untouched (the tidal field changes by dP/M across the star's size over the interval)."""
+        if not self.conserve_momentum:
+            return
+        p = state.particles
+        last = state.comm.allreduce(int(p.t_end.max(initial=-1)), "max")
+        if last != self.time_ticks:
+            return
+        impulse = state.comm.sum(self.impulse)
+        mass = state.comm.sum(float(p.mass.sum()))
+        if mass > 0.0:
+            p.vel -= impulse / mass
+        self.impulse[:] = 0.0
 
     def open_all_at_output(self, p):
         """At an output every particle is at a step boundary: record the steps about to open."""
@@ -213,6 +249,8 @@ class BlockStepper:
         if self.split_gravity:
             dv += p.acc_grav[woken] * kg[:, None]
         p.vel_half[woken] += dv
+        if self.conserve_momentum:
+            self.impulse += p.mass[woken] @ dv
         drifted = (self.timeline.drift(self.tau(t_b), self.tau(self.time_ticks)) if self.timeline.cosmological
                    else self.tau(self.time_ticks) - self.tau(t_b))
         p.pos[woken] += dv * np.asarray(drifted)[:, None]

@@ -118,6 +118,9 @@ def check_restart(sim, snap):
         raise ValueError("the output interval or max time step changed since the snapshot was written; "
                          "a restart must keep the timeline (run.output_interval, integrator.max_timestep)")
     sim.tree.restore(snap, sim.state)
+    if "treesph_open_impulse" in snap.header and sim.comm.rank == 0:
+        # a checkpoint's open impulse of the momentum bookkeeping (a sum over ranks: on one rank)
+        sim.stepper.impulse[:] = np.asarray(snap.header["treesph_open_impulse"], dtype=np.float64)
     for component in sim.components:
         if hasattr(component, "restore"):
             component.restore(snap)
