@@ -84,7 +84,8 @@ def test_relaxation_settles_a_small_star(tmp_path):
     fraction = (np.arange(p.n) + 0.5) / p.n
     middle = (fraction > 0.1) & (fraction < 0.9)
     # the relaxed star keeps the polytrope's mass-radius relation over 10-90% of its mass: measured
-    # 5.2% at most with 1000 particles (virial ratio 1.1e-5 at t = 4 t_dyn)
+    # 6.1% at most with 1000 particles, at the inner end, where the softening (0.7 of the central h)
+    # widens the core (virial ratio 8.6e-6 at t = 10)
     assert np.abs(r[middle] / star.radius_of_mass(fraction[middle]) - 1.0).max() < 0.08
     # fixed-entropy relaxation: every particle keeps the polytrope's K (n = 1.5, gamma = 5/3:
     # A = K for all), u = K rho^(2/3) / (2/3) at its SPH density

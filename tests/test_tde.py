@@ -155,9 +155,9 @@ def test_the_kepler_split_removes_the_asynchronous_impulse(tmp_path, cache):
         assert len(np.unique(sim.particles.bin)) > 1          # individual steps did happen
         expected = 1e-3 * sim.particles.mass.sum() * 3.0 / 1e8   # the hole's pull, along +x
         drift[conserve] = np.linalg.norm(sim.total_momentum() - p0 - [expected, 0.0, 0.0])
-    # measured 5.4e-3 without the bookkeeping and 1.7e-17 with it (the star's momentum scale ~0.5)
+    # measured 6.7e-7 without the bookkeeping and 4e-19 with it (the star's momentum scale ~0.5)
     assert drift[True] < 1e-12, drift
-    assert drift[False] > 1e-5, drift
+    assert drift[False] > 1e-8, drift
 
 
 def test_a_kepler_split_checkpoint_resumes_bit_for_bit(tmp_path, cache):
@@ -174,3 +174,17 @@ def test_a_kepler_split_checkpoint_resumes_bit_for_bit(tmp_path, cache):
     b = load(tmp_path / "b" / "True" / "snapshot_0003.hdf5").raw
     assert straight.time == pytest.approx(3.0)
     assert [name for name in a if not np.array_equal(a[name], b[name])] == []
+
+
+def test_the_relaxed_star_has_no_merged_pairs(tmp_path, cache):
+    """A softening far below h lets close pairs bind by gravity under the pressure's reach, and the
+    damped relaxation merges them into coincident particles (a softening of 0.01 left 16% of a
+    2000-particle star so).  Nearest neighbours of the relaxed star by scipy's k-d tree."""
+    from scipy.spatial import cKDTree
+
+    sim = encounter(tmp_path, cache, 1.0, 3.0, 0.1, 0.1)
+    p = sim.particles
+    nearest = cKDTree(p.pos).query(p.pos, 2)[0][:, 1]
+    # the closest pair lies at a good fraction of h: measured 0.34 h at 500 particles with the shipped
+    # softening (gravity.softening_per_h = 0.7), 8e-5 h with softening = 0.01
+    assert (nearest / p.h).min() > 0.2, (nearest / p.h).min()

@@ -134,6 +134,11 @@ SCHEMA = {
         "tolerance": Field("float", 3e-3, above=0.0,
                            doc="sw: error bound per interaction, relative to each particle's last |a|"),
         "softening": Field("float", 0.0, minimum=0.0, doc="Plummer-equivalent eps"),
+        "softening_per_h": Field("float", 0.0, minimum=0.0,
+                                 doc="stars and encounters: > 0 sets softening to this fraction of the smoothing "
+                                     "length at the polytrope's centre, eta (m / rho_c)^(1/3), at the run's "
+                                     "resolution (fixed for the run); a softening far below h lets close pairs "
+                                     "bind by gravity where pressure cannot part them"),
         "G": Field("float", 1.0, above=0.0, doc="gravitational constant in code units (comoving runs: from the units)"),
     },
     "external": {
@@ -380,6 +385,9 @@ def _solar_units(scene):
 
 def _cross_checks(scene):
     phys = scene["physics"]
+    if scene["gravity"]["softening_per_h"] > 0.0 and scene["scene"]["initial_conditions"] not in ("star", "tde"):
+        raise SceneError(f"gravity.softening_per_h = {scene['gravity']['softening_per_h']!r} is for stars and "
+                         "encounters (initial_conditions = 'star' or 'tde'); give gravity.softening instead")
     if phys["hydro"] == "none" and phys["gravity"] == "none" and scene["external"]["kind"] == "none":
         raise SceneError("physics.hydro = 'none', physics.gravity = 'none' and external.kind = 'none': "
                          "nothing to integrate")

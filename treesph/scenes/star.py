@@ -68,6 +68,26 @@ def refuse_anisotropic_hydro(scene):
                          "energy error then grows without bound; use physics.hydro = 'sph'")
 
 
+def resolve_softening(scene, index, mass, radius, n_particles):
+    """gravity.softening_per_h > 0: the softening becomes that fraction of the central smoothing
+    length eta (m / rho_c)^(1/3) of the polytrope at this particle number (Bate & Burkert 1997:
+    gravity resolved no finer than pressure).  Far below h, two close particles bind by their
+    softened gravity (G m r / eps^3) faster than pressure can part them (grad W -> 0 as r -> 0), and
+    damped relaxation merges them: a softening of 0.01 left 16% of a 2000-particle star in
+    coincident pairs, half the central h still a few closer than h / 10, and 0.7 (the shipped
+    star scenes: the softening kernel's support 2.8 eps as wide as the SPH kernel's 2 h) none
+    at 500 and 2000 particles."""
+    fraction = scene["gravity"]["softening_per_h"]
+    if fraction <= 0.0:
+        return
+    from treesph.exact.lane_emden import Polytrope
+    from treesph.hydro.kernel_table import DEFAULT_ETA
+
+    eta = scene["hydro"]["eta"] or DEFAULT_ETA[scene["hydro"]["kernel"]]
+    rho_c = Polytrope(index, mass, radius, scene["gravity"]["G"]).rho_c
+    scene["gravity"]["softening"] = float(fraction * eta * (mass / n_particles / rho_c) ** (1.0 / 3.0))
+
+
 def check(scene):
     refuse_anisotropic_hydro(scene)
     ic = scene["initial_conditions"]
@@ -86,6 +106,7 @@ def check(scene):
     if ic["relaxed"] and scene["relaxation"]["enabled"]:
         raise SceneError("initial_conditions.relaxed = true starts from an already relaxed star: set "
                          "relaxation.enabled = false (or relaxed = false to relax this run)")
+    resolve_softening(scene, ic["polytropic_index"], ic["mass"], ic["radius"], ic["n_particles"])
 
 
 def unit_sphere(n, start, seed):

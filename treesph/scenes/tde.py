@@ -71,6 +71,7 @@ def check(scene):
         if ic["start_distance"] * r_t > apo:
             raise SceneError(f"initial_conditions.start_distance = {ic['start_distance']} r_t lies beyond the "
                              f"orbit's apocentre ({apo / r_t:.3g} r_t)")
+    star.resolve_softening(scene, ic["polytropic_index"], ic["star_mass"], ic["star_radius"], ic["n_particles"])
 
 
 def relaxed_star(scene):
