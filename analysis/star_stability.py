@@ -85,6 +85,48 @@ def study(ns, kernels, out, relaxations=(("damping", "global", 30.0),)):
     return results
 
 
+PAIRING = (("softening = 0.01", ["gravity.softening_per_h=0", "gravity.softening=0.01"]),
+           ("softening_per_h = 0.5", ["gravity.softening_per_h=0.5"]),
+           ("softening_per_h = 0.7 (shipped)", ["gravity.softening_per_h=0.7"]))
+
+
+def pairing(ns, out):
+    """Relax the stability scene's star (30 t_dyn, damping) under each softening and measure its
+    closest pairs (scipy's k-d tree) and its inner mass shell against Lane-Emden."""
+    from scipy.spatial import cKDTree
+
+    from treesph.config import load_scene
+    from treesph.exact.lane_emden import Polytrope
+
+    results = []
+    for label, sets in PAIRING:
+        for n in ns:
+            tag = f"{n}_{label.split()[0]}_{sets[-1].split('=')[1]}"
+            outdir, cache = out / f"pairing_{tag}", out / f"stars_pairing_{tag}"
+            sets_n = [f"initial_conditions.n_particles={n}", f"initial_conditions.star_cache={cache}",
+                      "run.end_time=0.5", "run.output_interval=0.5", *sets]
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "treesph", "run", str(ROOT / "runs" / "star_stability.toml"),
+                            "--out", str(outdir), "--overwrite"] + [a for k in sets_n for a in ("--set", k)],
+                           check=True, stdout=subprocess.DEVNULL)
+            wall = time.perf_counter() - t0
+            g = load(outdir / "snapshot_0000.hdf5").raw
+            x, m, h = (np.asarray(g[k], dtype=np.float64) for k in ("Coordinates", "Masses", "SmoothingLength"))
+            nearest = cKDTree(x).query(x, 2)[0][:, 1]
+            scene = load_scene(ROOT / "runs" / "star_stability.toml", sets=sets_n)
+            star = Polytrope(1.5, 1.0, 1.0)
+            com = np.sum(m[:, None] * x, axis=0) / m.sum()
+            r = np.sort(np.linalg.norm(x - com, axis=1))
+            results.append({"softening": label, "n": n, "eps": scene["gravity"]["softening"],
+                            "closest": float((nearest / h).min()), "paired": float(np.mean(nearest < 0.1 * h)),
+                            "coincident": float(np.mean(nearest < 1e-8)),
+                            "r10": float(r[int(0.1 * n)] / star.radius_of_mass(0.1) - 1.0), "wall": wall})
+            q = results[-1]
+            print(f"{label:32s} N = {n:5d}: eps {q['eps']:.4f}, closest pair {q['closest']:.3g} h, "
+                  f"{q['paired']:.1%} closer than h/10, r(10% mass) {q['r10']:+.1%}", flush=True)
+    return results
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("outdir", nargs="?")
@@ -93,11 +135,30 @@ def main():
     ap.add_argument("--kernels", nargs="+", default=["wendland_c4", "wendland_c2"])
     ap.add_argument("--out", default=str(ROOT / "analysis" / "out"))
     ap.add_argument("--docs", action="store_true", help="--study: write the table to docs/validation/stars.md")
+    ap.add_argument("--pairing", action="store_true",
+                    help="relax stars under three softenings and measure their closest pairs (--n, default 500 2000)")
     ap.add_argument("--relaxations", action="store_true",
                     help="--study: compare relaxation methods (damping / shift, global / individual steps, duration)")
     args = ap.parse_args()
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.pairing:
+        rows = pairing(args.n if args.n != [1000, 4000] else [500, 2000], out)
+        if args.docs:
+            from report import table, write_page
+
+            write_page("stars", "Polytropic stars", STARS_INTRO, {"Softening and pairing": (
+                "The star of `runs/star_stability.toml` relaxed (damping, 30 t_dyn from random points) under three "
+                "gravitational softenings: its closest pair against the smoothing length, the fraction of particles "
+                "with a neighbour closer than h/10, and the radius enclosing 10% of the mass against Lane–Emden's.  "
+                "A softening far below h lets close pairs bind by gravity where pressure cannot part them "
+                "([gravity](../schemes/gravity.md)); wall time includes the relaxation.\n\n"
+                + table(rows, [("softening", "softening"), ("n", "N"), ("eps", "eps"), ("closest", "closest pair / h"),
+                               ("paired", "closer than h/10"), ("coincident", "coincident"),
+                               ("r10", "r(10% mass) / Lane-Emden - 1"), ("wall", "wall [s]")],
+                        {"eps": ".4f", "closest": ".3g", "paired": ".1%", "coincident": ".1%", "r10": "+.1%",
+                         "wall": ".0f"}))})
+        return
     if args.study and args.relaxations:
         runs = study(args.n, args.kernels, out, RELAXATIONS)
     elif args.study:
@@ -126,8 +187,8 @@ def main():
         from report import table, write_page
 
         write_page("stars", "Polytropic stars", STARS_INTRO, {"Stability against resolution and kernel": (
-            "A relaxed n = 1.5 polytrope (`runs/star_stability.toml`: G = M = R = 1, tree gravity with softening "
-            "0.01 R, Morris–Monaghan viscosity; the star relaxed at fixed entropy from random points for 30 t_dyn "
+            "A relaxed n = 1.5 polytrope (`runs/star_stability.toml`: G = M = R = 1, tree gravity softened at 0.7 "
+            "of the central smoothing length, Morris–Monaghan viscosity; the star relaxed at fixed entropy from random points for 30 t_dyn "
             "and cached) left alone for 10 dynamical times: the largest drift of its central density (mean SPH "
             "density of the inner 5% of the mass) and of its total energy; wall time on one core, including the "
             "relaxation.  Targets: 2% and 1e-3.\n\n"
