@@ -111,6 +111,22 @@ def energy_error(snap):
     return float((e - e0) / abs(e0))
 
 
+def time_bins(snaps, t_peri, before=2.0, after=4.0):
+    """Through pericentre, at each snapshot: the fraction of the particles on each step length (the
+    steps opened at that output, StepEnd - StepBegin ticks)."""
+    rows = []
+    for path in snaps:
+        snap = load(path)
+        t = float(snap.header["Time"])
+        if not t_peri - before <= t <= t_peri + after:
+            continue
+        g = snap.raw
+        dt = (np.asarray(g["StepEnd"]) - np.asarray(g["StepBegin"])) * float(snap.header["treesph_tick"])
+        values, counts = np.unique(dt, return_counts=True)
+        rows.append({"t": t, "steps": {f"{v:.3g}": c / len(dt) for v, c in zip(values, counts)}})
+    return rows
+
+
 def one_run(outdir, out):
     snaps = sorted(pathlib.Path(outdir).glob("snapshot_*.hdf5"))
     if not snaps:
@@ -148,6 +164,9 @@ def one_run(outdir, out):
               "fallback_slope": slope, "rebound_returned": int(ok.sum()), "rebound_bound": int(len(idx)),
               "rebound_vs_kepler_median": agreement, "wall_rebound_s": wall_reb,
               "energy_error": energy_error(last)}
+    result["bins"] = time_bins(snaps, t_peri)
+    result["max_energy_error"] = max(abs(energy_error(load(s))) for s in snaps)
+    result["steps"] = int(last.header["treesph_step"])
     history = [(s["t"], s["remnant_fraction"]) for s in states]
     final, change, converged = tde.remnant_convergence(history, float(np.sqrt(ic["star_radius"] ** 3 / (G * ic["star_mass"]))))
     result.update(remnant_history=history, remnant_change=change, remnant_converged=converged)
@@ -344,6 +363,9 @@ def main():
                 {"disruption_time": ".3g", "mass_lost": ".3f", "bound_to_hole": ".3f",
                  "spread_over_frozen_in": ".3f", "fallback_slope": ".2f", "rebound_vs_kepler_median": ".1e",
                  "energy_error": ".1e", "remnant_change": "+.3f"})
+            + f"\nThe run took {r['steps']} steps; the largest |energy error| / |E0| over its snapshots was "
+            f"{r['max_energy_error']:.1e}.  The time steps through pericentre (t = {r['pericentre_time']:.3g}): the "
+            "fraction of the particles on each step length dt at each output:\n\n" + bins_table(r["bins"])
             + "\nThe self-bound remnant against time (ΔM/M = 1 − the bound fraction; the iteration of "
             "`treesph.scenes.tde.remnant_of`, thermal energy left out):\n\n" + _table(
                 [{"t": t, "f": f} for t, f in r["remnant_history"][::2]], [("t", "t"), ("f", "self-bound fraction")],
@@ -359,6 +381,13 @@ def main():
 TDE_INTRO = ("Stars torn apart by a 10⁶ M☉ hole (`runs/tde.toml`, solar units), analysed from their snapshots by "
              "`analysis/tde.py`; each section is written by the mode named in its stamp.  Method: "
              "[tidal disruption](../schemes/external.md#tidal-disruption-initial_conditions-tde-analysistdepy).")
+
+
+def bins_table(rows):
+    lengths = sorted({k for r in rows for k in r["steps"]}, key=float)
+    flat = [{"t": r["t"], **{k: r["steps"].get(k, 0.0) for k in lengths}} for r in rows]
+    return _table(flat, [("t", "t")] + [(k, f"dt = {k}") for k in lengths],
+                  {"t": ".3g", **{k: ".1%" for k in lengths}})
 
 
 def _table(rows, columns, formats):

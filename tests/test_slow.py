@@ -69,19 +69,23 @@ def test_relaxed_star_of_4000_particles_is_stable(tmp_path):
 
 def test_main_job_tidal_disruption(tmp_path):
     # the README's main job as shipped (2000 particles, beta = 1): the star is torn apart, about
-    # half its mass ends bound to the hole (measured 0.50), the energy error stays below 3e-3 of
-    # the star's binding energy (measured 1.3e-3)
+    # half its mass ends bound to the hole (measured 0.50), the energy error stays below the issue's
+    # 1e-3 of |E0| (the star's binding energy dominates E0) at every output (measured 4.9e-4)
     from treesph.io import load
     from treesph.scenes import tde
 
     sim = Simulation.from_scene(ROOT / "runs" / "tde.toml", quiet=True,
                                 sets=[f"initial_conditions.star_cache={tmp_path / 'stars'}"],
-                                run={"output_dir": str(tmp_path / "run")}).run()
+                                run={"output_dir": str(tmp_path / "run")})
+    worst = 0.0
+    for t in range(1, 25):
+        sim.run(until=float(t))
+        worst = max(worst, abs(sim.conservation()[0]))
+    assert sim.time == pytest.approx(24.0) and worst < 1e-3, worst
     last = load(sorted((tmp_path / "run").glob("snapshot_*.hdf5"))[-1])
     eps = tde.orbital_energies(last)
     mass = last.raw["Masses"]
     bound = mass[eps < 0].sum() / mass.sum()
     assert 0.4 < bound < 0.6, bound
-    assert abs(sim.conservation()[0]) < 3e-3
     survives, _, _ = tde.surviving_core(last, sim.info["polytrope"].rho_c)
     assert not survives

@@ -180,9 +180,11 @@ SCHEMA = {
                            "point_mass, kick otherwise"),
         "orbit_factor": Field("float", 1e-3, above=0.0,
                               doc="orbit = kick: dt <= this x sqrt(r^3 / (G M_hole))"),
-        "kepler_orbit_factor": Field("float", 0.003, above=0.0,
-                                     doc="orbit = kepler: dt <= this x sqrt(r^3 / (G M_hole)), which bounds the "
-                                         "split's error (the hole's tidal field against the kicks)"),
+        "kepler_orbit_factor": Field("float", 0.1, above=0.0,
+                                     doc="orbit = kepler: dt <= this x sqrt(r^3 / (G M_hole)), a safety bound on the "
+                                         "split's error (the tidal field's change across a kick); at 0.1 it binds "
+                                         "only near the pericentre of deep encounters, and the star's own criteria "
+                                         "set the steps"),
         "conserve_momentum": Field("bool", True,
                                    doc="orbit = kepler: whenever every particle's step ends together, remove the "
                                        "net impulse self-gravity and pressure gave since the last such moment (the "
