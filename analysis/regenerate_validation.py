@@ -27,6 +27,7 @@ COMMANDS = {
                "--docs"]],
     "tde": [[PY, "-m", "treesph", "run", "runs/tde.toml", "--out", "out/tde"],
             [PY, "analysis/tde.py", "out/tde", "--docs"],
+            [PY, "analysis/tde.py", "--cost", "--docs"],
             [PY, "analysis/tde.py", "--scan", "--betas", "0.6", "0.8", "0.9", "1.0", "1.5", "1.75", "2.0", "3.0",
              "--docs"],
             [PY, "analysis/tde.py", "--resolution", "500", "1000", "2000", "4000", "--docs"]],

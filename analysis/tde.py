@@ -264,6 +264,34 @@ def scan(betas, polytropes, n, out):
     return rows, critical
 
 
+def cost(n, end, out):
+    """Particle updates and steps of the encounter (runs/tde.toml from t = 0 to `end`) against the
+    same kind of relaxed star left alone for the same time (runs/star_stability.toml with the
+    encounter's kernel and viscosity), and the encounter's updates per time bin."""
+    from treesph.simulation import Simulation
+
+    rows = []
+    for label, scene, sets in (
+            ("encounter (runs/tde.toml)", "tde.toml", []),
+            ("the star alone (runs/star_stability.toml)", "star_stability.toml",
+             ["hydro.kernel=wendland_c2", "viscosity.balsara=true"])):
+        sim = Simulation.from_scene(ROOT / "runs" / scene, quiet=True, overwrite=True,
+                                    sets=[f"initial_conditions.n_particles={n}", f"run.end_time={end}",
+                                          "run.output_interval=1.0",
+                                          f"initial_conditions.star_cache={pathlib.Path(out) / 'stars_cost'}", *sets],
+                                    run={"output_dir": str(pathlib.Path(out) / f"cost_{scene[:-5]}")})
+        sim.initialise()
+        steps0, t0 = sim.step_number, time.perf_counter()
+        sim.run()
+        rows.append({"run": label, "particles": sim.particles.n, "steps": sim.step_number - steps0,
+                     "updates": sim.updates, "wall_s": time.perf_counter() - t0})
+        print(f"{label}: {rows[-1]['steps']} steps, {rows[-1]['updates']:.3g} updates, {rows[-1]['wall_s']:.1f} s",
+              flush=True)
+    rows[0]["ratio"] = rows[0]["updates"] / rows[1]["updates"]
+    rows[1]["ratio"] = 1.0
+    return rows
+
+
 def resolution(sizes, out, beta=1.0):
     """Delta M / M and the dM/deps width at beta (n = 1.5) against N and wall time (relaxation included)."""
     from treesph.simulation import Simulation
@@ -327,10 +355,22 @@ def main():
     parser.add_argument("--polytropes", type=float, nargs="+", default=[1.5, 3.0])
     parser.add_argument("--n", type=int, default=1000)
     parser.add_argument("--resolution", type=int, nargs="*", help="particle numbers of a beta = 1 resolution study")
+    parser.add_argument("--cost", action="store_true",
+                        help="updates of the encounter (t = 0..5) against the star left alone (--n, default 2000)")
     parser.add_argument("--out", default=str(ROOT / "analysis" / "out"))
     parser.add_argument("--docs", action="store_true", help="write the result to docs/validation/tde.md")
     args = parser.parse_args()
-    if args.resolution:
+    if args.cost:
+        n = 2000 if args.n == 1000 else args.n
+        rows = cost(n, 5.0, args.out)
+        section = ("Cost against the star alone", (
+            f"{n} particles from t = 0 to 5 (pericentre at 3.33): the encounter's particle updates against the same "
+            "relaxed star left alone for the same time (the issue's target: at most 2.5×); wall time on one core "
+            "after the star's relaxation.\n\n" + _table(rows, [
+                ("run", "run"), ("particles", "particles"), ("steps", "steps"), ("updates", "particle updates"),
+                ("ratio", "updates / the star alone's"), ("wall_s", "wall [s]")],
+                {"updates": ".3g", "ratio": ".2f", "wall_s": ".1f"})))
+    elif args.resolution:
         rows = resolution(args.resolution, args.out)
         section = ("Resolution study", "β = 1, n = 1.5 (γ = 5/3), 10 time units after pericentre; wall time on one core "
                    "including the star's relaxation:\n\n" + _table(rows, [
