@@ -273,22 +273,25 @@ def cost(n, end, out):
     rows = []
     for label, scene, sets in (
             ("encounter (runs/tde.toml)", "tde.toml", []),
+            ("encounter, no momentum bookkeeping", "tde.toml", ["integrator.conserve_momentum=false"]),
             ("the star alone (runs/star_stability.toml)", "star_stability.toml",
              ["hydro.kernel=wendland_c2", "viscosity.balsara=true"])):
         sim = Simulation.from_scene(ROOT / "runs" / scene, quiet=True, overwrite=True,
                                     sets=[f"initial_conditions.n_particles={n}", f"run.end_time={end}",
                                           "run.output_interval=1.0",
                                           f"initial_conditions.star_cache={pathlib.Path(out) / 'stars_cost'}", *sets],
-                                    run={"output_dir": str(pathlib.Path(out) / f"cost_{scene[:-5]}")})
+                                    run={"output_dir": str(pathlib.Path(out) / f"cost_{len(rows)}")})
         sim.initialise()
-        steps0, t0 = sim.step_number, time.perf_counter()
-        sim.run()
+        steps0, t0, worst = sim.step_number, time.perf_counter(), 0.0
+        for t in np.arange(1.0, end + 0.5):
+            sim.run(until=float(t))
+            worst = max(worst, abs(sim.conservation()[0]))
         rows.append({"run": label, "particles": sim.particles.n, "steps": sim.step_number - steps0,
-                     "updates": sim.updates, "wall_s": time.perf_counter() - t0})
+                     "updates": sim.updates, "energy_error": worst, "wall_s": time.perf_counter() - t0})
         print(f"{label}: {rows[-1]['steps']} steps, {rows[-1]['updates']:.3g} updates, {rows[-1]['wall_s']:.1f} s",
               flush=True)
-    rows[0]["ratio"] = rows[0]["updates"] / rows[1]["updates"]
-    rows[1]["ratio"] = 1.0
+    for row in rows:
+        row["ratio"] = row["updates"] / rows[-1]["updates"]
     return rows
 
 
@@ -365,11 +368,13 @@ def main():
         rows = cost(n, 5.0, args.out)
         section = ("Cost against the star alone", (
             f"{n} particles from t = 0 to 5 (pericentre at 3.33): the encounter's particle updates against the same "
-            "relaxed star left alone for the same time (the issue's target: at most 2.5×); wall time on one core "
-            "after the star's relaxation.\n\n" + _table(rows, [
+            "relaxed star left alone for the same time (the issue's target: at most 2.5×), and the largest energy "
+            "error |E/E0 − 1| at the outputs (t = 1, 2, ...), with and without the Kepler split's momentum "
+            "bookkeeping (`integrator.conserve_momentum`); wall time on one core after the star's relaxation.\n\n"
+            + _table(rows, [
                 ("run", "run"), ("particles", "particles"), ("steps", "steps"), ("updates", "particle updates"),
-                ("ratio", "updates / the star alone's"), ("wall_s", "wall [s]")],
-                {"updates": ".3g", "ratio": ".2f", "wall_s": ".1f"})))
+                ("ratio", "updates / the star alone's"), ("energy_error", "max |dE/E|"), ("wall_s", "wall [s]")],
+                {"updates": ".3g", "ratio": ".2f", "energy_error": ".1e", "wall_s": ".1f"})))
     elif args.resolution:
         rows = resolution(args.resolution, args.out)
         section = ("Resolution study", "β = 1, n = 1.5 (γ = 5/3), 10 time units after pericentre; wall time on one core "
