@@ -373,7 +373,7 @@ def main():
             "bookkeeping (`integrator.conserve_momentum`); wall time on one core after the star's relaxation.\n\n"
             + _table(rows, [
                 ("run", "run"), ("particles", "particles"), ("steps", "steps"), ("updates", "particle updates"),
-                ("ratio", "updates / the star alone's"), ("energy_error", "max |dE/E|"), ("wall_s", "wall [s]")],
+                ("ratio", "updates / the star alone's"), ("energy_error", "largest dE/E (abs)"), ("wall_s", "wall [s]")],
                 {"updates": ".3g", "ratio": ".2f", "energy_error": ".1e", "wall_s": ".1f"})))
     elif args.resolution:
         rows = resolution(args.resolution, args.out)
@@ -404,7 +404,7 @@ def main():
                 ("bound_to_hole", "bound to the hole"), ("spread_over_frozen_in", "dM/dε std / ΔE"),
                 ("fallback_slope", "fallback late slope (−5/3)"),
                 ("rebound_vs_kepler_median", "REBOUND returns vs Kepler (median)"),
-                ("energy_error", "energy error / |E0|"), ("remnant_change", "ΔM/M change, last 10 t_dyn")],
+                ("energy_error", "final energy error / abs(E0)"), ("remnant_change", "ΔM/M change, last 10 t_dyn")],
                 {"disruption_time": ".3g", "mass_lost": ".3f", "bound_to_hole": ".3f",
                  "spread_over_frozen_in": ".3f", "fallback_slope": ".2f", "rebound_vs_kepler_median": ".1e",
                  "energy_error": ".1e", "remnant_change": "+.3f"})
