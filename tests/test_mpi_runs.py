@@ -165,8 +165,8 @@ def test_tidal_disruption_two_ranks_match_one(tmp_path):
 
 
 def test_cold_star_cache_is_filled_once_by_rank_zero(tmp_path):
-    """With an empty cache, rank 0 relaxes the star while rank 1 waits; both then build from the
-    one cached file, and the run equals a serial one from the same cache."""
+    """With an empty cache, both ranks relax the star together and rank 0 writes it once; both then
+    build from the one cached file, and the run equals a serial one from the same cache."""
     cache = tmp_path / "stars"
     sets = ["initial_conditions.n_particles=300", f"initial_conditions.star_cache={cache}",
             "initial_conditions.relax_time=1.0", "run.end_time=1.0", "run.output_interval=1.0"]

@@ -115,9 +115,7 @@ class Simulation:
         notes = prepare_directory(scene, comm, overwrite=overwrite)    # before any initial condition is built
         generator = GENERATORS[scene["scene"]["initial_conditions"]]
         if hasattr(generator, "prepare"):
-            # one-off work the build needs (a relaxed star in the cache): rank 0 does it first
-            comm.on_root_first(lambda: generator.prepare(scene),
-                               f"preparing initial_conditions = {scene['scene']['initial_conditions']!r}")
+            generator.prepare(scene, comm)      # one-off work the build needs (a relaxed star), collective
         particles, periods, info = generator.build(scene)
         sim = cls(scene, comm.share(particles), periods, info, quiet=quiet, comm=comm, output_checked=True)
         sim._notes(notes)

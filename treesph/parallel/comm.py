@@ -112,22 +112,6 @@ class Communicator:
         if message:
             raise error(message)
 
-    def on_root_first(self, work, what):
-        """Run `work()` on rank 0 while the others wait (one-off work every rank then reads, e.g. a
-        cache file); a failure there raises RunError on every rank (on one rank: the error itself)."""
-        if self.raw is None:
-            work()
-            return
-        error = None
-        if self.rank == 0:
-            try:
-                work()
-            except Exception as exc:          # handed to every rank, raised everywhere below
-                error = f"{type(exc).__name__}: {exc}"
-        error = self.bcast(error, root=0)
-        if error is not None:
-            raise RunError(f"{what} failed on rank 0: {error}")
-
     def share(self, particles):
         """This rank's share of a particle set every rank built whole (by ID, round robin); the
         first tree build then moves particles to their domains."""

@@ -26,6 +26,7 @@ import tempfile
 
 import numpy as np
 
+from treesph.errors import RunError
 from treesph.schema import Field, SceneError
 from treesph.exact.lane_emden import Polytrope
 from treesph.particles import GAS, ParticleSet
@@ -152,34 +153,60 @@ def relaxation_scene(scene, index, mass, radius, n_particles, relax_time, stop_r
 
 
 def relaxed_star(scene, index, mass, radius, n_particles, relax_time, stop_ratio, cache, seed=1, method="damping",
-                 timestep="global"):
-    """Path of the relaxed star's snapshot, relaxing (and caching) it if needed."""
+                 timestep="global", comm=None):
+    """Path of the relaxed star's snapshot, relaxing (and caching) it if needed.
+
+    With a communicator the relaxation is a run on all its ranks (collective: every rank calls
+    this); rank 0 checks the cache and writes the relaxed star into it."""
     from treesph.config import validate_scene
+    from treesph.parallel.comm import communicator
     from treesph.simulation import Simulation
 
+    comm = communicator(comm)
     raw = relaxation_scene(scene, index, mass, radius, n_particles, relax_time, stop_ratio, seed, method, timestep)
     key = hashlib.sha1(json.dumps(raw, sort_keys=True, default=str).encode()).hexdigest()[:12]
     cache = pathlib.Path(cache)
     path = cache / f"star_{key}.hdf5"
+    work, error = None, None
+    if comm.rank == 0:
+        try:
+            work = _claim(path, raw)
+        except OSError as exc:
+            error = f"the star cache {cache} cannot be used: {exc}"
+    work, error = comm.bcast((work, error), root=0)
+    if error is not None:
+        raise RunError(error)
+    if work is None:
+        return path
+    try:
+        raw["run"]["output_dir"] = work
+        sim = Simulation.from_config(validate_scene(raw, "relaxation of the star"), quiet=True, comm=comm)
+        sim.run()
+        if comm.rank == 0:
+            last = sorted(pathlib.Path(work).glob("snapshot_*.hdf5"))[-1]
+            staged = pathlib.Path(work) / "relaxed.hdf5"
+            shutil.copyfile(last, staged)
+            os.replace(staged, path)          # atomic: a concurrent builder finds a whole file or none
+        comm.barrier()                        # every rank reads the cached file next
+    finally:
+        if comm.rank == 0:
+            shutil.rmtree(work, ignore_errors=True)
+    return path
+
+
+def _claim(path, raw):
+    """None if `path` holds this star already, else a new scratch directory to relax it in (a damaged
+    or swapped cache file is moved aside, not deleted: it may be someone's)."""
     if path.exists():
         problem = cache_problem(path, raw)
         if problem is None:
-            return path
-        # a damaged or swapped cache file is moved aside (not deleted: it may be someone's) and rebuilt
+            return None
         aside = path.with_name(path.name + ".rejected")
         os.replace(path, aside)
         print(f"treesph: the cached star {path} {problem}; moved it to {aside.name} and relaxing the star again",
               flush=True)
-    cache.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=cache) as tmp:
-        raw["run"]["output_dir"] = tmp
-        sim = Simulation.from_config(validate_scene(raw, "relaxation of the star"), quiet=True)
-        sim.run()
-        last = sorted(pathlib.Path(tmp).glob("snapshot_*.hdf5"))[-1]
-        staged = pathlib.Path(tmp) / "relaxed.hdf5"
-        shutil.copyfile(last, staged)
-        os.replace(staged, path)          # atomic: a concurrent builder finds a whole file or none
-    return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return tempfile.mkdtemp(dir=path.parent, prefix="tmp")
 
 
 def cache_problem(path, raw):
@@ -220,12 +247,13 @@ def load_relaxed(path):
     return p
 
 
-def prepare(scene):
-    """Under MPI, rank 0 relaxes (and caches) the star before the others read it."""
+def prepare(scene, comm):
+    """Relax (and cache) the star before the build reads it: a run on all ranks (collective)."""
     ic = scene["initial_conditions"]
     if ic["relaxed"]:
         relaxed_star(scene, ic["polytropic_index"], ic["mass"], ic["radius"], ic["n_particles"], ic["relax_time"],
-                     ic["relax_stop_ratio"], ic["star_cache"], ic["seed"], ic["relax_method"], ic["relax_timestep"])
+                     ic["relax_stop_ratio"], ic["star_cache"], ic["seed"], ic["relax_method"], ic["relax_timestep"],
+                     comm=comm)
 
 
 def build(scene):

@@ -74,12 +74,12 @@ def check(scene):
     star.resolve_softening(scene, ic["polytropic_index"], ic["star_mass"], ic["star_radius"], ic["n_particles"])
 
 
-def relaxed_star(scene):
-    """Path of this encounter's relaxed star (relaxed and cached on first use)."""
+def relaxed_star(scene, comm=None):
+    """Path of this encounter's relaxed star (relaxed and cached on first use; collective with comm)."""
     ic = scene["initial_conditions"]
     return star.relaxed_star(scene, ic["polytropic_index"], ic["star_mass"], ic["star_radius"], ic["n_particles"],
                              ic["relax_time"], ic["relax_stop_ratio"], ic["star_cache"], method=ic["relax_method"],
-                             timestep=ic["relax_timestep"])
+                             timestep=ic["relax_timestep"], comm=comm)
 
 
 def orbit_state(GM, r_p, e, r0):
@@ -100,9 +100,9 @@ def orbit_state(GM, r_p, e, r0):
     return pos, vel, float(t_peri)
 
 
-def prepare(scene):
-    """Under MPI, rank 0 relaxes (and caches) the star before the others read it."""
-    relaxed_star(scene)
+def prepare(scene, comm):
+    """Relax (and cache) the star before the build reads it: a run on all ranks (collective)."""
+    relaxed_star(scene, comm)
 
 
 def build(scene):
