@@ -188,3 +188,38 @@ def test_the_relaxed_star_has_no_merged_pairs(tmp_path, cache):
     # the closest pair lies at a good fraction of h: measured 0.34 h at 500 particles with the shipped
     # softening (gravity.softening_per_h = 0.7), 8e-5 h with softening = 0.01
     assert (nearest / p.h).min() > 0.2, (nearest / p.h).min()
+
+
+def test_self_bound_iteration_on_a_whole_and_a_dispersed_star(tmp_path, cache):
+    """The remnant iteration finds the relaxed star whole, and nothing of the same star blown apart
+    by hand (every particle sent outwards at twice its escape speed from the centre); against the
+    potential by direct summation."""
+    from treesph.gravity import direct_gravity
+
+    sim = encounter(tmp_path, cache, 1.0, 3.0, 0.1, 0.1)
+    p, G, eps = sim.particles, sim.scene["gravity"]["G"], sim.scene["gravity"]["softening"]
+    _, phi = direct_gravity(p.pos, p.mass, softening=eps, G=G)
+    bound, centre, _ = tde.remnant_of(p.pos, p.vel, p.mass, phi, eps, G)
+    assert p.mass[bound].sum() / p.mass.sum() >= 0.99
+    assert np.linalg.norm(centre - np.average(p.pos, axis=0, weights=p.mass)) < 1e-3
+    com = np.average(p.pos, axis=0, weights=p.mass)
+    outward = (p.pos - com) / np.linalg.norm(p.pos - com, axis=1)[:, None]
+    speed = 2.0 * np.sqrt(-2.0 * phi)
+    bound, centre, _ = tde.remnant_of(p.pos, p.vel + speed[:, None] * outward, p.mass, phi, eps, G)
+    assert not bound.any() and centre is None
+
+
+def test_a_wide_passage_conserves_energy(tmp_path, cache):
+    """A relaxed star on a parabolic orbit with beta = 0.1 (pericentre 10 r_t = 1000, passage time
+    sqrt(r_p^3 / G M) = 32) from 12 r_t to a passage time beyond pericentre, the Kepler split on
+    individual steps: energy to 1e-3 of |E0| (the star's binding energy dominates E0); measured
+    1.8e-5 over 55 time units at 500 particles."""
+    t_peri = tde.orbit_state(1e6, 1000.0, 1.0, 1200.0)[2]
+    end = float(5.0 * np.ceil((t_peri + 32.0) / 5.0))
+    sim = encounter(tmp_path, cache, 0.1, 12.0, end, 5.0)
+    worst = 0.0
+    for t in np.arange(5.0, end + 1.0, 5.0):
+        sim.run(until=float(t))
+        worst = max(worst, abs(sim.conservation()[0]))
+    assert len(np.unique(sim.particles.bin)) > 1
+    assert worst < 1e-3, worst
