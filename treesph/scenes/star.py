@@ -81,7 +81,6 @@ def resolve_softening(scene, index, mass, radius, n_particles):
     fraction = scene["gravity"]["softening_per_h"]
     if fraction <= 0.0:
         return
-    from treesph.exact.lane_emden import Polytrope
     from treesph.hydro.kernel_table import DEFAULT_ETA
 
     eta = scene["hydro"]["eta"] or DEFAULT_ETA[scene["hydro"]["kernel"]]
@@ -171,8 +170,8 @@ def relaxed_star(scene, index, mass, radius, n_particles, relax_time, stop_ratio
     if comm.rank == 0:
         try:
             work = _claim(path, raw)
-        except OSError as exc:
-            error = f"the star cache {cache} cannot be used: {exc}"
+        except Exception as exc:  # noqa: BLE001 - handed to every rank (the others wait in bcast)
+            error = f"the star cache {cache} cannot be used: {type(exc).__name__}: {exc}"
     work, error = comm.bcast((work, error), root=0)
     if error is not None:
         raise RunError(error)
