@@ -135,10 +135,11 @@ SCHEMA = {
                            doc="sw: error bound per interaction, relative to each particle's last |a|"),
         "softening": Field("float", 0.0, minimum=0.0, doc="Plummer-equivalent eps"),
         "softening_per_h": Field("float", 0.0, minimum=0.0,
-                                 doc="stars and encounters: > 0 sets softening to this fraction of the smoothing "
-                                     "length at the polytrope's centre, eta (m / rho_c)^(1/3), at the run's "
-                                     "resolution (fixed for the run); a softening far below h lets close pairs "
-                                     "bind by gravity where pressure cannot part them"),
+                                 doc="stars and encounters: > 0 and softening = 0 sets softening to this fraction "
+                                     "of the smoothing length at the polytrope's centre, eta (m / rho_c)^(1/3), at "
+                                     "the run's resolution (fixed for the run; an explicit softening wins); a "
+                                     "softening far below h lets close pairs bind by gravity where pressure "
+                                     "cannot part them"),
         "G": Field("float", 1.0, above=0.0, doc="gravitational constant in code units (comoving runs: from the units)"),
     },
     "external": {

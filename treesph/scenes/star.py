@@ -79,8 +79,8 @@ def resolve_softening(scene, index, mass, radius, n_particles):
     star scenes: the softening kernel's support 2.8 eps as wide as the SPH kernel's 2 h) none
     at 500 and 2000 particles."""
     fraction = scene["gravity"]["softening_per_h"]
-    if fraction <= 0.0:
-        return
+    if fraction <= 0.0 or scene["gravity"]["softening"] > 0.0:
+        return                  # an explicit softening (or a restart's resolved one) is kept as given
     from treesph.hydro.kernel_table import DEFAULT_ETA
 
     eta = scene["hydro"]["eta"] or DEFAULT_ETA[scene["hydro"]["kernel"]]
@@ -152,11 +152,14 @@ def relaxation_scene(scene, index, mass, radius, n_particles, relax_time, stop_r
 
 
 def relaxed_star(scene, index, mass, radius, n_particles, relax_time, stop_ratio, cache, seed=1, method="damping",
-                 timestep="global", comm=None):
-    """Path of the relaxed star's snapshot, relaxing (and caching) it if needed.
+                 timestep="global", comm=None, claim=True):
+    """Path of the relaxed star's snapshot, relaxing (and caching) it if needed (claim = False: the
+    path alone, for the build after `prepare` filled the cache).
 
     With a communicator the relaxation is a run on all its ranks (collective: every rank calls
-    this); rank 0 checks the cache and writes the relaxed star into it."""
+    this); rank 0 checks the cache and writes the relaxed star into it.  A star relaxed on several
+    ranks differs from a serial relaxation by round-off (sums in another order): the cache keeps
+    whichever run filled it first."""
     from treesph.config import validate_scene
     from treesph.parallel.comm import communicator
     from treesph.simulation import Simulation
@@ -166,6 +169,8 @@ def relaxed_star(scene, index, mass, radius, n_particles, relax_time, stop_ratio
     key = hashlib.sha1(json.dumps(raw, sort_keys=True, default=str).encode()).hexdigest()[:12]
     cache = pathlib.Path(cache)
     path = cache / f"star_{key}.hdf5"
+    if not claim:
+        return path
     work, error = None, None
     if comm.rank == 0:
         try:
@@ -179,14 +184,22 @@ def relaxed_star(scene, index, mass, radius, n_particles, relax_time, stop_ratio
         return path
     try:
         raw["run"]["output_dir"] = work
-        sim = Simulation.from_config(validate_scene(raw, "relaxation of the star"), quiet=True, comm=comm)
-        sim.run()
+        relaxation, message = None, None
+        try:                                  # per node (its free memory): every rank learns of a refusal
+            relaxation = validate_scene(raw, "relaxation of the star")
+        except SceneError as exc:
+            message = str(exc)
+        comm.raise_if_any(message, SceneError)
+        Simulation.from_config(relaxation, quiet=True, comm=comm).run()
         if comm.rank == 0:
-            last = sorted(pathlib.Path(work).glob("snapshot_*.hdf5"))[-1]
-            staged = pathlib.Path(work) / "relaxed.hdf5"
-            shutil.copyfile(last, staged)
-            os.replace(staged, path)          # atomic: a concurrent builder finds a whole file or none
-        comm.barrier()                        # every rank reads the cached file next
+            try:
+                last = max(pathlib.Path(work).glob("snapshot_*.hdf5"))
+                staged = pathlib.Path(work) / "relaxed.hdf5"
+                shutil.copyfile(last, staged)
+                os.replace(staged, path)      # atomic: a concurrent builder finds a whole file or none
+            except (OSError, ValueError) as exc:
+                message = f"writing the relaxed star to {path} failed: {exc}"
+        comm.raise_if_any(message)            # and every rank reads the cached file next
     finally:
         if comm.rank == 0:
             shutil.rmtree(work, ignore_errors=True)
@@ -263,7 +276,7 @@ def build(scene):
         info["relaxed_star"] = str(relaxed_star(scene, ic["polytropic_index"], ic["mass"], ic["radius"],
                                                 ic["n_particles"], ic["relax_time"], ic["relax_stop_ratio"],
                                                 ic["star_cache"], ic["seed"], ic["relax_method"],
-                                                ic["relax_timestep"]))
+                                                ic["relax_timestep"], claim=False))
         return load_relaxed(info["relaxed_star"]), np.full(3, np.inf), info
     pos = unit_sphere(ic["n_particles"], ic["start"], ic["seed"])
     r0 = np.linalg.norm(pos, axis=1)

@@ -74,12 +74,13 @@ def check(scene):
     star.resolve_softening(scene, ic["polytropic_index"], ic["star_mass"], ic["star_radius"], ic["n_particles"])
 
 
-def relaxed_star(scene, comm=None):
-    """Path of this encounter's relaxed star (relaxed and cached on first use; collective with comm)."""
+def relaxed_star(scene, comm=None, claim=True):
+    """Path of this encounter's relaxed star (relaxed and cached on first use; collective with comm;
+    claim = False: the path alone)."""
     ic = scene["initial_conditions"]
     return star.relaxed_star(scene, ic["polytropic_index"], ic["star_mass"], ic["star_radius"], ic["n_particles"],
                              ic["relax_time"], ic["relax_stop_ratio"], ic["star_cache"], method=ic["relax_method"],
-                             timestep=ic["relax_timestep"], comm=comm)
+                             timestep=ic["relax_timestep"], comm=comm, claim=claim)
 
 
 def orbit_state(GM, r_p, e, r0):
@@ -107,7 +108,7 @@ def prepare(scene, comm):
 
 def build(scene):
     ic = scene["initial_conditions"]
-    p = star.load_relaxed(relaxed_star(scene))
+    p = star.load_relaxed(relaxed_star(scene, claim=False))
     M_bh = scene["external"]["mass"]
     G = scene["gravity"]["G"]
     r_t = ic["star_radius"] * (M_bh / ic["star_mass"]) ** (1.0 / 3.0)
@@ -118,7 +119,7 @@ def build(scene):
     polytrope = Polytrope(ic["polytropic_index"], ic["star_mass"], ic["star_radius"], G)
     info = {"tidal_radius": r_t, "pericentre": r_p, "pericentre_time": t_peri, "polytrope": polytrope,
             "dynamical_time": polytrope.dynamical_time, "orbit_start": (pos, vel),
-            "energy_spread": G * M_bh * ic["star_radius"] / r_t ** 2, "relaxed_star": str(relaxed_star(scene))}
+            "energy_spread": G * M_bh * ic["star_radius"] / r_t ** 2, "relaxed_star": str(relaxed_star(scene, claim=False))}
     return p, np.full(3, np.inf), info
 
 
