@@ -182,3 +182,33 @@ def test_cold_star_cache_is_filled_once_by_rank_zero(tmp_path):
     diff = max_relative_difference(a, b)
     for name in PRIMARY:
         assert diff[name] < 1e-10, (name, diff[name])
+
+
+def test_kepler_split_checkpoint_resumes_bit_for_bit_on_two_ranks(tmp_path):
+    """A checkpoint between outputs of a Kepler-split run on individual steps carries each rank's
+    open impulse of the momentum bookkeeping: the 2-rank restart equals the straight 2-rank run."""
+    import pathlib
+    import subprocess
+    import sys
+
+    import h5py
+    from mpi_helpers import mpiexec
+
+    sets = ["--set", "initial_conditions.n_particles=500", "--set", f"initial_conditions.star_cache={tmp_path / 'stars'}",
+            "--set", "external.kind=point_mass", "--set", "external.mass=1e-3", "--set", "external.position=[1e4, 0, 0]",
+            "--set", "integrator.orbit=kepler", "--set", "run.end_time=2.0", "--set", "run.output_interval=1.0"]
+    ranks = [mpiexec(), "-n", "2", sys.executable, "-m", "treesph", "run"]
+    straight = subprocess.run(ranks + [str(RUNS / "star_stability.toml"), "--out", str(tmp_path / "straight"), *sets],
+                              check=False, capture_output=True, text=True, timeout=600)
+    assert straight.returncode == 0, straight.stderr
+    res = run_mpi([pathlib.Path(__file__).parent / "mpi" / "checkpoint_midway.py", "star_stability.toml",
+                   tmp_path / "run", 1.37, *sets])
+    assert res.returncode == 0, res.stderr
+    checkpoint = json_lines(res.stdout)[0]["checkpoint"]
+    with h5py.File(checkpoint) as f:
+        assert np.asarray(f["Header"].attrs["treesph_open_impulse"]).shape == (2, 3)
+    res = subprocess.run(ranks + ["--restart", checkpoint], check=False, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    a = load(tmp_path / "straight" / "snapshot_0002.hdf5").raw
+    b = load(tmp_path / "run" / "snapshot_0002.hdf5").raw
+    assert [name for name in a if not np.array_equal(a[name], b[name])] == []

@@ -134,8 +134,9 @@ class SnapshotOutput:
                   "reference_momentum": np.asarray(sim.reference["momentum"], dtype=np.float64)}
         header.update(sim.tree.snapshot_header(checkpoint))
         if checkpoint and stepper.conserve_momentum:
-            # the kicks' impulse since the last synchronisation (an output is one: zero there)
-            header["open_impulse"] = np.asarray(self.comm.sum(stepper.impulse), dtype=np.float64)
+            # each rank's impulse of the kicks since the last synchronisation (an output is one: zero
+            # there), row by rank, so a restart on as many ranks sums in the straight run's order
+            header["open_impulse"] = np.asarray(self.comm.allgather(stepper.impulse.copy()), dtype=np.float64)
         if "tree_root_lo" in header:
             p.enable("tree_key")
             p.tree_key[:] = sim.tree.build_keys()

@@ -48,7 +48,11 @@ def read_restart(path, sets, overrides, comm):
     missing = [k for k in needed if k not in snap.header]
     if missing:
         raise ValueError(f"{path}: Header lacks {', '.join(missing)}: a restart needs a snapshot treesph wrote")
-    raw = apply_overrides(json.loads(json.dumps(snap.scene)), sets, overrides)
+    stored = json.loads(json.dumps(snap.scene))
+    if "conserve_momentum" not in stored.get("integrator", {}):
+        # written before the Kepler split's momentum bookkeeping existed: continue without it
+        stored.setdefault("integrator", {})["conserve_momentum"] = False
+    raw = apply_overrides(stored, sets, overrides)
     scene = validate_scene(raw, str(path), default_name=snap.scene["scene"]["name"])
     before, after = _flatten(snap.scene), _flatten(scene)
     changed = sorted(key for key in before if key in after and before[key] != after[key]
@@ -118,9 +122,14 @@ def check_restart(sim, snap):
         raise ValueError("the output interval or max time step changed since the snapshot was written; "
                          "a restart must keep the timeline (run.output_interval, integrator.max_timestep)")
     sim.tree.restore(snap, sim.state)
-    if "treesph_open_impulse" in snap.header and sim.comm.rank == 0:
-        # a checkpoint's open impulse of the momentum bookkeeping (a sum over ranks: on one rank)
-        sim.stepper.impulse[:] = np.asarray(snap.header["treesph_open_impulse"], dtype=np.float64)
+    if "treesph_open_impulse" in snap.header:
+        # a checkpoint's open impulse of the momentum bookkeeping, a row per rank: each rank its own
+        # on as many ranks as wrote it (bit for bit), else the whole sum on rank 0
+        rows = np.asarray(snap.header["treesph_open_impulse"], dtype=np.float64).reshape(-1, 3)
+        if len(rows) == sim.comm.size:
+            sim.stepper.impulse[:] = rows[sim.comm.rank]
+        elif sim.comm.rank == 0:
+            sim.stepper.impulse[:] = rows.sum(axis=0)
     for component in sim.components:
         if hasattr(component, "restore"):
             component.restore(snap)
