@@ -45,7 +45,10 @@ def run(cmd, cwd, timeout=300):
         out, err = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
-        proc.communicate()
+        try:
+            proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:       # children in groups of their own still hold the pipes
+            proc.kill()
         return {"code": None, "out": "", "err": "timeout", "wall": time.perf_counter() - t0}
     return {"code": proc.returncode, "out": out, "err": err, "wall": time.perf_counter() - t0}
 
@@ -66,7 +69,7 @@ def expect_error(res, *needles):
     text = res["out"] + res["err"]
     if res["code"] is None:
         return "BAD: hangs"
-    if res["code"] < 0 or res["code"] > 128:
+    if res["code"] < 0 or res["code"] >= 128:
         return f"BAD: killed by a signal (exit {res['code']})"
     if "Traceback" in text:
         return "BAD: traceback"
@@ -446,7 +449,8 @@ def sigkill_at_random_points_during_writes(d, kills=12, seed=2026):
     if during_write == 0:
         return "BAD: no kill landed during a write (the test did not test it)"
     final = max((d / "a").glob("snapshot_*.hdf5")).name
-    res = run(cmd, d, timeout=600)
+    # the last kill may land after the final snapshot was written: then there is nothing to finish
+    res = run(cmd, d, timeout=600) if not (out / final).exists() else {"code": 0, "out": "", "err": ""}
     return (expect_ok(res, lambda: same_particles(d / "a" / final, out / final)),
             f"{killed} kills, {during_write} while a snapshot was being written")
 
