@@ -260,6 +260,8 @@ def validate_scene(raw, source="scene", default_name="scene"):
         raise SceneError(f"{source}: scene.initial_conditions = {name!r} is not allowed; choose one of "
                          f"{', '.join(repr(g) for g in sorted(GENERATORS))}")
     generator = GENERATORS[name]
+    if scene["hydro"]["eta"] == 0.0:          # before the generators' checks, which may size h from it
+        scene["hydro"]["eta"] = DEFAULT_ETA[scene["hydro"]["kernel"]]
     try:
         if scene["units"]["system"] == "solar":
             _solar_units(scene)       # first: the generators' checks may need c or the time unit
@@ -275,8 +277,6 @@ def validate_scene(raw, source="scene", default_name="scene"):
         raise SceneError(f"{source}: {exc}") from None
     if not scene["scene"]["name"]:
         scene["scene"]["name"] = default_name
-    if scene["hydro"]["eta"] == 0.0:
-        scene["hydro"]["eta"] = DEFAULT_ETA[scene["hydro"]["kernel"]]
     hydro = scene["hydro"]
     if scene["physics"]["hydro"] in ("asph", "tensor") and (hydro["symmetrisation"] == "difference"
                                                           or hydro["smoothing"] == "fixed"):

@@ -81,11 +81,8 @@ def resolve_softening(scene, index, mass, radius, n_particles):
     fraction = scene["gravity"]["softening_per_h"]
     if fraction <= 0.0 or scene["gravity"]["softening"] > 0.0:
         return                  # an explicit softening (or a restart's resolved one) is kept as given
-    from treesph.hydro.kernel_table import DEFAULT_ETA
-
-    eta = scene["hydro"]["eta"] or DEFAULT_ETA[scene["hydro"]["kernel"]]
     rho_c = Polytrope(index, mass, radius, scene["gravity"]["G"]).rho_c
-    scene["gravity"]["softening"] = float(fraction * eta * (mass / n_particles / rho_c) ** (1.0 / 3.0))
+    scene["gravity"]["softening"] = float(fraction * scene["hydro"]["eta"] * (mass / n_particles / rho_c) ** (1.0 / 3.0))
 
 
 def check(scene):
