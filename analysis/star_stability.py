@@ -95,7 +95,6 @@ def pairing(ns, out):
     closest pairs (scipy's k-d tree) and its inner mass shell against Lane-Emden."""
     from scipy.spatial import cKDTree
 
-    from treesph.config import load_scene
     from treesph.exact.lane_emden import Polytrope
 
     results = []
@@ -110,11 +109,12 @@ def pairing(ns, out):
                             "--out", str(outdir), "--overwrite"] + [a for k in sets_n for a in ("--set", k)],
                            check=True, stdout=subprocess.DEVNULL)
             wall = time.perf_counter() - t0
-            g = load(outdir / "snapshot_0000.hdf5").raw
+            snap = load(outdir / "snapshot_0000.hdf5")
+            g, scene = snap.raw, snap.scene         # the run's own resolved softening and star
             x, m, h = (np.asarray(g[k], dtype=np.float64) for k in ("Coordinates", "Masses", "SmoothingLength"))
             nearest = cKDTree(x).query(x, 2)[0][:, 1]
-            scene = load_scene(ROOT / "runs" / "star_stability.toml", sets=sets_n)
-            star = Polytrope(1.5, 1.0, 1.0)
+            ic = scene["initial_conditions"]
+            star = Polytrope(ic["polytropic_index"], ic["mass"], ic["radius"], scene["gravity"]["G"])
             com = np.sum(m[:, None] * x, axis=0) / m.sum()
             r = np.sort(np.linalg.norm(x - com, axis=1))
             results.append({"softening": label, "n": n, "eps": scene["gravity"]["softening"],

@@ -111,20 +111,13 @@ def energy_error(snap):
     return float((e - e0) / abs(e0))
 
 
-def time_bins(snaps, t_peri, before=2.0, after=4.0):
-    """Through pericentre, at each snapshot: the fraction of the particles on each step length (the
-    steps opened at that output, StepEnd - StepBegin ticks)."""
-    rows = []
-    for path in snaps:
-        snap = load(path)
-        t = float(snap.header["Time"])
-        if not t_peri - before <= t <= t_peri + after:
-            continue
-        g = snap.raw
-        dt = (np.asarray(g["StepEnd"]) - np.asarray(g["StepBegin"])) * float(snap.header["treesph_tick"])
-        values, counts = np.unique(dt, return_counts=True)
-        rows.append({"t": t, "steps": {f"{v:.3g}": c / len(dt) for v, c in zip(values, counts)}})
-    return rows
+def step_lengths(snap):
+    """The fraction of the particles on each step length at a snapshot (the steps opened at that
+    output, StepEnd - StepBegin ticks)."""
+    g = snap.raw
+    dt = (np.asarray(g["StepEnd"]) - np.asarray(g["StepBegin"])) * float(snap.header["treesph_tick"])
+    values, counts = np.unique(dt, return_counts=True)
+    return {f"{v:.3g}": c / len(dt) for v, c in zip(values, counts)}
 
 
 def one_run(outdir, out):
@@ -137,7 +130,13 @@ def one_run(outdir, out):
     G, M_bh = scene["gravity"]["G"], scene["external"]["mass"]
     r_t = ic["star_radius"] * (M_bh / ic["star_mass"]) ** (1.0 / 3.0)
     _, _, t_peri = tde.orbit_state(G * M_bh, r_t / ic["beta"], ic["eccentricity"], ic["start_distance"] * r_t)
-    states = [star_state(load(s)) for s in snaps]
+    states, errors, bins = [], [], []
+    for path in snaps:                     # one read of each snapshot
+        snap = load(path)
+        states.append(star_state(snap))
+        errors.append(energy_error(snap))
+        if t_peri - 2.0 <= states[-1]["t"] <= t_peri + 4.0:    # through pericentre
+            bins.append({"t": states[-1]["t"], "steps": step_lengths(snap)})
     disrupted = next((s["t"] for s in states if s["total"] > 0), None)
     last = load(snaps[-1])
     eps = tde.orbital_energies(last)
@@ -163,9 +162,9 @@ def one_run(outdir, out):
               "energy_spread": spread, "frozen_in_spread": dE, "spread_over_frozen_in": spread / dE,
               "fallback_slope": slope, "rebound_returned": int(ok.sum()), "rebound_bound": int(len(idx)),
               "rebound_vs_kepler_median": agreement, "wall_rebound_s": wall_reb,
-              "energy_error": energy_error(last)}
-    result["bins"] = time_bins(snaps, t_peri)
-    result["max_energy_error"] = max(abs(energy_error(load(s))) for s in snaps)
+              "energy_error": errors[-1]}
+    result["bins"] = bins
+    result["max_energy_error"] = max(abs(e) for e in errors)
     result["steps"] = int(last.header["treesph_step"])
     history = [(s["t"], s["remnant_fraction"]) for s in states]
     final, change, converged = tde.remnant_convergence(history, float(np.sqrt(ic["star_radius"] ** 3 / (G * ic["star_mass"]))))
