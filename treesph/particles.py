@@ -105,14 +105,21 @@ class ParticleSet:
         return {name: getattr(self, name) for name in self.names}
 
     @classmethod
-    def from_fields(cls, fields, dim):
+    def from_fields(cls, fields, dim, adopt=False):
         """A ParticleSet holding the given arrays (any field not given is zero; optional
-        fields are on when given)."""
+        fields are on when given).  adopt: use the given arrays themselves where their shape and
+        dtype fit, instead of copies (the caller hands them over: a tree build's reordered fields)."""
         n = len(fields["ids"])
         p = cls(n, dim, optional=[name for name in fields if name in OPTIONAL_FIELDS])
         for name, values in fields.items():
             if name in p.names:
-                getattr(p, name)[...] = np.asarray(values).reshape(getattr(p, name).shape)
+                target = getattr(p, name)
+                values = np.asarray(values)
+                if (adopt and values.shape == target.shape and values.dtype == target.dtype
+                        and values.flags.c_contiguous):
+                    setattr(p, name, values)
+                else:
+                    target[...] = values.reshape(target.shape)
         return p
 
     def replace(self, other):

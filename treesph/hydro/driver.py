@@ -212,8 +212,13 @@ _VIEW_OUTPUTS = (("rho", ()), ("omega", ()), ("div_v", ()), ("neighbours", ()), 
 
 
 class HaloNeighbourhood:
-    """MPI: this rank's particles and halo copies of the other ranks' within reach, in one
-    key-ordered view with its own tree (collective)."""
+    """MPI: the rank's particles that can interact with its active ones, and halo copies of the
+    other ranks' within reach, in one key-ordered view with its own tree (collective).
+
+    The view holds only what the step's active particles can touch -- the active themselves,
+    the local particles within their reach (or whose own kernels reach them), and the ghosts --
+    so with individual time steps its cost (copies, the view's tree, the argsorts of the
+    keep-back) follows the active set, not the rank's particle count."""
 
     def __init__(self, comm, dim, box3):
         self.comm = comm
@@ -228,29 +233,46 @@ class HaloNeighbourhood:
 
     def density_view(self, p, scheme, active, list_radius, converged):
         from treesph.parallel.halos import Halo
+        from treesph.tree.neighbors import particles_near_boxes
 
         dtree = self.trees.distributed
         self.halo = Halo(self.comm.raw, self.trees.hot, dtree.groups, list_radius, active)
+        # the local particles the active ones can reach, and those whose kernels reach the active
+        # (the symmetric search of the halo, applied to this rank's own active groups)
+        box_lo, box_hi, reach = self.halo.own_boxes
+        near = particles_near_boxes(self.trees.hot, list_radius, box_lo, box_hi, reach, True).view(bool)
+        self.local_index = np.flatnonzero(near | active)
         ghosts = self.halo.fetch({name: getattr(p, name) for name in DENSITY_FIELDS + scheme.density_fields}
                                  | {"radius": list_radius})
         view, self.order, act = self._combined(p, scheme, ghosts, active, DENSITY_FIELDS + scheme.density_fields)
-        radius = np.concatenate([list_radius, ghosts["radius"]])[self.order]
-        conv = np.concatenate([converged, np.ones(self.halo.n_ghost, dtype=np.uint8)])[self.order]
+        # where each of the view's local particles sits in it (rows), in the order of local_index
+        self.local_rows = np.argsort(self.order)[:self.local_index.size]
+        radius = self._merge(list_radius, ghosts["radius"])
+        conv = self._merge(converged, np.ones(self.halo.n_ghost, dtype=np.uint8))
         # dark matter (local or ghost) is never an SPH neighbour
         scheme.candidates = (view.ptype == GAS).view(np.uint8) if self.mixed else None
         tree = HashedOctTree(view.pos, view.mass, self.dim, dtree.root_lo, dtree.root_size, self.box3,
                              DEFAULT_LEAF_SIZE, tiebreak=view.ids)
         return view, tree, act, radius, conv
 
+    def _merge(self, local_values, ghost_values):
+        """A per-particle array of the view: the selected local rows, then the ghosts, in view order."""
+        return np.concatenate([local_values[self.local_index], ghost_values])[self.order]
+
+    def _rows_of(self, index):
+        """The view rows of local particles `index` (all must be in the view, as the active are)."""
+        where = np.full(self.local_index.size and int(self.local_index[-1]) + 1, -1, dtype=np.int64)
+        where[self.local_index] = self.local_rows
+        return where[index]
+
     def keep_density(self, p, scheme, view, active, converged, conv):
-        local_pos = np.argsort(self.order)[:p.n]   # where each local particle sits in the combined order
-        done = active & (converged == 0)          # the particles this round iterated
-        for name in ("h", "rho", "omega", "div_v", "neighbours"):
-            getattr(p, name)[done] = getattr(view, name)[local_pos][done]
-        p.curl_v[done] = view.curl_v[local_pos][done]
-        for name in scheme.density_results:
-            getattr(p, name)[done] = getattr(view, name)[local_pos][done]
-        return conv[local_pos]
+        done = np.flatnonzero(active & (converged == 0))   # the particles this round iterated
+        rows = self._rows_of(done)
+        for name in ("h", "rho", "omega", "div_v", "neighbours", "curl_v") + tuple(scheme.density_results):
+            getattr(p, name)[done] = getattr(view, name)[rows]
+        out = converged.copy()
+        out[self.local_index] = conv[self.local_rows]
+        return out
 
     def force_view(self, p, scheme, active):
         # the force pass needs the ghosts' new densities and pressures: a second exchange
@@ -261,23 +283,25 @@ class HaloNeighbourhood:
         return view, act
 
     def keep_forces(self, p, view, active):
-        local_pos = np.argsort(self.order)[:p.n]
-        p.acc[active] = view.acc[local_pos][active]
-        p.du_dt[active] = view.du_dt[local_pos][active]
-        p.v_signal[active] = view.v_signal[local_pos][active]
+        index = np.flatnonzero(active)
+        rows = self._rows_of(index)
+        p.acc[index] = view.acc[rows]
+        p.du_dt[index] = view.du_dt[rows]
+        p.v_signal[index] = view.v_signal[rows]
 
     def _combined(self, p, scheme, ghosts, active, names, order=None):
-        """Local and ghost particles in one key-ordered view for the SPH loops (the order of a
-        previous view of the same particles may be given)."""
+        """The selected local and the ghost particles in one key-ordered view for the SPH loops
+        (the order of a previous view of the same particles may be given)."""
         from treesph.tree.keys import positions_to_keys
 
-        n_all = p.n + len(ghosts["ids"])
-        arrays = {name: np.concatenate([getattr(p, name), ghosts[name]]) for name in names}
+        n_ghost = len(ghosts["ids"])
+        n_all = self.local_index.size + n_ghost
+        arrays = {name: np.concatenate([getattr(p, name)[self.local_index], ghosts[name]]) for name in names}
         if order is None:
             dtree = self.trees.distributed
             keys = positions_to_keys(arrays["pos"], dtree.root_lo, dtree.root_size, self.dim)
             order = np.lexsort((arrays["ids"], keys))
-        view = SimpleNamespace(n=n_all, **{name: np.ascontiguousarray(v[order]) for name, v in arrays.items()})
+        view = SimpleNamespace(n=n_all, **{name: v[order] for name, v in arrays.items()})
         for name, shape in _VIEW_OUTPUTS:
             if not hasattr(view, name):
                 setattr(view, name, np.zeros((n_all,) + shape))
@@ -286,30 +310,31 @@ class HaloNeighbourhood:
                 setattr(view, name, np.zeros((n_all, 9)))
         if "rho" not in names:
             # the density pass starts from the last density (it is only a guess for h)
-            view.rho[:] = np.concatenate([p.rho, np.ones(len(ghosts["ids"]))])[order]
-        act = np.concatenate([active, np.zeros(len(ghosts["ids"]), dtype=bool)])[order].view(np.uint8)
+            view.rho[:] = np.concatenate([p.rho[self.local_index], np.ones(n_ghost)])[order]
+        act = np.concatenate([active[self.local_index], np.zeros(n_ghost, dtype=bool)])[order].view(np.uint8)
         return view, order, act
 
     def limit(self, active, bins, scheme, comm):
         """The limiter over local and ghost particles, exchanging ghost bins to the global fixed
         point (the same least fixed point the serial sweep reaches); wake-ups of ghosts go back
         to their owners.  Returns this rank's wake requests."""
-        n = len(bins)
-        where = np.argsort(self.order)
-        local_pos, ghost_pos = where[:n], where[n:]
-        act = np.zeros(len(self.order), dtype=np.uint8)
-        act[local_pos] = active
-        combined = np.empty(len(self.order), dtype=np.int16)
-        wake_c = np.empty(len(self.order), dtype=np.int16)
+        n_view = len(self.order)
+        local_rows = self.local_rows
+        ghost_rows = np.argsort(self.order)[self.local_index.size:]
+        act = np.zeros(n_view, dtype=np.uint8)
+        act[local_rows] = active[self.local_index]
+        combined = np.empty(n_view, dtype=np.int16)
+        wake_c = np.empty(n_view, dtype=np.int16)
         while True:
-            combined[local_pos] = bins
-            combined[ghost_pos] = self.halo.fetch({"bin": bins})["bin"]
+            combined[local_rows] = bins[self.local_index]
+            combined[ghost_rows] = self.halo.fetch({"bin": bins})["bin"]
             limit_bins(act, combined, scheme.offsets, scheme.index, LIMITER_LOG2_RATIO, wake_c)
-            raised = combined[local_pos]
-            changed = bool(np.any(raised != bins))
-            bins[:] = raised
+            raised = combined[local_rows]
+            changed = bool(np.any(raised != bins[self.local_index]))
+            bins[self.local_index] = raised
             if not comm.any(changed):
                 break
-        wake = wake_c[local_pos].copy()
-        return self.halo.send_back_max(wake_c[ghost_pos], wake)
-
+        # local particles outside the view are no active particle's neighbours: nothing wakes them
+        wake = np.full(len(bins), -1, dtype=np.int16)
+        wake[self.local_index] = wake_c[local_rows]
+        return self.halo.send_back_max(wake_c[ghost_rows], wake)

@@ -29,6 +29,8 @@ class Halo:
         else:
             has_active = np.zeros(0, dtype=bool)
             reach = np.zeros(0)
+        # this rank's own active groups, for the view of its local particles (hydro/driver.py)
+        self.own_boxes = (glo[has_active], ghi[has_active], reach[has_active])
         boxes_lo = mpi.allgather(comm, glo[has_active])
         boxes_hi = mpi.allgather(comm, ghi[has_active])
         boxes_reach = mpi.allgather(comm, reach[has_active])
@@ -50,11 +52,10 @@ class Halo:
         self.n_ghost = int(self.recv_counts.sum())
 
     def fetch(self, arrays):
-        """Ghost copies of the given per-particle arrays (a dict), in the receive order."""
-        out = {}
-        for name, values in arrays.items():
-            out[name], _ = mpi.alltoallv(self.comm, values[self.send_index], self.send_counts)
-        return out
+        """Ghost copies of the given per-particle arrays (a dict), in the receive order (one
+        message per rank pair for all of them)."""
+        return mpi.alltoallv_fields(self.comm, {name: values[self.send_index] for name, values in arrays.items()},
+                                    self.send_counts, self.recv_counts)
 
     def send_back_max(self, ghost_values, local_values):
         """Each ghost's value travels to its owner, which keeps the maximum with its own."""

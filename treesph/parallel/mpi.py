@@ -100,6 +100,42 @@ def alltoallv(comm, array, send_counts):
     return out, recv_counts
 
 
+@_timed
+def alltoallv_fields(comm, fields, send_counts, recv_counts=None):
+    """alltoallv of several per-row arrays at once (a dict; rows grouped by destination, as in
+    alltoallv): the rows are packed side by side into one byte buffer, so a halo exchange of
+    fifteen fields is one message per rank pair, not fifteen (each mpi4py call costs Python and
+    latency).  recv_counts may be given when the receiver already knows them (a halo's)."""
+    MPI = _mpi()
+    send_counts = np.asarray(send_counts, dtype=np.int64)
+    if recv_counts is None:
+        recv_counts = np.empty_like(send_counts)
+        comm.Alltoall(send_counts, recv_counts)
+    n_send = int(send_counts.sum())
+    layout, row_bytes = [], 0
+    for name, values in fields.items():
+        a = np.asarray(values)
+        if a.shape[0] != n_send:
+            raise ValueError(f"field {name!r} has {a.shape[0]} rows, the send counts {n_send}")
+        width = a.dtype.itemsize * (int(np.prod(a.shape[1:], dtype=np.int64)) if a.ndim > 1 else 1)
+        layout.append((name, a, row_bytes, width))
+        row_bytes += width
+    packed = np.empty((n_send, row_bytes), dtype=np.uint8)
+    for name, a, offset, width in layout:
+        packed[:, offset:offset + width] = np.ascontiguousarray(a).view(np.uint8).reshape(n_send, width)
+    n_recv = int(np.asarray(recv_counts).sum())
+    received = np.empty((n_recv, row_bytes), dtype=np.uint8)
+    sb, rb = send_counts * row_bytes, np.asarray(recv_counts, dtype=np.int64) * row_bytes
+    sd = np.concatenate([[0], np.cumsum(sb)[:-1]])
+    rd = np.concatenate([[0], np.cumsum(rb)[:-1]])
+    comm.Alltoallv([packed.reshape(-1), sb, sd, MPI.BYTE], [received.reshape(-1), rb, rd, MPI.BYTE])
+    out = {}
+    for name, a, offset, width in layout:
+        column = np.ascontiguousarray(received[:, offset:offset + width])
+        out[name] = column.view(a.dtype).reshape((n_recv,) + a.shape[1:])
+    return out
+
+
 def exchange_fields(comm, fields, destination):
     """Move rows of every array in `fields` (a dict, same length) to rank `destination[i]`.
 
@@ -107,10 +143,7 @@ def exchange_fields(comm, fields, destination):
     """
     order = np.argsort(destination, kind="stable")
     counts = np.bincount(destination, minlength=comm.size).astype(np.int64)
-    out = {}
-    for name, values in fields.items():
-        out[name], _ = alltoallv(comm, values[order], counts)
-    return out
+    return alltoallv_fields(comm, {name: values[order] for name, values in fields.items()}, counts)
 
 
 @_timed

@@ -70,21 +70,36 @@ class DistributedTree:
         keys = positions_to_keys(pos3, self.root_lo, self.root_size, dim)
         order = np.lexsort((fields["ids"], keys))
         keys = keys[order]
-        fields = {k: v[order] for k, v in fields.items()}
         # the global top, the serial groups, and who owns them
-        self.top = TopTree(comm, keys, fields[BALANCE], dim, group_size)
+        self.top = TopTree(comm, keys, fields.pop(BALANCE)[order], dim, group_size)
         starts = self.domains.assign(self.top)
         owner = self.domains.owner(keys)
-        # only the particles changing rank travel; the others stay where they are
+        # only the particles changing rank travel; the others stay where they are.  Every field is
+        # gathered once (a rebuild every few steps moves ~30 arrays: copies, not the tree, dominate)
         stay = owner == comm.rank
-        leaving = ~stay
-        arrived = mpi.exchange_fields(comm, {k: v[leaving] for k, v in dict(fields, key=keys).items()},
-                                      owner[leaving])
-        merged = {k: np.concatenate([v[stay], arrived[k]]) for k, v in dict(fields, key=keys).items()}
-        order = np.lexsort((merged["ids"], merged["key"])) if arrived["key"].size else np.arange(stay.sum())
-        self.fields = {k: v[order] for k, v in merged.items()}
+        kept = order[stay]
+        leaving = order[~stay]
+        arrived = mpi.exchange_fields(comm, {k: v[leaving] for k, v in fields.items()} | {"key": keys[~stay]},
+                                      owner[~stay])
+        n_stay, n_arrived = kept.size, arrived["key"].size
+        if n_arrived == 0:
+            self.fields = {k: v[kept] for k, v in fields.items()}
+            self.fields["key"] = keys[stay]
+        else:
+            # the kept rows are in key order already, the arrivals too: one merge, then a scatter
+            merged_keys = np.concatenate([keys[stay], arrived["key"]])
+            merged_ids = np.concatenate([fields["ids"][kept], arrived["ids"]])
+            final = np.lexsort((merged_ids, merged_keys))
+            row = np.empty_like(final)
+            row[final] = np.arange(final.size)
+            self.fields = {}
+            for k, v in dict(fields, key=None).items():
+                src_kept = keys[stay] if k == "key" else v[kept]
+                out = np.empty((n_stay + n_arrived,) + src_kept.shape[1:], dtype=src_kept.dtype)
+                out[row[:n_stay]] = src_kept
+                out[row[n_stay:]] = arrived[k]
+                self.fields[k] = out
         self.keys = self.fields.pop("key")
-        self.fields.pop(BALANCE)
         self.pos = self.fields["pos"]
         self.mass = self.fields["mass"]
         self.ids = self.fields["ids"]

@@ -121,6 +121,6 @@ class TreeBuilder:
                                 fields=p.fields(), work=weight, domains=self.domains)
         fields = dict(dtree.fields)
         fields["pos"] = dtree.pos3
-        p.replace(ParticleSet.from_fields(fields, self.dim))
+        p.replace(ParticleSet.from_fields(fields, self.dim, adopt=True))
         self.distributed = dtree
         self.hot = dtree.hot
