@@ -125,17 +125,21 @@ class Health:
         self._collective_fail("position", bad)
 
     def check(self, active):
+        """Every quantity of QUANTITIES, then one collective for all of them (a step with
+        individual time steps is short: ten collectives per step would cost more than the check)."""
         p = self.sim.state.particles
+        message = None
         for name in self.QUANTITIES:
             values = getattr(p, name)
-            bad = None
-            if not np.isfinite(values).all():  # the common case needs no per-particle mask
-                bad = ~np.isfinite(values.reshape(p.n, -1)).all(axis=1)
-                if name not in ("u", "vel"):
-                    bad &= active  # inactive particles keep last step's values; checked when active
-                if not bad.any():
-                    bad = None
-            self._collective_fail(name, bad)
+            if np.isfinite(values).all():  # the common case needs no per-particle mask
+                continue
+            bad = ~np.isfinite(values.reshape(p.n, -1)).all(axis=1)
+            if name not in ("u", "vel"):
+                bad &= active  # inactive particles keep last step's values; checked when active
+            if bad.any():
+                message = self._message(name, bad)
+                break
+        self.sim.state.comm.raise_if_any(message)
 
     def _collective_fail(self, quantity, bad):
         message = None

@@ -229,7 +229,11 @@ class HaloNeighbourhood:
 
     def begin(self, p, tree):
         self.trees = tree
-        self.mixed = self.comm.any(np.any(p.ptype != GAS))
+        # whether any rank has dark matter changes only with the particle set (a new tree)
+        built = (id(tree.distributed), p.n)
+        if getattr(self, "_mixed_for", None) != built:
+            self.mixed = self.comm.any(np.any(p.ptype != GAS))
+            self._mixed_for = built
 
     def density_view(self, p, scheme, active, list_radius, converged):
         from treesph.parallel.halos import Halo

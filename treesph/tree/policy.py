@@ -19,7 +19,11 @@ from treesph.tree.hot import HashedOctTree
 
 #: rebuild the tree (new keys, new order) when this fraction of particles is active,
 #: or after this many steps; in between, refit the boxes and moments of the old one
-REBUILD_ACTIVE_FRACTION = 0.05
+#: (0.25, not 0.05: on Sedov 3D 48^3 with individual steps a rebuild costs ~13 refits, and
+#: 0.05 rebuilt on 114 of 414 steps for no gain in the neighbour search or the walk -- tree time
+#: 4.5 s -> 2.4 s serial, 4.7 s -> 2.2 s per rank on 2, hydro unchanged; Sedov with gravity
+#: 32^3: gravity 2.4 s -> 2.1 s)
+REBUILD_ACTIVE_FRACTION = 0.25
 REBUILD_AFTER_STEPS = 16
 
 
