@@ -1,4 +1,5 @@
 """Bad scene files and arguments: a clear error naming the key, the value and what is allowed."""
+import pathlib
 import subprocess
 import sys
 import textwrap
@@ -95,3 +96,45 @@ def test_cli_states_its_version():
 
     res = subprocess.run([sys.executable, "-m", "treesph", "--version"], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0 and res.stdout.strip() == f"treesph {treesph.__version__}"
+
+
+def _small_run(tmp_path, *extra):
+    return subprocess.run([sys.executable, "-m", "treesph", "run", "runs/sod_1d.toml", "--out", str(tmp_path / "out"),
+                           "--set", "run.progress_interval=1e-6", *extra], capture_output=True, text=True,
+                          timeout=300, cwd=pathlib.Path(__file__).resolve().parents[1])
+
+
+def test_log_writes_json_lines_a_script_can_follow(tmp_path):
+    """--log: one JSON object per line; start, progress, output and done events whose numbers agree
+    with the snapshots written and the summary printed."""
+    import json
+    import re
+
+    log = tmp_path / "run.jsonl"
+    res = _small_run(tmp_path, "--log", str(log))
+    assert res.returncode == 0, res.stderr
+    records = [json.loads(line) for line in log.read_text().splitlines()]
+    events = [r["event"] for r in records]
+    assert events[0] == "start" and events[-1] == "done" and "progress" in events
+    outputs = [r for r in records if r["event"] == "output"]
+    assert sorted(pathlib.Path(r["path"]).name for r in outputs) == sorted(
+        p.name for p in (tmp_path / "out").glob("snapshot_*.hdf5"))
+    progress = [r for r in records if r["event"] == "progress"]
+    end = records[0]["end_time"]
+    for r in progress:
+        assert 0.0 < r["fraction"] <= 1.0 and abs(r["fraction"] - r["time"] / end) < 1e-12
+        assert r["eta_s"] is None or r["eta_s"] >= 0.0
+        assert r["dt_min"] <= r["dt_max"]
+    assert [r["step"] for r in progress] == sorted(r["step"] for r in progress)
+    done = records[-1]
+    printed = re.search(r"(\d+) steps, (\d+) particle updates", res.stdout)
+    assert (done["step"], done["updates"]) == (int(printed.group(1)), int(printed.group(2)))
+    assert abs(done["time"] - end) < 1e-12 and done["summary"] in res.stdout
+    assert "% of end" in res.stdout and "ETA" in res.stdout and "dE/E = (E - E0) / |E0|" in res.stdout
+
+
+def test_quiet_prints_only_the_summary(tmp_path):
+    res = _small_run(tmp_path, "--quiet")
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("done: "), res.stdout

@@ -1,6 +1,6 @@
 """The `treesph` command: run | info.
 
-    treesph run SCENE.toml [--out DIR] [--set section.key=value ...] [--overwrite]
+    treesph run SCENE.toml [--out DIR] [--set section.key=value ...] [--overwrite] [--quiet] [--log FILE]
     treesph run --restart SNAPSHOT [--out DIR] [--set section.key=value ...]
     treesph info SNAPSHOT
 """
@@ -29,12 +29,27 @@ def _run(args):
             print(f"treesph: error: {exc}", file=sys.stderr)
         return 2
     n = comm.allreduce(sim.particles.n)
-    if comm.rank == 0:
-        where = f" on {comm.size} MPI ranks" if comm.parallel else ""
-        print(f"treesph run {sim.scene['scene']['name']}: {n} particles, {sim.dim}D{where}, "
-              f"hydro {sim.scene['physics']['hydro']}, gravity {sim.scene['physics']['gravity']}, "
-              f"end {sim.diagnostics.clock(sim.stepper.end_ticks * sim.stepper.tick)}, {sim.stepper.n_outputs} "
-              f"outputs to {sim.output_dir}/", flush=True)
+    start = (f"treesph run {sim.scene['scene']['name']}: {n} particles, {sim.dim}D"
+             f"{f' on {comm.size} MPI ranks' if comm.parallel else ''}, hydro {sim.scene['physics']['hydro']}, "
+             f"gravity {sim.scene['physics']['gravity']}, end "
+             f"{sim.diagnostics.clock(sim.stepper.end_ticks * sim.stepper.tick)}, {sim.stepper.n_outputs} outputs "
+             f"to {sim.output_dir}/")
+    sim.quiet = args.quiet
+    if args.log:
+        from treesph.diagnostics import RunLog
+
+        try:
+            sim.log = RunLog(args.log, comm)
+        except OSError as exc:
+            if comm.rank == 0:
+                print(f"treesph: error: --log {args.log!r}: {exc}", file=sys.stderr)
+            return 2
+        sim.log.write("start", scene=sim.scene["scene"]["name"], particles=int(n), ranks=comm.size,
+                      dimension=sim.dim, end_time=float(sim.stepper.end_ticks * sim.stepper.tick),
+                      output_dir=str(sim.output_dir), argv=sys.argv, line=start)
+    if comm.rank == 0 and not args.quiet:
+        print(start, flush=True)
+        print(sim.diagnostics.LEGEND, flush=True)
     _checkpoint_on_signals(sim)
     try:
         sim.run()
@@ -42,7 +57,14 @@ def _run(args):
         # every rank raises the same RunError together (the checks are collective)
         if comm.rank == 0:
             print(f"treesph: run stopped: {exc}", file=sys.stderr)
+        if sim.log is not None:
+            sim.log.write("error", step=sim.step_number, message=str(exc))
         return 1
+    finally:
+        if sim.log is not None:
+            sim.log.close()
+    if args.quiet and comm.rank == 0:
+        print(sim.summary_line, flush=True)   # --quiet keeps the one line a batch log needs
     if sim.checkpoint_path is not None:
         if comm.rank == 0:
             print(f"treesph: continue with: treesph run --restart {sim.checkpoint_path}", flush=True)
@@ -134,6 +156,11 @@ def main(argv=None):
     run.add_argument("--overwrite", action="store_true",
                      help="replace the snapshots already in the output directory (otherwise refused; a restart "
                           "in its own directory moves the later ones aside)")
+    run.add_argument("--quiet", action="store_true",
+                     help="print only the final summary line and errors (no start, progress or output lines)")
+    run.add_argument("--log", metavar="FILE",
+                     help="also append machine-readable JSON lines to FILE (events start, progress, output, "
+                          "checkpoint, done, error: time, step, updates/s, energy error, ETA)")
     info = sub.add_parser("info", help="print a snapshot's header and field summary")
     info.add_argument("snapshot")
     bench = sub.add_parser("stability", help="run the stability bench (all cases, or one)")

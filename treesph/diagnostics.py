@@ -88,14 +88,39 @@ class Diagnostics:
         de, dp = self.sim.conservation()
         return f"output {path.name}: {self.clock()}, step {self.sim.step_number}, {self._steps()}, {self.errors(de, dp)}"
 
-    def progress(self, wall, steps):
+    #: printed once at the start: what the progress lines' columns are
+    LEGEND = ("progress lines: simulated time (and % of the end time), step count, dt = [shortest, longest] "
+              "time step in use, rates since the start, wall time, ETA from the last interval's rate (the step "
+              "varies: a guide, not a promise), dE/E = (E - E0) / |E0|, the total energy (kinetic + thermal + "
+              "potential) against t = 0, with velocities predicted to the current time between kicks")
+
+    def progress_record(self, wall, steps, eta):
+        """The numbers of a progress line (a dict; also the --log record)."""
         sim = self.sim
+        stepper = sim.stepper
         de, _ = sim.conservation()
         updates = float(self.state.comm.sum(float(sim.updates)))
-        stepper = sim.stepper
-        return (f"  {self.clock()} (end {self.clock(stepper.end_ticks * stepper.tick)}), step {sim.step_number}, "
-                f"{self._steps()}, {steps / wall:.1f} steps/s, {updates / wall:.3g} updates/s, wall {wall:.1f} s, "
-                f"{self.errors(de, None)} (predicted velocities)")
+        lo, hi = self.bin_range()
+        record = {"step": sim.step_number, "time": float(stepper.time),
+                  "end_time": float(stepper.end_ticks * stepper.tick),
+                  "fraction": stepper.time_ticks / max(stepper.end_ticks, 1), "wall_s": wall,
+                  "steps_per_s": steps / max(wall, 1e-9), "updates": int(updates),
+                  "updates_per_s": updates / max(wall, 1e-9), "eta_s": eta,
+                  "dt_min": stepper.dt_max / 2 ** hi, "dt_max": stepper.dt_max / 2 ** lo}
+        if stepper.timeline.cosmological:
+            record["scale_factor"] = float(stepper.timeline.a(float(stepper.time)))
+        else:
+            record["energy_error"] = de
+        return record
+
+    def progress(self, record):
+        eta = record["eta_s"]
+        eta = "ETA --" if eta is None else f"ETA {_duration(eta)}"
+        return (f"  {self.clock()} ({100.0 * record['fraction']:.1f}% of end "
+                f"{self.clock(record['end_time'])}), step {record['step']}, "
+                f"dt = [{record['dt_min']:.3g}, {record['dt_max']:.3g}], {record['steps_per_s']:.1f} steps/s, "
+                f"{record['updates_per_s']:.3g} updates/s, wall {_duration(record['wall_s'])}, {eta}, "
+                f"{self.errors(record.get('energy_error', 0.0), None)}")
 
     def summary(self, wall):
         sim = self.sim
@@ -106,6 +131,41 @@ class Diagnostics:
         ranks = f" on {comm.size} ranks (rank 0's split)" if comm.parallel else ""
         return (f"done: {self.clock()}, {sim.step_number} steps, {updates} particle updates in "
                 f"{wall:.1f} s ({updates / max(wall, 1e-9):.3g} updates/s){ranks}; {self.errors(de, dp)}; {parts}")
+
+
+def _duration(seconds):
+    """12.3 s, 4 min 05 s, 2 h 03 min."""
+    seconds = max(float(seconds), 0.0)
+    if seconds < 60.0:
+        return f"{seconds:.1f} s"
+    if seconds < 3600.0:
+        return f"{int(seconds // 60)} min {int(seconds % 60):02d} s"
+    return f"{int(seconds // 3600)} h {int(seconds % 3600 // 60):02d} min"
+
+
+class RunLog:
+    """`treesph run --log FILE`: one JSON object per line (rank 0 writes), for batch jobs and
+    scripts -- events "start", "progress", "output", "checkpoint", "done", "error".  The file is
+    appended to (a restart continues its run's log); each line is flushed as it is written."""
+
+    def __init__(self, path, comm):
+        import json
+
+        self._json = json
+        self.path = path
+        self.file = open(path, "a", encoding="utf-8") if comm.rank == 0 else None
+
+    def write(self, event, **fields):
+        if self.file is None:
+            return
+        record = {"event": event, "unix_time": wallclock.time()} | fields
+        self.file.write(self._json.dumps(record, default=float) + "\n")
+        self.file.flush()
+
+    def close(self):
+        if self.file is not None:
+            self.file.close()
+            self.file = None
 
 
 class Health:
@@ -175,4 +235,4 @@ class Clock:
         return now - self.start
 
 
-__all__ = ["Diagnostics", "Health", "RunError"]
+__all__ = ["Diagnostics", "Health", "RunError", "RunLog"]

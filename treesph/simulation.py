@@ -46,6 +46,8 @@ class Simulation:
         self.comm = communicator(comm)
         self.scene = scene
         self.quiet = quiet
+        #: a RunLog (treesph run --log FILE), or None
+        self.log = None
         if not output_checked:
             self._notes(prepare_directory(scene, self.comm, overwrite=overwrite))
         self.dim = scene["scene"]["dimension"]
@@ -225,6 +227,7 @@ class Simulation:
         self._initialised = state.initialised = True
         self._clock = Clock()
         self._steps_at_start = state.step_number
+        self._ticks_at_progress = self.stepper.time_ticks
 
     def step(self):
         """Advance to the next step end of the earliest particles."""
@@ -284,8 +287,15 @@ class Simulation:
                 self.say(f"stopped ({self.stop_request or 'another rank was signalled'}) at {self.diagnostics.clock()}, "
                          f"step {self.step_number}: checkpoint {self.checkpoint_path}")
                 break
-        if not self.quiet:
-            self.say(self.diagnostics.summary(wallclock.perf_counter() - self._clock.start))
+        wall = wallclock.perf_counter() - self._clock.start
+        self.summary_line = self.diagnostics.summary(wall)
+        self.say(self.summary_line)
+        if self.log is not None:
+            de, dp = self.conservation()
+            self.log.write("checkpoint" if self.checkpoint_path is not None else "done", step=self.step_number,
+                           time=float(self.stepper.time), wall_s=wall, energy_error=de, momentum_error=dp,
+                           updates=int(self.comm.sum(float(self.updates))), summary=self.summary_line,
+                           checkpoint=None if self.checkpoint_path is None else str(self.checkpoint_path))
         return self
 
     # -- output and progress ---------------------------------------------------------------
@@ -302,15 +312,27 @@ class Simulation:
             self.relaxation.after_output(self)
         if not self.quiet:
             self.say(self.diagnostics.output_line(path))
+        if self.log is not None:
+            self.log.write("output", path=str(path), step=self.step_number, time=float(self.stepper.time))
 
     def _progress(self):
-        if self.quiet:
+        if self.quiet and self.log is None:
             return
         # rank 0's clock decides: the diagnostics are collective
         if not self.comm.bcast(self._clock.due(self.scene["run"]["progress_interval"]), root=0):
             return
+        last_wall, last_ticks = self._clock.last_progress - self._clock.start, self._ticks_at_progress
         wall = self._clock.mark()
-        self.say(self.diagnostics.progress(wall, self.state.step_number - self._steps_at_start))
+        ticks = self.stepper.time_ticks
+        # the ETA extrapolates the last interval's rate of simulated time (the whole run's average
+        # is wrong by the ratio of the steps at the start and now, up to 2^bins)
+        rate = (ticks - last_ticks) / max(wall - last_wall, 1e-9)
+        eta = (self.stepper.end_ticks - ticks) / rate if rate > 0 else None
+        self._ticks_at_progress = ticks
+        record = self.diagnostics.progress_record(wall, self.state.step_number - self._steps_at_start, eta)
+        self.say(self.diagnostics.progress(record))
+        if self.log is not None:
+            self.log.write("progress", **record)
 
 
 __all__ = ["Simulation", "RunError"]
