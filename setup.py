@@ -6,6 +6,7 @@ neighbour loops (associative maths without -ffinite-math-only, so NaN checks
 keep working).  Set TREESPH_PORTABLE=1 to build without -march=native, e.g.
 when a cluster's login node and compute nodes have different CPUs.
 """
+import glob
 import os
 import sys
 
@@ -53,4 +54,7 @@ extensions = [
     for name in MODULES
 ]
 
-setup(ext_modules=cythonize(extensions, compiler_directives=directives))
+# the shipped scene files (runs/*.toml) go to <prefix>/share/treesph/runs in a normal install or a
+# wheel, where treesph/scenes/shipped.py finds them (an editable install reads runs/ itself)
+setup(ext_modules=cythonize(extensions, compiler_directives=directives),
+      data_files=[("share/treesph/runs", sorted(glob.glob("runs/*.toml")))])

@@ -138,3 +138,83 @@ def test_quiet_prints_only_the_summary(tmp_path):
     assert res.returncode == 0, res.stderr
     lines = res.stdout.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("done: "), res.stdout
+
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def _cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "treesph", *args], capture_output=True, text=True, timeout=300,
+                          cwd=cwd or ROOT)
+
+
+def test_list_shows_every_shipped_scene():
+    res = _cli("list")
+    assert res.returncode == 0, res.stderr
+    listed = {line.split()[0] for line in res.stdout.splitlines()[1:]}
+    assert listed == {p.stem for p in (ROOT / "runs").glob("*.toml")}
+    assert "does not load" not in res.stdout
+
+
+def test_run_finds_a_shipped_scene_by_name_from_anywhere(tmp_path):
+    from treesph.io.snapshot import Snapshot
+
+    res = _cli("run", "sod_1d", "--out", str(tmp_path / "out"), "--quiet", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    snap = Snapshot(sorted((tmp_path / "out").glob("snapshot_*.hdf5"))[-1])
+    assert snap.scene["scene"]["name"] == "sod_1d"
+    res = _cli("run", "no_such_scene", cwd=tmp_path)
+    assert res.returncode == 2 and "no_such_scene" in res.stderr
+
+
+def test_shipped_scenes_are_found_under_an_install_prefix(tmp_path, monkeypatch):
+    """A normal install has no runs/ next to the package: setup.py puts the files under
+    <prefix>/share/treesph/runs, which the lookup searches."""
+    from treesph.scenes import shipped
+
+    share = tmp_path / "share" / "treesph" / "runs"
+    share.mkdir(parents=True)
+    (share / "only_installed.toml").write_text((ROOT / "runs" / "sod_1d.toml").read_text())
+    monkeypatch.setattr(sys, "prefix", str(tmp_path))
+    assert shipped.find("only_installed") == share / "only_installed.toml"
+    assert shipped.find("only_installed.toml") == share / "only_installed.toml"
+    assert shipped.find("runs/only_installed") is None
+    with pytest.raises(FileNotFoundError, match="nothing_like_it"):
+        shipped.path_of("nothing_like_it")
+
+
+def test_schema_prints_every_key_with_its_default():
+    from treesph.config import SCHEMA
+    from treesph.scenes import GENERATORS
+
+    res = _cli("schema", "hydro")
+    assert res.returncode == 0, res.stderr
+    for key, field in SCHEMA["hydro"].items():
+        assert f"  {key} ({field.kind}, default {field.default!r}" in res.stdout
+    res = _cli("schema", "initial_conditions.sedov")
+    assert all(f"  {key} (" in res.stdout for key in GENERATORS["sedov"].PARAMETERS)
+    res = _cli("schema", "hydr")
+    assert res.returncode == 2 and "'hydr'" in res.stderr and "hydro" in res.stderr
+
+
+def test_without_an_mpi_library_runs_are_serial_unless_a_launcher_started_them(monkeypatch):
+    """A plain `pip install` has mpi4py but may have no libmpi (mpi4py then raises RuntimeError on
+    import): serial runs work; under mpiexec it is an error naming the launcher's variable."""
+    import builtins
+
+    from treesph.parallel import comm as comm_module
+
+    real_import = builtins.__import__
+
+    def no_libmpi(name, *args, **kwargs):
+        if name.startswith("mpi4py"):
+            raise RuntimeError("cannot load MPI library\nlibmpi.so: cannot open shared object file")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_libmpi)
+    for key in ("PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "SLURM_NTASKS"):
+        monkeypatch.delenv(key, raising=False)
+    assert not comm_module.world().parallel
+    monkeypatch.setenv("PMI_SIZE", "2")
+    with pytest.raises(RuntimeError, match="PMI_SIZE=2.*cannot load MPI"):
+        comm_module.world()

@@ -1,8 +1,10 @@
-"""The `treesph` command: run | info.
+"""The `treesph` command: run | info | list | schema | stability.
 
     treesph run SCENE.toml [--out DIR] [--set section.key=value ...] [--overwrite] [--quiet] [--log FILE]
     treesph run --restart SNAPSHOT [--out DIR] [--set section.key=value ...]
     treesph info SNAPSHOT
+    treesph list                      the shipped scenes; `treesph run NAME` runs one
+    treesph schema [SECTION]          the scene keys from the schema
 """
 import argparse
 import sys
@@ -15,7 +17,11 @@ def _run(args):
     from treesph.parallel.comm import world
     from treesph.simulation import RunError, Simulation
 
-    comm = world()
+    try:
+        comm = world()
+    except RuntimeError as exc:        # launched by mpiexec, but no MPI library to talk to
+        print(f"treesph: error: {exc}", file=sys.stderr)
+        return 2
     sets = list(args.set or [])
     if args.out:
         sets.append(f"run.output_dir={args.out!r}")
@@ -141,14 +147,72 @@ def _info(args):
     return 0
 
 
+def _list(args):
+    from treesph.config import SceneError, load_scene
+    from treesph.scenes.shipped import directories, scenes
+
+    found = scenes()
+    if not found:
+        print("treesph: no shipped scenes found (looked for runs/ next to the package and in "
+              "<prefix>/share/treesph/runs)", file=sys.stderr)
+        return 2
+    print(f"shipped scenes (treesph run NAME; the files are in {', '.join(str(d) for d in directories())}):")
+    for name, path in found.items():
+        try:
+            scene = load_scene(path)["scene"]
+            what = f"{scene['dimension']}D {scene['initial_conditions']}: {scene['description']}"
+        except SceneError as exc:   # a shipped file that no longer validates is a bug: say so, go on
+            what = f"(does not load: {exc})"
+        print(f"  {name:<22} {what}")
+    return 0
+
+
+def _schema(args):
+    from treesph.reference import text
+
+    try:
+        print(text(args.section))
+    except ValueError as exc:
+        print(f"treesph schema: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _scene_path(name):
+    """A scene argument: a file if one exists there, else a shipped scene of that name."""
+    import pathlib
+
+    from treesph.scenes.shipped import find
+
+    if name is None or pathlib.Path(name).exists():
+        return name
+    shipped = find(name)
+    return str(shipped) if shipped is not None else name
+
+
+EXAMPLES = """examples:
+  treesph list                                     the shipped scenes
+  treesph run tde                                  a shipped scene by name (runs/tde.toml)
+  treesph run runs/sedov_3d.toml --out out/sedov --set initial_conditions.n_per_axis=64 \\
+      --set 'hydro.kernel="wendland_c4"'           override keys (TOML values; repeat --set)
+  treesph run --restart out/sedov/snapshot_0003.hdf5 --set run.end_time=0.1
+  mpiexec -n 2 treesph run sedov_3d --quiet --log out/sedov.jsonl
+  treesph info out/sedov/snapshot_0005.hdf5
+  treesph schema hydro                             the keys of [hydro]: types, defaults, allowed values
+
+every key: treesph schema, or docs/parameters/index.md"""
+
+
 def main(argv=None):
     from treesph import __version__
 
-    parser = argparse.ArgumentParser(prog="treesph", description="parallel hashed oct-tree SPH")
+    parser = argparse.ArgumentParser(prog="treesph", description="parallel hashed oct-tree SPH", epilog=EXAMPLES,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"treesph {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
-    run = sub.add_parser("run", help="run a scene file")
-    run.add_argument("scene", nargs="?", help="scene file (runs/*.toml)")
+    run = sub.add_parser("run", help="run a scene file", epilog=EXAMPLES,
+                         formatter_class=argparse.RawDescriptionHelpFormatter)
+    run.add_argument("scene", nargs="?", help="scene file, or the name of a shipped scene (treesph list)")
     run.add_argument("--out", help="output directory (overrides run.output_dir)")
     run.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a scene value")
     run.add_argument("--restart", metavar="SNAPSHOT", help="continue from a snapshot of an earlier run (its scene "
@@ -167,8 +231,17 @@ def main(argv=None):
     bench.add_argument("name", nargs="?", help="one case (default: all)")
     bench.add_argument("--fast", action="store_true", help="the small versions CI runs")
     bench.add_argument("--out", default="analysis/out", help="where the charts and JSON go")
+    sub.add_parser("list", help="the shipped scenes (run one with treesph run NAME)")
+    schema = sub.add_parser("schema", help="the scene keys: types, defaults, allowed values, meaning")
+    schema.add_argument("section", nargs="?", help="a section (hydro, run, ...), initial_conditions, or "
+                        "initial_conditions.NAME (default: every section)")
     args = parser.parse_args(argv)
+    if args.command == "list":
+        return _list(args)
+    if args.command == "schema":
+        return _schema(args)
     if args.command == "run":
+        args.scene = _scene_path(args.scene)
         if not args.scene and not args.restart:
             parser.error("run needs a SCENE file or --restart SNAPSHOT")
         if args.scene and args.restart:

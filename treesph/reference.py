@@ -60,3 +60,48 @@ def pages():
         module = GENERATORS[name]
         out.append(f"\n## `{name}`\n\n{_first_paragraph(module)}\n\n" + _table(module.PARAMETERS))
     return {"index.md": scene_page, "initial_conditions.md": "".join(out)}
+
+
+def _text_table(schema, indent="  "):
+    import textwrap
+
+    lines = []
+    for key, field in schema.items():
+        allowed = field.describe().replace("`", "")
+        head = f"{indent}{key} ({field.kind}, default {_default(field).replace('`', '').replace('**', '')}"
+        head += f"; {allowed})" if allowed else ")"
+        lines.append(head)
+        doc = " ".join(field.doc.split())
+        if doc:
+            lines += textwrap.wrap(doc, 100, initial_indent=indent + "    ", subsequent_indent=indent + "    ")
+    return "\n".join(lines)
+
+
+def text(section=None):
+    """`treesph schema [SECTION]`: the keys of one section (or of all), in plain text.  SECTION is a
+    scene section (`hydro`), `initial_conditions` (the generators) or a generator's table
+    (`initial_conditions.sedov`, or just `sedov`).  ValueError for anything else, naming what is."""
+    import re
+
+    from treesph.config import SCHEMA, SECTION_DOCS
+    from treesph.scenes import GENERATORS
+
+    sections = [s for s, schema in SCHEMA.items() if schema is not None]
+    # the section lines carry Markdown links for the docs pages: plain text here
+    SECTION_DOCS = {k: re.sub(r"\s*\(\[[^\]]*\]\([^)]*\)\)", "", v) for k, v in SECTION_DOCS.items()}
+    if section is None:
+        parts = [f"[{s}]  {SECTION_DOCS.get(s, '')}\n{_text_table(SCHEMA[s])}" for s in sections]
+        parts.append("[initial_conditions]  the generator's own keys: treesph schema initial_conditions.NAME "
+                     f"(NAME one of {', '.join(sorted(GENERATORS))})")
+        return "\n\n".join(parts)
+    if section in sections:
+        return f"[{section}]  {SECTION_DOCS.get(section, '')}\n{_text_table(SCHEMA[section])}"
+    if section == "initial_conditions":
+        return "\n".join(f"{name:<20} {_first_paragraph(GENERATORS[name])}" for name in sorted(GENERATORS))
+    name = section.removeprefix("initial_conditions.")
+    if name in GENERATORS:
+        module = GENERATORS[name]
+        return (f"[initial_conditions] of scene.initial_conditions = {name!r}: {_first_paragraph(module)}\n"
+                f"{_text_table(module.PARAMETERS)}")
+    raise ValueError(f"unknown schema section {section!r}; allowed: {', '.join(sections)}, initial_conditions, "
+                     f"initial_conditions.NAME with NAME one of {', '.join(sorted(GENERATORS))}")

@@ -126,10 +126,20 @@ def communicator(comm=None):
 
 
 def world():
-    """The Communicator of COMM_WORLD (started by mpiexec), or serial when mpi4py is missing."""
+    """The Communicator of COMM_WORLD (started by mpiexec), or serial when mpi4py is missing or
+    finds no MPI library (a plain `pip install` has mpi4py but no libmpi: serial runs still work;
+    under a launcher that is an error, not a silent serial run per rank)."""
+    import os
+
     try:
         from mpi4py import MPI
-    except ImportError:
+    except (ImportError, RuntimeError) as exc:
+        launched = [k for k in ("PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "SLURM_NTASKS")
+                    if os.environ.get(k, "1").isdigit() and int(os.environ.get(k, "1")) > 1]
+        if launched:
+            raise RuntimeError(f"started by an MPI launcher ({launched[0]}={os.environ[launched[0]]}) but mpi4py "
+                               f"cannot load MPI: {str(exc).splitlines()[0]}.  Install an MPI library (pip "
+                               f"install mpich, or the cluster's module) and mpi4py against it") from None
         return Communicator(None)
     comm = MPI.COMM_WORLD
     if comm.size > 1:

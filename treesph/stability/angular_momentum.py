@@ -7,18 +7,15 @@ integrator's error; the ellipsoidal kernels' pair forces are not central (the se
 warning about ASPH), and nothing in treesph cures that yet: the verdict records the
 failure.  Threshold: |dL / L| < 1e-3 per orbit.  64^2 particles (32^2 fast).
 """
-import pathlib
 
 from treesph.config import load_scene
 from treesph.scenes.vortex import ORBIT, angular_momentum
 from treesph.simulation import Simulation
-
 from treesph.stability.common import pyplot, save, scratch
 
 NAME = "angular_momentum"
 DESCRIPTION = "angular-momentum drift per orbit on a rotating ring: SPH, ASPH, tensor SPH (2D)"
 THRESHOLD = 1e-3
-RING = pathlib.Path(__file__).resolve().parents[2] / "runs" / "ring_2d.toml"
 METHODS = {"sph": ["physics.hydro=sph"], "asph": ["physics.hydro=asph"],
            "asph + suppressed": ["physics.hydro=asph", "viscosity.suppressed=true"],
            "tensor": ["physics.hydro=tensor"]}
@@ -28,7 +25,9 @@ def ring_run(method, n_per_axis):
     import time
 
     sets = METHODS[method] + [f"initial_conditions.n_per_axis={n_per_axis}"]
-    scene = load_scene(RING, sets=sets, overrides={"run": {"end_time": ORBIT, "output_interval": ORBIT,
+    from treesph.scenes.shipped import path_of
+
+    scene = load_scene(path_of("ring_2d"), sets=sets, overrides={"run": {"end_time": ORBIT, "output_interval": ORBIT,
                                                            "output_dir": scratch(NAME)}})
     sim = Simulation.from_config(scene, quiet=True)
     p = sim.particles
