@@ -1,0 +1,64 @@
+"""A normal (non-editable) install works: the package, its compiled extensions and its shipped
+scenes come from the installed wheel, not from the source tree (issue: `treesph stability` died
+from a `pip install .` because it looked for runs/ next to the sources)."""
+import pathlib
+import subprocess
+import sys
+import sysconfig
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory):
+    """A fresh environment holding treesph from its wheel, with the test environment's other
+    packages visible (numpy, h5py, ... are not reinstalled)."""
+    tmp = tmp_path_factory.mktemp("install")
+    wheels = tmp / "wheels"
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w",
+                    str(wheels), str(ROOT)], check=True, cwd=tmp, timeout=900)
+    env_dir = tmp / "env"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(env_dir)], check=True, timeout=300)
+    python = env_dir / "bin" / "python"
+    site = pathlib.Path(subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                                       check=True, capture_output=True, text=True).stdout.strip())
+    # the dependencies from the test environment; treesph itself only from the wheel
+    (site / "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    wheel = next(wheels.glob("treesph-*.whl"))
+    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-compile", "-q", "--prefix",
+                    str(env_dir), str(wheel)], check=True, timeout=600)
+    work = tmp / "work"
+    work.mkdir()
+    return python, env_dir, work
+
+
+def _treesph(installed, *args):
+    python, env_dir, work = installed
+    return subprocess.run([str(python), "-m", "treesph", *args], capture_output=True, text=True, cwd=work,
+                          timeout=600, check=False)
+
+
+def test_the_installed_package_is_not_the_source_tree(installed):
+    python, env_dir, work = installed
+    where = subprocess.run([str(python), "-c", "import treesph, treesph.tree.hot as h; print(treesph.__file__); "
+                            "print(h.__file__)"], capture_output=True, text=True, cwd=work, check=True).stdout
+    for line in where.split():
+        assert pathlib.Path(line).resolve().is_relative_to(env_dir.resolve()), where
+
+
+def test_the_cli_from_a_normal_install(installed):
+    python, env_dir, work = installed
+    res = _treesph(installed, "list")
+    assert res.returncode == 0, res.stderr
+    assert str(env_dir / "share" / "treesph" / "runs") in res.stdout
+    assert {line.split()[0] for line in res.stdout.splitlines()[1:]} == {p.stem for p in (ROOT / "runs").glob("*.toml")}
+    res = _treesph(installed, "run", "sod_1d", "--out", "out", "--quiet")
+    assert res.returncode == 0 and res.stdout.startswith("done: "), res.stderr
+    snapshots = sorted((work / "out").glob("snapshot_*.hdf5"))
+    assert len(snapshots) == 5          # t = 0 and every 0.05 to 0.2 (runs/sod_1d.toml)
+    res = _treesph(installed, "info", str(snapshots[-1]))
+    assert res.returncode == 0 and "sod_1d" in res.stdout, res.stderr
+    res = _treesph(installed, "schema", "run")
+    assert res.returncode == 0 and "end_time" in res.stdout, res.stderr
