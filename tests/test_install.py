@@ -20,15 +20,17 @@ def installed(tmp_path_factory):
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w",
                     str(wheels), str(ROOT)], check=True, cwd=tmp, timeout=900)
     env_dir = tmp / "env"
-    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(env_dir)], check=True, timeout=300)
+    subprocess.run([sys.executable, "-m", "venv", str(env_dir)], check=True, timeout=300)
     python = env_dir / "bin" / "python"
+    wheel = next(wheels.glob("treesph-*.whl"))
+    # the new environment's own pip: a `pip install --prefix` from the test environment would also
+    # uninstall the test environment's treesph
+    subprocess.run([str(python), "-m", "pip", "install", "--no-deps", "--no-compile", "--no-index", "-q", str(wheel)],
+                   check=True, timeout=600)
     site = pathlib.Path(subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
                                        check=True, capture_output=True, text=True).stdout.strip())
-    # the dependencies from the test environment; treesph itself only from the wheel
+    # the dependencies from the test environment (after the install, so its pip never saw them)
     (site / "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    wheel = next(wheels.glob("treesph-*.whl"))
-    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-compile", "-q", "--prefix",
-                    str(env_dir), str(wheel)], check=True, timeout=600)
     work = tmp / "work"
     work.mkdir()
     return python, env_dir, work

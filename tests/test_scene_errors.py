@@ -218,3 +218,30 @@ def test_without_an_mpi_library_runs_are_serial_unless_a_launcher_started_them(m
     monkeypatch.setenv("PMI_SIZE", "2")
     with pytest.raises(RuntimeError, match="PMI_SIZE=2.*cannot load MPI"):
         comm_module.world()
+
+
+def test_info_shows_every_particle_type_with_units(tmp_path):
+    """treesph info lists the black hole of [external] (PartType5) next to the gas, and each
+    field's code unit; the units printed are the file's own (read here with h5py)."""
+    import h5py
+
+    res = _cli("run", "kerr_orbit", "--out", str(tmp_path / "out"), "--quiet", "--set", "run.end_time=40.0",
+               cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    snapshot = sorted((tmp_path / "out").glob("snapshot_*.hdf5"))[-1]
+    res = _cli("info", str(snapshot))
+    assert res.returncode == 0, res.stderr
+    with h5py.File(snapshot) as f:
+        length_cm = float(f["Parameters"].attrs["UnitLength_in_cm"])
+        mass_g = float(f["Parameters"].attrs["UnitMass_in_g"])
+        counts = {group: len(f[group]["ParticleIDs"]) for group in f if group.startswith("PartType")}
+        spin = float(f["PartType5/BH_Spin"][0])
+    labels = {"PartType0": "gas", "PartType1": "dark matter", "PartType5": "black hole of [external]"}
+    assert counts and "PartType5" in counts
+    for group, n in counts.items():
+        assert f"{group} ({labels[group]}): {n} particle" in res.stdout
+    assert "PartType5 (black hole of [external]): 1 particle" in res.stdout
+    lines = {line.split()[0]: line for line in res.stdout.splitlines() if line.startswith("  ") and len(line.split()) > 4}
+    assert f"{mass_g:.4g} g" in lines["BH_Mass"] and f"{length_cm:.4g} cm" in lines["Coordinates"]
+    assert f"{spin:.5g}" in lines["BH_Spin"]
+    assert "scene 'kerr_orbit'" in res.stdout and "external kerr" not in res.stdout  # physics lists the switches

@@ -126,6 +126,34 @@ def _stability(args):
     return 0 if all(r["verdict"] for r in results.values()) else 1
 
 
+#: the units `treesph info` shows a code unit in, besides cgs (the first that gives a value in
+#: 1e-3..1e4 wins)
+_NAMED_UNITS = ("Rsun", "au", "pc", "kpc", "Mpc", "Msun", "km / s", "s", "min", "h", "d", "yr", "Myr", "Gyr")
+
+
+def _pretty(quantity):
+    """A code unit as cgs and, where one reads better, the named astronomical unit that brings its
+    value closest to 1 ("6.957e+10 cm = 1 solRad", "1.988e+39 g = 1e+06 solMass")."""
+    import math
+
+    import astropy.units as u
+
+    cgs = quantity.cgs
+    text = f"{cgs.value:.4g} {cgs.unit}"
+    best, best_log = None, abs(math.log10(abs(cgs.value))) if cgs.value else 0.0
+    for name in _NAMED_UNITS:
+        unit = u.Unit(name)
+        if unit == cgs.unit:
+            continue
+        try:
+            value = quantity.to_value(unit)
+        except u.UnitConversionError:
+            continue
+        if value and abs(math.log10(abs(value))) < best_log:
+            best, best_log = f"{value:.4g} {unit}", abs(math.log10(abs(value)))
+    return f"{text} = {best}" if best else text
+
+
 def _info(args):
     from treesph.io.snapshot import Snapshot
 
@@ -134,16 +162,30 @@ def _info(args):
     except (OSError, KeyError, ValueError) as exc:
         print(f"treesph: error: cannot read {args.snapshot!r} as a treesph snapshot: {exc}", file=sys.stderr)
         return 2
-    print(f"{args.snapshot}: scene {snap.scene['scene']['name']!r}, {snap.dim}D, {snap.n} gas particles")
-    for key in ("Time", "Time_GYR", "Redshift", "BoxSize", "BoxLengths", "NumFilesPerSnapshot", "NumPart_Total"):
+    scene = snap.scene
+    physics = scene["physics"]
+    print(f"{args.snapshot}: scene {scene['scene']['name']!r} ({scene['scene']['initial_conditions']}"
+          f"{': ' + scene['scene']['description'] if scene['scene'].get('description') else ''}), {snap.dim}D")
+    print("  physics: " + ", ".join(f"{k} {v}" for k, v in physics.items()))
+    print(f"  time: {snap.header['Time']:.6g} code = {_pretty(snap.time)}")
+    for key in ("Redshift", "BoxSize", "BoxLengths", "NumFilesPerSnapshot", "NumPart_Total"):
         if key in snap.header:
             print(f"  Header/{key} = {snap.header[key]}")
-    for key, value in snap.unit_values.items():
-        print(f"  Parameters/{key} = {value:g}")
-    print(f"  {'field':<22} {'shape':<14} {'min':>12} {'max':>12} {'mean':>12}")
-    for name, values in sorted(snap.raw.items()):
-        v = np.asarray(values, dtype=np.float64)
-        print(f"  {name:<22} {str(values.shape):<14} {v.min():12.5g} {v.max():12.5g} {v.mean():12.5g}")
+    print("  code units: " + "; ".join(f"{name} {_pretty(q)}" for name, q in snap.units.items()))
+    types = [("PartType0 (gas)", snap.raw), ("PartType1 (dark matter)", snap.raw_dark_matter),
+             ("PartType5 (black hole of [external])", snap.black_hole)]
+    for label, fields in types:
+        if not fields:
+            continue
+        n = len(fields.get("ParticleIDs", next(iter(fields.values()))))
+        print(f"\n{label}: {n} particle{'s' if n != 1 else ''}")
+        print(f"  {'field':<24} {'shape':<14} {'min':>12} {'max':>12} {'mean':>12}  code unit")
+        for name, values in sorted(fields.items()):
+            v = np.asarray(values, dtype=np.float64)
+            unit = snap.field_units.get(name)
+            unit = (_pretty(1.0 * unit) if unit is not None else
+                    "ticks" if name in ("StepBegin", "StepEnd") else "" if name in ("ParticleIDs", "TimeBin") else "-")
+            print(f"  {name:<24} {str(values.shape):<14} {v.min():12.5g} {v.max():12.5g} {v.mean():12.5g}  {unit}")
     return 0
 
 

@@ -305,6 +305,9 @@ class Snapshot:
             "SoundSpeed": V, "VelocityDivergence": 1 / T, "VelocityCurl": 1 / T, "SignalVelocity": V,
             "Potential": V ** 2,
         }
+        #: each dataset's code unit (astropy Quantity, cgs) where it has one
+        self.field_units = dict(field_units, BH_Mass=M, AccretedMass=M, AccretedEnergy=M * V ** 2,
+                                AccretedAngularMomentum=M * L * V)
         self.gas = {}
         for name, values in self.raw.items():
             unit = field_units.get(name)
