@@ -163,7 +163,11 @@ def test_a_signal_under_mpi_stops_every_rank_with_one_checkpoint(tmp_path):
          str(tmp_path / "run"), *sets], signal.SIGTERM)
     assert code == 0, err
     assert "stopped (SIGTERM)" in out
-    assert len(list((tmp_path / "run").glob("checkpoint_*.hdf5"))) == 1
+    from treesph.io.snapshot import series, snapshot_parts
+
+    checkpoints = series(tmp_path / "run", prefix="checkpoint")
+    # one checkpoint, written as the run writes its snapshots: one part per rank
+    assert len(checkpoints) == 1 and len(snapshot_parts(checkpoints[0])) == 2
 
 
 def test_a_checkpoint_between_outputs_under_mpi_resumes_bit_for_bit(tmp_path):

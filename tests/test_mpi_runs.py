@@ -117,7 +117,8 @@ def test_a_failing_rank_stops_every_rank(tmp_path):
     res = run_mpi([ROOT / "tests" / "mpi" / "fail_rank.py", "nan", tmp_path / "nan"], timeout=300)
     assert res.returncode != 0
     assert res.stdout.count("has a non-finite u") == 2  # both ranks stopped, with rank 1's message
-    assert (tmp_path / "nan" / "snapshot_0001.hdf5").exists()
+    # the last good snapshot is whole on disk (every part of it)
+    assert load(tmp_path / "nan" / "snapshot_0001.hdf5").n == load(tmp_path / "nan" / "snapshot_0000.hdf5").n > 0
     res = run_mpi([ROOT / "tests" / "mpi" / "fail_rank.py", "raise", tmp_path / "raise"], timeout=300)
     assert res.returncode != 0
     assert "deliberate failure on rank 1" in res.stderr
@@ -212,3 +213,46 @@ def test_kepler_split_checkpoint_resumes_bit_for_bit_on_two_ranks(tmp_path):
     a = load(tmp_path / "straight" / "snapshot_0002.hdf5").raw
     b = load(tmp_path / "run" / "snapshot_0002.hdf5").raw
     assert [name for name in a if not np.array_equal(a[name], b[name])] == []
+
+
+def test_each_rank_writes_its_own_part_and_every_reader_reads_the_set_whole(tmp_path):
+    """run.files_per_snapshot: 0 (default) = one part per rank, GADGET's snapshot_NNNN.R.hdf5 with
+    NumFilesPerSnapshot and NumPart_ThisFile; the set equals the one-file snapshot of the same run;
+    treesph.load (base name or part 0), yt (part 0) and pynbody (base name) read it whole."""
+    import h5py
+    import pynbody
+    import yt
+
+    sets = ["initial_conditions.n_per_axis=16", "run.end_time=0.01"]
+    parallel("sedov_3d.toml", tmp_path / "parts", sets)
+    parallel("sedov_3d.toml", tmp_path / "one", sets + ["run.files_per_snapshot=1"])
+    assert sorted(p.name for p in (tmp_path / "one").glob("*.hdf5")) == ["snapshot_0000.hdf5", "snapshot_0001.hdf5"]
+    names = sorted(p.name for p in (tmp_path / "parts").glob("*.hdf5"))
+    assert names == [f"snapshot_000{k}.{r}.hdf5" for k in (0, 1) for r in (0, 1)]
+    this_file = []
+    for r in (0, 1):
+        with h5py.File(tmp_path / "parts" / f"snapshot_0001.{r}.hdf5") as f:
+            assert int(f["Header"].attrs["NumFilesPerSnapshot"]) == 2
+            assert f["Header"].attrs["NumPart_Total"][0] == 16 ** 3
+            this_file.append(int(f["Header"].attrs["NumPart_ThisFile"][0]))
+            assert len(f["PartType0/ParticleIDs"]) == this_file[-1] > 0
+    assert sum(this_file) == 16 ** 3
+    one = by_id(load(tmp_path / "one" / "snapshot_0001.hdf5"))
+    for name in ("snapshot_0001.hdf5", "snapshot_0001.0.hdf5", "snapshot_0001.1.hdf5"):
+        parts = by_id(load(tmp_path / "parts" / name))
+        assert [k for k in one if not np.array_equal(one[k], parts[k])] == [], name
+    yt.set_log_level(40)
+    ad = yt.load(str(tmp_path / "parts" / "snapshot_0001.0.hdf5")).all_data()
+    assert ad["PartType0", "Masses"].size == 16 ** 3
+    assert float(ad["PartType0", "Masses"].sum()) == pytest.approx(one["Masses"].sum(), rel=1e-12)
+    snap = pynbody.load(str(tmp_path / "parts" / "snapshot_0001"))
+    assert len(snap.gas) == 16 ** 3
+    assert np.array_equal(np.sort(np.asarray(snap.gas["iord"])), np.sort(one["ParticleIDs"]).astype(np.int64))
+
+
+def test_more_files_than_ranks_is_refused_before_anything_runs(tmp_path):
+    res = run_mpi(["-m", "treesph", "run", str(RUNS / "sedov_3d.toml"), "--out", str(tmp_path / "out"),
+                   "--set", "run.files_per_snapshot=3"])
+    assert res.returncode == 2
+    assert "run.files_per_snapshot = 3" in res.stderr and "2 rank(s)" in res.stderr
+    assert not list((tmp_path / "out").glob("*.hdf5"))

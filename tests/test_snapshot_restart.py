@@ -164,3 +164,21 @@ def test_multi_file_snapshots_are_read_whole(tmp_path):
     for name in whole.raw:
         assert np.array_equal(parts.raw[name], whole.raw[name]), name
     del sim
+
+
+def test_a_rank_of_a_restart_reads_only_its_own_rows(tmp_path):
+    """particle_fields(rank, size) is rows [n rank / size, n (rank + 1) / size) of the whole set,
+    read from the files without loading the rest (a restart on many ranks: no rank holds all)."""
+    sim = small_sod(tmp_path).run(until=0.05)
+    path = tmp_path / "snapshot_0001.hdf5"
+    share = load(path).particle_fields(1, 3)
+    snap = load(path)
+    part = snap.particle_fields(2, 3)
+    assert snap._loaded == {}            # nothing was read whole
+    whole = load(path)
+    n = whole.n
+    ids = np.asarray(whole.raw["ParticleIDs"])
+    assert np.array_equal(share["ids"], ids[n // 3:2 * n // 3])
+    assert np.array_equal(part["ids"], ids[2 * n // 3:])
+    assert np.array_equal(part["rho"], np.asarray(whole.raw["Density"])[2 * n // 3:])
+    del sim

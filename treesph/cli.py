@@ -167,7 +167,10 @@ def _info(args):
     print(f"{args.snapshot}: scene {scene['scene']['name']!r} ({scene['scene']['initial_conditions']}"
           f"{': ' + scene['scene']['description'] if scene['scene'].get('description') else ''}), {snap.dim}D")
     print("  physics: " + ", ".join(f"{k} {v}" for k, v in physics.items()))
-    print(f"  time: {snap.header['Time']:.6g} code = {_pretty(snap.time)}")
+    if snap.cosmological:
+        print(f"  Header/Time = {snap.header['Time']} (the expansion factor a)")
+    else:
+        print(f"  Header/Time = {snap.header['Time']} (code units: {_pretty(snap.time)})")
     for key in ("Redshift", "BoxSize", "BoxLengths", "NumFilesPerSnapshot", "NumPart_Total"):
         if key in snap.header:
             print(f"  Header/{key} = {snap.header[key]}")

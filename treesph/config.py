@@ -224,6 +224,11 @@ SCHEMA = {
         "output_interval": Field("float", 0.0, minimum=0.0, doc="0 = end_time / 10"),
         "output_dir": Field("str", "", doc="default: out/<name>"),
         "progress_interval": Field("float", 5.0, above=0.0, doc="seconds between progress lines"),
+        "files_per_snapshot": Field("int", 0, minimum=0,
+                                    doc="under MPI: 0 = one file per rank (each rank writes its own part, "
+                                        "snapshot_NNNN.R.hdf5, GADGET's multi-file convention); 1 = one file "
+                                        "(gathered to rank 0); k = k files, each written by one of k groups "
+                                        "of ranks (at most the number of ranks). One rank always writes one file"),
         "max_outputs": Field("int", 10000, minimum=1,
                              doc="refuse a run.end_time / run.output_interval above this (a guard against a "
                                  "mistyped interval filling the disk); raise it deliberately for long runs"),

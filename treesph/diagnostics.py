@@ -86,7 +86,10 @@ class Diagnostics:
 
     def output_line(self, path):
         de, dp = self.sim.conservation()
-        return f"output {path.name}: {self.clock()}, step {self.sim.step_number}, {self._steps()}, {self.errors(de, dp)}"
+        files = self.sim.output.files
+        # a multi-file set by its base name, which load, --restart and info accept
+        name = path.name if files == 1 else f"{path.name.removesuffix('.0.hdf5')}.hdf5 ({files} files)"
+        return f"output {name}: {self.clock()}, step {self.sim.step_number}, {self._steps()}, {self.errors(de, dp)}"
 
     #: printed once at the start: what the progress lines' columns are
     LEGEND = ("progress lines: simulated time (and % of the end time), step count, dt = [shortest, longest] "
@@ -216,7 +219,7 @@ class Health:
         return (f"step {sim.step_number}, t = {sim.time:.6g}: particle ID {int(p.ids[i])} has a non-finite "
                 f"{quantity} ({np.array2string(np.atleast_1d(value), precision=4)}); "
                 f"{int(bad.sum())} particle(s) affected.  The last good snapshot is "
-                f"{sim.output.directory / f'snapshot_{last:04d}.hdf5' if last >= 0 else 'none'}")
+                f"{sim.output.path(last) if last >= 0 else 'none'}")
 
 
 class Clock:

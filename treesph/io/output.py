@@ -1,12 +1,14 @@
-"""The run's snapshots: when the step loop reaches an output time, one GADGET-layout file.
+"""The run's snapshots: when the step loop reaches an output time, GADGET-layout HDF5 (one file,
+or one per rank or group of ranks: `run.files_per_snapshot`).
 
 The file holds what each component owns (`datasets`: the integrator's
 positions, velocities and step bookkeeping, self-gravity's potential, the
 hydro driver's gas state, the external potential's black hole as PartType5)
 and, in its Header, the state a restart needs (`treesph_*`: the timeline,
 the output and step numbers, the energy and momentum of t = 0).  Under MPI
-rank 0 gathers the particles and writes one file; the others wait at a
-barrier, so the file is complete before anyone reports it or restarts from it.
+with one file, rank 0 gathers the particles and writes it; with several, each
+group of ranks writes its part (`SnapshotOutput`).  Every rank learns that the
+snapshot is complete before anyone reports it or restarts from it.
 """
 import datetime
 import os
@@ -43,6 +45,7 @@ def prepare_directory(scene, comm, restart=None, overwrite=False):
     after the restart point are then moved aside into `superseded-<time>/`, never overwritten.
     `restart`: (source directory, source snapshot number) of a restart, or None."""
     directory = pathlib.Path(scene["run"]["output_dir"])
+    files_per_snapshot(scene, comm)     # more files than ranks: refused before anything is built
     message = None
     notes = []
     if comm.rank == 0:
@@ -62,7 +65,7 @@ def _prepare(directory, restart, overwrite, notes):
     probe = directory / f".treesph_write_probe_{os.getpid()}"
     probe.write_bytes(b"")
     probe.unlink()
-    for stale in directory.glob(".snapshot_*.hdf5.tmp"):
+    for stale in [*directory.glob(".snapshot_*.hdf5.tmp"), *directory.glob(".checkpoint_*.hdf5.tmp")]:
         stale.unlink()
         notes.append(f"removed {stale.name}, the remains of an interrupted write")
     found = _snapshots(directory)
@@ -95,16 +98,48 @@ def _prepare(directory, restart, overwrite, notes):
     return None
 
 
+def files_per_snapshot(scene, comm):
+    """How many files a snapshot of this run has (run.files_per_snapshot, 0 = one per rank); a
+    SceneError if more than there are ranks to write them."""
+    asked = int(scene["run"].get("files_per_snapshot", 0))
+    if asked > comm.size:
+        raise SceneError(f"run.files_per_snapshot = {asked}, but the run has {comm.size} rank(s): each file is "
+                         f"written by one group of ranks, so at most {comm.size} (0 = one per rank)")
+    return comm.size if asked == 0 else asked
+
+
 class SnapshotOutput:
+    """Snapshots and checkpoints.  Under MPI with several files per snapshot the ranks form as many
+    groups (consecutive ranks); each group gathers its particles to its first rank, which writes its
+    part, snapshot_NNNN.G.hdf5.  A set appears atomically: every part is written under a temporary
+    name, then the parts 1.. are renamed, and part 0 -- the file users and restarts open -- last, so
+    part 0 exists only when the whole set does."""
+
     def __init__(self, scene, number, comm):
         self.scene = scene
         self.directory = pathlib.Path(scene["run"]["output_dir"])
         #: the number the next snapshot gets
         self.number = int(number)
         self.comm = comm
+        self.files = files_per_snapshot(scene, comm)
+        self._group = None
+
+    def _name(self, stem, part=0):
+        return self.directory / (f"{stem}.hdf5" if self.files == 1 else f"{stem}.{part}.hdf5")
 
     def path(self, number=None):
-        return self.directory / f"snapshot_{self.number if number is None else number:04d}.hdf5"
+        """The file to open for snapshot `number` (part 0 of a multi-file set)."""
+        return self._name(f"snapshot_{self.number if number is None else number:04d}")
+
+    def group(self):
+        """(this rank's file index, the Communicator of its group of ranks)."""
+        if self._group is None:
+            from treesph.parallel.comm import Communicator
+
+            index = self.comm.rank * self.files // self.comm.size
+            sub = self.comm.raw.Split(index, self.comm.rank) if self.comm.parallel and self.files > 1 else None
+            self._group = (index, Communicator(sub) if sub is not None else self.comm)
+        return self._group
 
     @staticmethod
     def datasets(components):
@@ -123,11 +158,12 @@ class SnapshotOutput:
         state, stepper = sim.state, sim.stepper
         p = state.particles
         if checkpoint:
-            path = self.directory / f"checkpoint_{state.step_number:08d}.hdf5"
+            stem = f"checkpoint_{state.step_number:08d}"
             number = self.number - 1            # the last regular output: a restart continues their numbering
         else:
             stepper.open_all_at_output(p)
-            path, number = self.path(), self.number
+            stem, number = f"snapshot_{self.number:04d}", self.number
+        path = self._name(stem)
         header = {"time_ticks": stepper.time_ticks, "tick": stepper.tick, "output_number": number,
                   "step": state.step_number, "max_bins": stepper.max_bins, "checkpoint": int(checkpoint),
                   "reference_energy": sim.reference["energy"],
@@ -144,18 +180,56 @@ class SnapshotOutput:
         for component in sim.components:
             if hasattr(component, "snapshot_groups"):
                 groups.update(component.snapshot_groups())
-        whole = self.comm.gather_particles(p)
-        message = None
-        if self.comm.rank == 0:
-            message = self._write(path, whole, stepper, state, header, groups, sim, checkpoint)
-        # every rank learns whether the file is complete before anyone reports or restarts from it
-        self.comm.raise_if_any(message)
+        if self.files == 1:
+            whole = self.comm.gather_particles(p)
+            message = None
+            if self.comm.rank == 0:
+                message = self._write(path, whole, stepper, state, header, groups, sim, checkpoint)
+            # every rank learns whether the file is complete before anyone reports or restarts from it
+            self.comm.raise_if_any(message)
+        else:
+            self._write_parts(stem, p, stepper, state, header, groups, sim, checkpoint)
         if not checkpoint:
             self.number += 1
         return path
 
-    def _write(self, path, whole, stepper, state, header, groups, sim, checkpoint):
-        """Write one snapshot; the error message (the temporary file removed) or None."""
+    def _write_parts(self, stem, p, stepper, state, header, groups, sim, checkpoint):
+        """A multi-file snapshot (collective): each group's first rank writes its part."""
+        from treesph.io.snapshot import finish_snapshot, temporary_name
+
+        index, group = self.group()
+        counts = np.zeros(6, dtype=np.int64)
+        for kind in (GAS, DARK_MATTER):
+            counts[kind] = int(np.count_nonzero(p.ptype == kind))
+        for kind in groups:
+            counts[kind] = 1
+        # the one-row groups (the black hole) are all counted once, in part 0
+        total = np.asarray(self.comm.allreduce(np.where(np.isin(np.arange(6), list(groups)), 0, counts)))
+        for kind in groups:
+            total[kind] = 1
+        whole = group.gather_particles(p)
+        path = self._name(stem, index)
+        message = None
+        if group.rank == 0:
+            message = self._write(path, whole, stepper, state, header, groups if index == 0 else {}, sim,
+                                  checkpoint, part=(index, self.files, total), rename=False)
+        if self.comm.any(message is not None) and group.rank == 0:
+            # one part failed: no part of this set may stay behind
+            temporary_name(path).unlink(missing_ok=True)
+        self.comm.raise_if_any(message)
+        # every part is on disk under its temporary name: rename them, part 0 last
+        for last in (False, True):
+            message = None
+            if group.rank == 0 and (index == 0) == last:
+                try:
+                    finish_snapshot(path)
+                except OSError as exc:
+                    message = f"renaming {temporary_name(path).name} to {path.name} failed: {exc}"
+            self.comm.raise_if_any(message)
+
+    def _write(self, path, whole, stepper, state, header, groups, sim, checkpoint, part=None, rename=True):
+        """Write one snapshot (or one part of a set); the error message (the temporary file removed)
+        or None."""
         datasets = self.datasets(sim.components)
         if checkpoint:
             extra = list(CHECKPOINT_DATASETS) + (["TreesphTreeKey"] if "tree_root_lo" in header else [])
@@ -174,7 +248,8 @@ class SnapshotOutput:
             write_snapshot(path, whole, time=stepper.time, scene=self.scene, units=self.scene["units"],
                            periods=state.periods, state=header, datasets=datasets,
                            support=sim.hydro.support if sim.hydro is not None else None,
-                           cosmology=cosmology_header(stepper, self.scene), groups=groups)
+                           cosmology=cosmology_header(stepper, self.scene), groups=groups, part=part,
+                           rename=rename)
         except (OSError, RuntimeError) as exc:
             tmp = path.with_name("." + path.name + ".tmp")
             try:

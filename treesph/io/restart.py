@@ -22,7 +22,7 @@ from treesph.schema import SceneError, apply_overrides
 #: what a restart may change: when and where the run ends and writes, how it reports, and the accuracy
 #: knobs the time steps and the tree walk re-read every step; everything else is the run's physics or
 #: its timeline, and a restart that changed it would be a different run from a state that is not its own
-SAFE_TO_CHANGE = ("run.end_time", "run.output_dir", "run.progress_interval", "cosmology.z_end",
+SAFE_TO_CHANGE = ("run.end_time", "run.output_dir", "run.progress_interval", "run.files_per_snapshot", "cosmology.z_end",
                   "integrator.courant", "integrator.acceleration_factor", "integrator.orbit_factor",
                   "integrator.kepler_orbit_factor", "integrator.limiter", "gravity.theta", "gravity.tolerance",
                   "relaxation.stop_ratio")
@@ -66,9 +66,10 @@ def read_restart(path, sets, overrides, comm):
     if scene["run"]["end_time"] <= time * (1.0 + 1e-12):
         raise SceneError(f"{path}: run.end_time = {scene['run']['end_time']:g} is not after the snapshot's time "
                          f"{time:g}; give a later run.end_time to continue")
-    # each rank reads a block of rows of each type (the first tree build redistributes)
-    check_particles(snap, path)
-    particles = ParticleSet.from_fields(snap.particle_fields(comm.rank, comm.size), scene["scene"]["dimension"])
+    # each rank reads only its block of rows of each type (the first tree build redistributes)
+    fields = snap.particle_fields(comm.rank, comm.size)
+    comm.raise_if_any(particles_problem(fields, snap, path, comm), ValueError)
+    particles = ParticleSet.from_fields(fields, scene["scene"]["dimension"])
     h = snap.header
     periods = np.asarray(h["BoxLengths"][:particles.dim], dtype=np.float64)
     periods = np.where(periods > 0, periods, np.inf)
@@ -82,40 +83,46 @@ def read_restart(path, sets, overrides, comm):
     return scene, particles, periods, snap, state
 
 
-def check_particles(snap, path):
-    """What a restart would silently mis-run: duplicate IDs, non-positive masses, positions outside a
-    periodic box (ValueError naming the particle)."""
-    ids = np.concatenate([np.asarray(c.get("ParticleIDs", np.zeros(0, dtype=np.int64)))
-                          for c in (snap.raw, snap.raw_dark_matter)])
-    unique, counts = np.unique(ids, return_counts=True)
+def particles_problem(fields, snap, path, comm):
+    """What a restart would silently mis-run, in this rank's share of the particles: a duplicate ID
+    (checked across ranks: each ID goes to rank ID mod ranks), a non-positive mass, a position
+    outside a periodic box.  The message naming the particle, or None (collective)."""
+    ids = np.asarray(fields.get("ids", np.zeros(0, dtype=np.int64)), dtype=np.int64)
+    if comm.parallel:
+        from treesph.parallel.mpi import exchange_fields
+
+        owner = (ids % comm.size).astype(np.int64)
+        gathered = exchange_fields(comm.raw, {"ids": ids}, owner)["ids"]
+    else:
+        gathered = ids
+    unique, counts = np.unique(gathered, return_counts=True)
     if np.any(counts > 1):
-        raise ValueError(f"{path}: particle ID {int(unique[np.argmax(counts > 1)])} appears {int(counts.max())} times; "
-                         "IDs must be unique")
+        return (f"{path}: particle ID {int(unique[np.argmax(counts > 1)])} appears {int(counts.max())} times; IDs "
+                "must be unique")
+    if not ids.size:
+        return None
+    mass = np.asarray(fields["mass"])
+    if np.any(~(mass > 0)):
+        i = int(np.flatnonzero(~(mass > 0))[0])
+        return f"{path}: particle ID {int(ids[i])} has mass {float(mass[i])!r}; masses must be > 0"
     box = np.asarray(snap.header.get("BoxLengths", np.zeros(3)), dtype=np.float64)
-    for columns in (snap.raw, snap.raw_dark_matter):
-        if not len(columns.get("ParticleIDs", ())):
-            continue
-        mass = np.asarray(columns["Masses"])
-        if np.any(~(mass > 0)):
-            i = int(np.flatnonzero(~(mass > 0))[0])
-            raise ValueError(f"{path}: particle ID {int(columns['ParticleIDs'][i])} has mass {float(mass[i])!r}; masses "
-                             "must be > 0")
-        x = np.asarray(columns["Coordinates"])
-        for a in np.flatnonzero(box > 0):
-            outside = (x[:, a] < 0.0) | (x[:, a] > box[a])
-            if outside.any():
-                i = int(np.flatnonzero(outside)[0])
-                raise ValueError(f"{path}: particle ID {int(columns['ParticleIDs'][i])} lies outside the periodic box "
-                                 f"on axis {'xyz'[a]} ({float(x[i, a])!r} not in [0, {box[a]:g}])")
+    x = np.asarray(fields["pos"])
+    for a in np.flatnonzero(box > 0):
+        outside = (x[:, a] < 0.0) | (x[:, a] > box[a])
+        if outside.any():
+            i = int(np.flatnonzero(outside)[0])
+            return (f"{path}: particle ID {int(ids[i])} lies outside the periodic box on axis {'xyz'[a]} "
+                    f"({float(x[i, a])!r} not in [0, {box[a]:g}])")
+    return None
 
 
 def check_restart(sim, snap):
     """What the restarted run needs and the snapshot must hold, checked once the run is built."""
     datasets = sim.output.datasets(sim.components)
-    for kind, columns in ((0, snap.raw), (1, snap.raw_dark_matter)):
-        if not len(columns.get("ParticleIDs", ())):
+    for kind, count in ((0, snap.n), (1, snap.n_dark_matter)):
+        if not count:
             continue
-        missing = [d for d in datasets[kind] if d not in columns and d not in OPTIONAL_DATASETS]
+        missing = [d for d in datasets[kind] if d not in snap.datasets[kind] and d not in OPTIONAL_DATASETS]
         if missing:
             raise ValueError(f"{snap.path}: PartType{kind} lacks {', '.join(missing)}, which a restart needs")
     if not math.isclose(sim.stepper.tick, float(snap.header["treesph_tick"]), rel_tol=1e-15):

@@ -112,8 +112,14 @@ def smoothing_tensor(metric, support_radius, dim):
 
 
 def write_snapshot(path, particles, *, time, scene, units, periods, state, datasets=None, support=None,
-                   cosmology=None, groups=None):
+                   cosmology=None, groups=None, part=None, rename=True):
     """Write `particles` (a ParticleSet) to `path` atomically.
+
+    part: None (a whole snapshot in one file), or (index, number of files, the whole snapshot's
+    NumPart_Total) for one file of a multi-file set (GADGET's convention: each file holds its own
+    particles, NumPart_ThisFile; every file carries the same Header and Parameters).  rename: False
+    leaves the file under its temporary name (returned) for the caller to rename when every part of
+    the set is written (`finish_snapshot`).
 
     datasets: {particle type: dataset names} (default: every dataset of DATASETS whose field the
     particles hold, for gas and dark matter alike); support: kernel support in units of h (gas
@@ -129,7 +135,7 @@ def write_snapshot(path, particles, *, time, scene, units, periods, state, datas
     AccretedMass, AccretedParticles, ParticleIDs).
     """
     path = pathlib.Path(path)
-    tmp = path.with_name("." + path.name + ".tmp")
+    tmp = temporary_name(path)
     order = np.argsort(particles.ids, kind="stable")
     ptype = particles.ptype[order]
     dim = particles.dim
@@ -148,11 +154,12 @@ def write_snapshot(path, particles, *, time, scene, units, periods, state, datas
         for kind in groups:
             counts[kind] = 1
         header.attrs["NumPart_ThisFile"] = counts.astype(np.int32)
-        header.attrs["NumPart_Total"] = (counts % 2 ** 32).astype(np.uint32)
-        header.attrs["NumPart_Total_HighWord"] = (counts // 2 ** 32).astype(np.uint32)
+        total = counts if part is None else np.asarray(part[2], dtype=np.int64)
+        header.attrs["NumPart_Total"] = (total % 2 ** 32).astype(np.uint32)
+        header.attrs["NumPart_Total_HighWord"] = (total // 2 ** 32).astype(np.uint32)
         header.attrs["MassTable"] = np.zeros(6)
         header.attrs["BoxSize"] = float(finite.max()) if finite.size else 0.0
-        header.attrs["NumFilesPerSnapshot"] = 1
+        header.attrs["NumFilesPerSnapshot"] = 1 if part is None else int(part[1])
         for flag in ("Flag_Sfr", "Flag_Cooling", "Flag_StellarAge", "Flag_Metals", "Flag_Feedback"):
             header.attrs[flag] = 0
         header.attrs["Flag_DoublePrecision"] = 1
@@ -216,7 +223,21 @@ def write_snapshot(path, particles, *, time, scene, units, periods, state, datas
             for key in ("Omega0", "OmegaLambda", "HubbleParam"):
                 params.attrs[key] = header.attrs[key]
             params.attrs["ComovingIntegrationOn"] = 1     # GADGET-3/4's flag
+    if not rename:
+        return tmp
     _durable_replace(tmp, path)
+    return path
+
+
+def temporary_name(path):
+    """Where a snapshot is written before it is renamed to `path`."""
+    path = pathlib.Path(path)
+    return path.with_name("." + path.name + ".tmp")
+
+
+def finish_snapshot(path):
+    """Rename a snapshot written with rename=False to its name (durably)."""
+    _durable_replace(temporary_name(path), pathlib.Path(path))
 
 
 def _durable_replace(tmp, path):
@@ -254,9 +275,11 @@ class Snapshot:
         import astropy.units as u
 
         self.path = str(path)
-        if not pathlib.Path(path).is_file():
-            raise FileNotFoundError(f"snapshot {self.path} does not exist")
         parts = snapshot_parts(path)
+        if not parts[0].is_file():
+            raise FileNotFoundError(f"snapshot {self.path} does not exist")
+        #: the files of this snapshot (one, or every part of a multi-file set)
+        self.parts = parts
         try:
             with h5py.File(parts[0], "r") as f:
                 if "Header" not in f:
@@ -278,19 +301,25 @@ class Snapshot:
                                     ("UnitLength_in_cm", "UnitMass_in_g", "UnitVelocity_in_cm_per_s")}
         except OSError as exc:
             raise ValueError(f"{parts[0]} cannot be read as HDF5: {exc}") from None
-        chunks = {0: {}, 1: {}, 5: {}}
+        # what each part holds: rows per type and the datasets (read lazily: a restart's rank
+        # reads only its own rows, `particle_fields(rank, size)`); the black hole's one row now
+        self._rows = {0: [], 1: []}
+        self.datasets = {0: [], 1: []}
+        black_hole = {}
         for part in parts:
             with h5py.File(part, "r") as f:
-                for kind in (0, 1, 5):
-                    if f"PartType{kind}" not in f:
-                        continue
-                    for name in f[f"PartType{kind}"]:
-                        chunks[kind].setdefault(name, []).append(f[f"PartType{kind}"][name][...])
-        #: gas fields (numpy); dark matter in `raw_dark_matter`
-        self.raw = {name: np.concatenate(values) for name, values in chunks[0].items()}
-        self.raw_dark_matter = {name: np.concatenate(values) for name, values in chunks[1].items()}
+                for kind in (0, 1):
+                    group = f.get(f"PartType{kind}")
+                    self._rows[kind].append(len(group["ParticleIDs"]) if group is not None and
+                                            "ParticleIDs" in group else 0)
+                    if group is not None:
+                        self.datasets[kind] += [name for name in group if name not in self.datasets[kind]]
+                if "PartType5" in f:
+                    for name in f["PartType5"]:
+                        black_hole.setdefault(name, []).append(f["PartType5"][name][...])
+        self._loaded = {}
         #: the black hole of an [external] potential (PartType5, one row), or {}
-        self.black_hole = {name: np.concatenate(values) for name, values in chunks[5].items()}
+        self.black_hole = {name: np.concatenate(values) for name, values in black_hole.items()}
         self.dim = int(self.header["Dimension"])
         L = self.unit_values["UnitLength_in_cm"] * u.cm
         M = self.unit_values["UnitMass_in_g"] * u.g
@@ -308,20 +337,51 @@ class Snapshot:
         #: each dataset's code unit (astropy Quantity, cgs) where it has one
         self.field_units = dict(field_units, BH_Mass=M, AccretedMass=M, AccretedEnergy=M * V ** 2,
                                 AccretedAngularMomentum=M * L * V)
-        self.gas = {}
-        for name, values in self.raw.items():
-            unit = field_units.get(name)
-            self.gas[name] = values * unit if unit is not None else values
         self.time = self.header["Time"] * T
+
+    def _read_rows(self, kind, start, stop):
+        """Every dataset of particle type `kind`, rows [start, stop) of the whole set (across parts),
+        read from the files (only the parts and rows asked for)."""
+        out = {name: [] for name in self.datasets[kind]}
+        first = 0
+        for part, count in zip(self.parts, self._rows[kind]):
+            a, b = max(start, first), min(stop, first + count)
+            if a < b:
+                with h5py.File(part, "r") as f:
+                    group = f[f"PartType{kind}"]
+                    for name in self.datasets[kind]:
+                        out[name].append(group[name][a - first:b - first])
+            first += count
+        return {name: np.concatenate(chunks) if chunks else np.zeros(0) for name, chunks in out.items() if chunks}
+
+    def _whole(self, kind):
+        if kind not in self._loaded:
+            self._loaded[kind] = self._read_rows(kind, 0, sum(self._rows[kind]))
+        return self._loaded[kind]
+
+    @property
+    def raw(self):
+        """Gas datasets (numpy, code units), the whole set (read on first use)."""
+        return self._whole(0)
+
+    @property
+    def raw_dark_matter(self):
+        return self._whole(1)
+
+    @property
+    def gas(self):
+        """Gas datasets as astropy Quantities (code values times the code unit: cgs)."""
+        return {name: values * self.field_units[name] if name in self.field_units else values
+                for name, values in self.raw.items()}
 
     @property
     def n(self):
         """Gas particles (dark matter: n_dark_matter)."""
-        return len(self.raw.get("ParticleIDs", ()))
+        return sum(self._rows[0])
 
     @property
     def n_dark_matter(self):
-        return len(self.raw_dark_matter.get("ParticleIDs", ()))
+        return sum(self._rows[1])
 
     @property
     def cosmological(self):
@@ -337,13 +397,16 @@ class Snapshot:
         of each type (what a rank of a restart reads).  Velocities are the canonical momenta a
         comoving run integrates (TreesphMomentum), not GADGET's sqrt(a) dx/dt."""
         blocks = []
-        for kind, columns in ((0, self.raw), (1, self.raw_dark_matter)):
-            count = len(columns.get("ParticleIDs", ()))
+        for kind in (0, 1):
+            count = sum(self._rows[kind])
             if count == 0:
                 continue
             rows = slice(count * rank // size, count * (rank + 1) // size)
+            columns = self._loaded[kind] if kind in self._loaded else self._read_rows(kind, rows.start, rows.stop)
+            if kind in self._loaded:
+                columns = {name: values[rows] for name, values in columns.items()}
             fields = {field: columns["TreesphMomentum" if dataset == "Velocities" and "TreesphMomentum" in columns
-                                     else dataset][rows] for dataset, field in DATASETS.items() if dataset in columns}
+                                     else dataset] for dataset, field in DATASETS.items() if dataset in columns}
             for name in ("shape", "velocity_gradient"):
                 if name in fields:
                     fields[name] = np.asarray(fields[name]).reshape(-1, 9)
@@ -380,6 +443,10 @@ def snapshot_parts(path):
     Header/NumFilesPerSnapshot files) every part in order; any part's name may be given."""
     path = pathlib.Path(path)
     stem = path.name[:-len(".hdf5")] if path.name.endswith(".hdf5") else path.name
+    if not path.exists() and path.with_name(f"{stem}.0.hdf5").exists():
+        # the base name of a multi-file set (snapshot_0003.hdf5 for snapshot_0003.0.hdf5, ...)
+        path = path.with_name(f"{stem}.0.hdf5")
+        stem = f"{stem}.0"
     base, _, number = stem.rpartition(".")
     if base and number.isdigit():
         # a name like x.1.hdf5 is part of a set only if its header says so (NumFilesPerSnapshot > 1)
@@ -396,6 +463,20 @@ def snapshot_parts(path):
             raise FileNotFoundError(f"multi-file snapshot {path}: missing part(s) {', '.join(missing)}")
         return parts
     return [path]
+
+
+def series(directory, prefix="snapshot"):
+    """The snapshots of a run directory in order, one path per snapshot (a single file, or the
+    first part of a multi-file set: what `load` and yt open)."""
+    import re
+
+    pattern = re.compile(rf"{re.escape(prefix)}_(\d{{4,}})(\.(\d+))?\.hdf5$")
+    found = {}
+    for path in pathlib.Path(directory).glob(f"{prefix}_*.hdf5"):
+        match = pattern.match(path.name)
+        if match and match.group(3) in (None, "0"):
+            found[int(match.group(1))] = path
+    return [found[k] for k in sorted(found)]
 
 
 def _decode(value):
@@ -419,6 +500,7 @@ def load_yt(path):
     redshift and the cosmology from the header)."""
     import yt
 
+    path = snapshot_parts(path)[0]      # a multi-file set: yt opens part 0 and reads every part
     with h5py.File(path, "r") as f:
         params = f["Parameters"].attrs
         comoving = bool(params.get("ComovingIntegrationOn", 0))

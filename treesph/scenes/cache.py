@@ -44,7 +44,8 @@ def cached_run(raw, path, problem, label, what, comm, announce=None):
     if work is None:
         return path
     try:
-        raw = dict(raw, run=dict(raw["run"], output_dir=work))
+        # a cached star or glass is one file, whatever the ranks that make it
+        raw = dict(raw, run=dict(raw["run"], output_dir=work, files_per_snapshot=1))
         run, message = None, None
         try:                                  # per node (its free memory): every rank learns of a refusal
             run = validate_scene(raw, label)

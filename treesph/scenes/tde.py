@@ -205,12 +205,11 @@ def remnant_of(x, v, m, phi, softening, G, iterations=50):
 
 def remnant_history(outdir):
     """[(t, self-bound fraction of the star's mass)] over a run's snapshots."""
-    import pathlib
-
     from treesph.io import load
+    from treesph.io.snapshot import series
 
     out = []
-    for path in sorted(pathlib.Path(outdir).glob("snapshot_*.hdf5")):
+    for path in series(outdir):
         snap = load(path)
         bound, _, _ = remnant(snap)
         m = np.asarray(snap.raw["Masses"])

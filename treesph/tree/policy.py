@@ -70,7 +70,7 @@ class TreeBuilder:
         keys = h.get("treesph_split_keys")
         if self.comm.parallel and keys is not None and len(keys) == self.comm.size - 1:
             self.domains.split_keys = np.asarray(keys, dtype=np.uint64)
-        if "treesph_tree_root_lo" in h and "TreesphTreeKey" in snapshot.raw and not self.comm.parallel:
+        if not self.comm.parallel and "treesph_tree_root_lo" in h and "TreesphTreeKey" in snapshot.datasets[0]:
             # the tree the run was refitting: the cells of its build-time keys, the particles in its order
             p = state.particles
             by_id = np.argsort(np.asarray(snapshot.raw["ParticleIDs"]), kind="stable")
