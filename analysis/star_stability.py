@@ -21,6 +21,7 @@ import time
 import numpy as np
 
 from treesph.io import load
+from treesph.io.snapshot import series
 from treesph.scenes.star import central_density
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -38,7 +39,7 @@ STARS_INTRO = ("Relaxed polytropes left alone; each section is written by the ru
 
 def history(outdir):
     rows = []
-    for path in sorted(pathlib.Path(outdir).glob("snapshot_*.hdf5")):
+    for path in series(outdir):
         snap = load(path)
         g = snap.raw
         m, x, v, u, phi, rho = (np.asarray(g[k], dtype=np.float64) for k in

@@ -31,6 +31,7 @@ import time
 import numpy as np
 
 from treesph.io import load
+from treesph.io.snapshot import series
 from treesph.scenes import tde
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -121,7 +122,7 @@ def step_lengths(snap):
 
 
 def one_run(outdir, out):
-    snaps = sorted(pathlib.Path(outdir).glob("snapshot_*.hdf5"))
+    snaps = series(outdir)        # one path per snapshot, single or multi-file
     if not snaps:
         raise SystemExit(f"no snapshots in {outdir}")
     first = load(snaps[0])
