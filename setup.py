@@ -56,5 +56,7 @@ extensions = [
 
 # the shipped scene files (runs/*.toml) go to <prefix>/share/treesph/runs in a normal install or a
 # wheel, where treesph/scenes/shipped.py finds them (an editable install reads runs/ itself)
-setup(ext_modules=cythonize(extensions, compiler_directives=directives),
-      data_files=[("share/treesph/runs", sorted(glob.glob("runs/*.toml")))])
+setup(ext_modules=cythonize(extensions, compiler_directives=directives, nthreads=os.cpu_count() or 1),
+      data_files=[("share/treesph/runs", sorted(glob.glob("runs/*.toml")))],
+      # compile the extensions in parallel (one per core)
+      options={"build_ext": {"parallel": os.cpu_count() or 1}})

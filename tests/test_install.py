@@ -17,8 +17,13 @@ def installed(tmp_path_factory):
     packages visible (numpy, h5py, ... are not reinstalled)."""
     tmp = tmp_path_factory.mktemp("install")
     wheels = tmp / "wheels"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w",
-                    str(wheels), str(ROOT)], check=True, cwd=tmp, timeout=900)
+    import importlib.util
+
+    # the test environment has the build requirements only if someone installed them (an editable
+    # install builds in an isolated environment): otherwise pip fetches them, as for any user
+    isolation = ["--no-build-isolation"] if importlib.util.find_spec("Cython") else []
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", *isolation, "-q", "-w", str(wheels),
+                    str(ROOT)], check=True, cwd=tmp, timeout=900)
     env_dir = tmp / "env"
     subprocess.run([sys.executable, "-m", "venv", str(env_dir)], check=True, timeout=300)
     python = env_dir / "bin" / "python"
