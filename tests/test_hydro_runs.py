@@ -197,3 +197,35 @@ def test_pure_nbody_run_does_no_neighbour_search(tmp_path, monkeypatch):
     assert sim.tree.hot.has_moments
     de, _ = sim.conservation()
     assert abs(de) < 1e-3
+
+
+@pytest.mark.parametrize("dim,n", [(2, 33), (3, 17)])
+def test_sedov_shares_make_the_whole_lattice_and_inject_the_energy_exactly(dim, n):
+    """build(scene, share=(rank, size)) is rows [N rank / size, N (rank + 1) / size) of the whole
+    build; the blast energy over all shares is the scene's energy to round-off."""
+    from treesph.config import load_scene
+    from treesph.scenes import sedov
+
+    scene = load_scene(RUNS / f"sedov_{dim}d.toml", sets=[f"initial_conditions.n_per_axis={n}"])
+    whole, _, _ = sedov.build(scene)
+    shares = [sedov.build(scene, share=(r, 3))[0] for r in range(3)]
+    assert [s.n for s in shares] == [n ** dim * (r + 1) // 3 - n ** dim * r // 3 for r in range(3)]
+    for name in ("pos", "u", "ids", "mass", "h"):
+        assert np.array_equal(getattr(whole, name), np.concatenate([getattr(s, name) for s in shares])), name
+    ic = scene["initial_conditions"]
+    ambient = ic["ambient_pressure"] / ((scene["hydro"]["gamma"] - 1.0) * ic["density"])
+    assert float(np.sum(whole.mass * (whole.u - ambient))) == pytest.approx(ic["energy"], rel=1e-12)
+
+
+@pytest.mark.parametrize("scene_file", ["sod_1d.toml", "sod_3d.toml"])
+def test_shock_tube_shares_make_the_whole_tube(scene_file):
+    """The two lattices of the tube split across shares at any row (here mid-left, mid-right)."""
+    from treesph.config import load_scene
+    from treesph.scenes import shocktube
+
+    scene = load_scene(RUNS / scene_file)
+    whole, _, _ = shocktube.build(scene)
+    for size in (2, 3, 7):
+        shares = [shocktube.build(scene, share=(r, size))[0] for r in range(size)]
+        for name in ("pos", "vel", "u", "ids", "mass", "h", "rho"):
+            assert np.array_equal(getattr(whole, name), np.concatenate([getattr(s, name) for s in shares])), name

@@ -256,3 +256,15 @@ def test_more_files_than_ranks_is_refused_before_anything_runs(tmp_path):
     assert res.returncode == 2
     assert "run.files_per_snapshot = 3" in res.stderr and "2 rank(s)" in res.stderr
     assert not list((tmp_path / "out").glob("*.hdf5"))
+
+
+def test_distributed_initial_conditions_are_the_serial_ones(tmp_path):
+    """A generator that builds each rank's share itself (Sedov) gives 2 ranks exactly the particles
+    of 1 rank: the t = 0 snapshots hold the same positions, masses, energies and IDs, bit for bit."""
+    sets = ["initial_conditions.n_per_axis=17", "run.end_time=0.01"]     # 17^3: shares of unequal size
+    serial("sedov_3d.toml", tmp_path / "one", initial_conditions={"n_per_axis": 17}, run={"end_time": 0.01})
+    parallel("sedov_3d.toml", tmp_path / "two", sets)
+    a = by_id(load(tmp_path / "one" / "snapshot_0000.hdf5"))
+    b = by_id(load(tmp_path / "two" / "snapshot_0000.hdf5"))
+    for name in ("Coordinates", "Masses", "InternalEnergy", "ParticleIDs"):
+        assert np.array_equal(a[name], b[name]), name

@@ -120,8 +120,13 @@ class Simulation:
         generator = GENERATORS[scene["scene"]["initial_conditions"]]
         if hasattr(generator, "prepare"):
             generator.prepare(scene, comm)      # one-off work the build needs (a relaxed star), collective
-        particles, periods, info = generator.build(scene)
-        sim = cls(scene, comm.share(particles), periods, info, quiet=quiet, comm=comm, output_checked=True)
+        if getattr(generator, "DISTRIBUTED", False):
+            # each rank builds only its own share (the first tree build moves them to their domains)
+            particles, periods, info = generator.build(scene, share=(comm.rank, comm.size))
+        else:
+            particles, periods, info = generator.build(scene)
+            particles = comm.share(particles)
+        sim = cls(scene, particles, periods, info, quiet=quiet, comm=comm, output_checked=True)
         sim._notes(notes)
         return sim
 

@@ -10,7 +10,8 @@ standard smooth start; the total is exactly `energy`).
 import numpy as np
 
 from treesph.schema import Field, SceneError
-from treesph.scenes.lattice import cubic, gas
+from treesph.scenes.lattice import cubic, cubic_rows, gas
+from treesph.scenes.lattice import share as lattice_share
 
 PARAMETERS = {
     "n_per_axis": Field("int", 32, minimum=8, doc="lattice particles per axis"),
@@ -40,21 +41,39 @@ def particle_count(scene):
     return scene["initial_conditions"]["n_per_axis"] ** scene["scene"]["dimension"]
 
 
-def build(scene):
+#: the generator builds a rank's share itself (build(scene, share=(rank, size))): no rank holds the whole set
+DISTRIBUTED = True
+
+
+def injection_weights(pos, centre, h0):
+    """The M4 kernel weight of each point about the centre (zero beyond 2 h0)."""
+    return _m4(np.linalg.norm(pos - centre, axis=1) / h0)
+
+
+def build(scene, share=(0, 1)):
+    """Particles [N rank / size, N (rank + 1) / size) of the lattice for share = (rank, size); every
+    share of every rank count together is the same set, bit for bit."""
     ic = scene["initial_conditions"]
     dim = scene["scene"]["dimension"]
     gamma = scene["hydro"]["gamma"]
     n, L = ic["n_per_axis"], ic["box_length"]
     dx = L / n
-    pos = cubic([n] * dim, [dx] * dim, [0.0] * dim)
+    start, stop = lattice_share(n ** dim, *share)
+    pos = cubic_rows([n] * dim, [dx] * dim, [0.0] * dim, start, stop)
     mass = ic["density"] * dx ** dim
     u_ambient = ic["ambient_pressure"] / ((gamma - 1.0) * ic["density"])
     centre = np.full(dim, 0.5 * L)
-    r = np.linalg.norm(pos - centre, axis=1)
     h0 = scene["hydro"]["eta"] * dx * ic["injection_smoothing"]
-    weight = _m4(r / h0)
-    u = u_ambient + ic["energy"] * weight / (mass * weight.sum())
+    # the weights' sum from the lattice points inside the kernel's support only (a small block,
+    # the same on every rank), so the energy is exact whatever the rank count
+    lo = max(int(np.floor((0.5 * L - 2.0 * h0) / dx - 0.5)), 0)
+    hi = min(int(np.ceil((0.5 * L + 2.0 * h0) / dx - 0.5)) + 1, n)
+    block = cubic([hi - lo] * dim, [dx] * dim, [lo * dx] * dim)
+    block_weight = injection_weights(block, centre, h0)
+    weight = injection_weights(pos, centre, h0)
+    u = u_ambient + ic["energy"] * weight / (mass * block_weight.sum())
     particles = gas(pos, mass, ic["density"], u, dim, scene["hydro"]["eta"])
+    particles.ids[:] = np.arange(start, stop)
     info = {"centre": centre, "energy": ic["energy"], "density": ic["density"], "gamma": gamma,
-            "injected_particles": int(np.count_nonzero(weight))}
+            "injected_particles": int(np.count_nonzero(block_weight))}
     return particles, np.full(dim, L), info

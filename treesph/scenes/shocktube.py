@@ -13,7 +13,8 @@ the spacing ratio 8^(1/3) = 2 is an integer).
 import numpy as np
 
 from treesph.schema import Field, SceneError
-from treesph.scenes.lattice import cubic, gas
+from treesph.scenes.lattice import cubic_rows, gas
+from treesph.scenes.lattice import share as lattice_share
 
 PARAMETERS = {
     "left_density": Field("float", 1.0, above=0.0, doc="left state (x < x_length / 2): density"),
@@ -44,7 +45,11 @@ def particle_count(scene):
     return int(left * (1.0 + ic["right_density"] / ic["left_density"]))
 
 
-def build(scene):
+#: the generator builds a rank's share itself (build(scene, share=(rank, size)))
+DISTRIBUTED = True
+
+
+def build(scene, share=(0, 1)):
     ic = scene["initial_conditions"]
     dim = scene["scene"]["dimension"]
     gamma = scene["hydro"]["gamma"]
@@ -65,11 +70,16 @@ def build(scene):
                          "along x; use more particles")
     dxr = half / n_right
     mass_r = ic["right_density"] * dxr * dyr ** (dim - 1)
-    left = cubic([ic["n_left"]] + [n_across_l] * (dim - 1), [dxl] + [dxl] * (dim - 1), [0.0] * dim)
-    right = cubic([n_right] + [n_across_r] * (dim - 1), [dxr] + [dyr] * (dim - 1), [half] + [0.0] * (dim - 1))
+    # the left lattice, then the right one; a rank builds only its rows [start, stop) of the two
+    left_counts = [ic["n_left"]] + [n_across_l] * (dim - 1)
+    right_counts = [n_right] + [n_across_r] * (dim - 1)
+    nl, nr = int(np.prod(left_counts)), int(np.prod(right_counts))
+    start, stop = lattice_share(nl + nr, *share)
+    left = cubic_rows(left_counts, [dxl] * dim, [0.0] * dim, min(start, nl), min(stop, nl))
+    right = cubic_rows(right_counts, [dxr] + [dyr] * (dim - 1), [half] + [0.0] * (dim - 1), max(start, nl) - nl,
+                       max(stop, nl) - nl)
     pos = np.vstack([left, right])
-    nl = len(left)
-    is_left = np.arange(len(pos)) < nl
+    is_left = np.arange(len(pos)) < len(left)
     density = np.where(is_left, ic["left_density"], ic["right_density"])
     pressure = np.where(is_left, ic["left_pressure"], ic["right_pressure"])
     vx = np.where(is_left, ic["left_velocity"], ic["right_velocity"])
@@ -78,12 +88,16 @@ def build(scene):
     masses = np.where(is_left, mass, mass_r)
     u = pressure / ((gamma - 1.0) * density)
     particles = gas(pos, masses, density, u, dim, scene["hydro"]["eta"], velocity)
+    particles.ids[:] = np.arange(start, stop)
     periods = np.array([ic["x_length"]] + [width] * (dim - 1))
     if dim > 1:
         # minimum-image pairs need the kernel support below half the tube's width on both sides
+        # (the larger h of the two states, as gas() sets it: the same on every rank)
         from treesph.hydro.sph import support_factor
 
-        reach = support_factor(scene["hydro"]["kernel"]) * particles.h.max()
+        h_max = scene["hydro"]["eta"] * max((mass / ic["left_density"]) ** (1.0 / dim),
+                                            (mass_r / ic["right_density"]) ** (1.0 / dim))
+        reach = support_factor(scene["hydro"]["kernel"]) * h_max
         if reach >= 0.5 * width:
             need = int(np.ceil(2.0 * reach / dxl)) + 1
             raise SceneError(f"initial_conditions.transverse_left = {n_across_l}: the tube ({width:.4g} wide) is "
