@@ -35,7 +35,8 @@ COMMANDS = {
     "stability": [[PY, "-m", "treesph", "stability", "--out", "analysis/out"],
                   [PY, "analysis/stability_summary.py", "--docs"]],
     "scaling": [[PY, "analysis/scaling.py", "--sizes", "100", "46", "--docs"],
-                [PY, "analysis/scaling.py", "--individual", "3", "--docs"]],
+                [PY, "analysis/scaling.py", "--individual", "3", "--docs"],
+                [PY, "analysis/scaling.py", "--memory", "--steps", "2", "--docs"]],
     "faults": [[PY, "analysis/fault_audit.py", "--docs"]],
 }
 

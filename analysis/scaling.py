@@ -3,6 +3,7 @@
     python analysis/scaling.py                     # N ~ 1e5 and 1e6, strong and weak, ~5 minutes
     python analysis/scaling.py --sizes 46 --steps 3   # quick
     python analysis/scaling.py --individual 3         # whole runs with individual time steps
+    python analysis/scaling.py --memory               # peak memory slope per particle, 50^3 -> 100^3
 
 Workload: runs/sedov_gravity_3d.toml (3D Sedov blast with self-gravity in an
 isolated cube: tree gravity with the Salmon-Warren criterion, SPH with M4),
@@ -176,6 +177,44 @@ def individual(repeats, out):
     return rows
 
 
+#: the memory slope's two sizes (n per axis): the interpreter's fixed cost drops out of the difference
+MEMORY_SIZES = (50, 100)
+
+
+def memory(steps):
+    """Peak resident memory of the largest rank at 50^3 and 100^3 (the scaling workload, global steps),
+    serial and on 2 ranks; the slope (difference over the particle difference, per rank) is what a
+    particle costs.  Returns the rows and the slopes."""
+    rows, slopes = [], {}
+    for ranks in (1, 2):
+        peaks = []
+        for n in MEMORY_SIZES:
+            r = launch(ranks, n, steps)
+            peak = max(r["peak_rss_mb_per_rank"]) * 2 ** 20
+            peaks.append((r["n"], peak))
+            rows.append({"ranks": ranks, "n": r["n"], "peak": peak / 2 ** 20, "per_particle": peak / (r["n"] / ranks)})
+            print(f"{ranks} rank(s), N = {r['n']}: peak {peak / 2 ** 20:.0f} MB on the largest rank", flush=True)
+        (n0, p0), (n1, p1) = peaks
+        slopes[ranks] = (p1 - p0) / ((n1 - n0) / ranks)
+        print(f"{ranks} rank(s): {slopes[ranks]:.0f} B per particle per rank (slope)", flush=True)
+    return rows, slopes
+
+
+def memory_docs(rows, slopes, steps):
+    from report import table as markdown, write_page
+
+    columns = [("ranks", "ranks"), ("n", "N"), ("peak", "peak MB (largest rank)"), ("per_particle", "B/particle")]
+    fmt = {"n": ",", "peak": ".0f", "per_particle": ".0f"}
+    body = (f"The scaling workload (`runs/sedov_gravity_3d.toml`, global steps, {steps} steps after the first force "
+            f"evaluation) at {MEMORY_SIZES[0]}^3 and {MEMORY_SIZES[1]}^3 particles; the peak resident memory of the "
+            "largest rank (`ru_maxrss`), and its slope: the difference between the two sizes over the difference in "
+            "particles per rank, so the interpreter's and the libraries' fixed cost drops out.  Target (issue 17): "
+            "serial slope <= 400 B/particle, 2-rank slope <= 0.6 x the serial one.\n\n" + markdown(rows, columns, fmt)
+            + f"\n\n**Slope**: serial {slopes[1]:.0f} B/particle; 2 ranks {slopes[2]:.0f} B per particle per rank "
+            f"({slopes[2] / slopes[1]:.2f} x serial).")
+    write_page("scaling", "MPI scaling", INTRO, {"Memory per particle": body})
+
+
 def individual_docs(rows):
     from report import table as markdown, write_page
 
@@ -197,11 +236,18 @@ def main():
     parser.add_argument("--steps", type=int, default=4)
     parser.add_argument("--out", default="analysis/out")
     parser.add_argument("--docs", action="store_true", help="write the tables to docs/validation/scaling.md")
+    parser.add_argument("--memory", action="store_true",
+                        help="instead: the peak memory slope per particle between 50^3 and 100^3, serial and 2 ranks")
     parser.add_argument("--individual", type=int, metavar="REPEATS", default=0,
                         help="instead: whole runs with individual time steps, serial against 2 ranks, REPEATS each")
     args = parser.parse_args()
     if args.worker:
         worker(args)
+        return
+    if args.memory:
+        rows, slopes = memory(args.steps)
+        if args.docs:
+            memory_docs(rows, slopes, args.steps)
         return
     if args.individual:
         rows = individual(args.individual, args.out)
