@@ -134,6 +134,9 @@ class HydroDriver:
         else:
             scheme.not_converged(p, act, converged)
         scheme.finish_density(p, hydro_active)
+        # the density pass's view and its tree go before the force pass's view is made (MPI: each
+        # is a copy of the rank's reach; two at once would be the run's memory peak)
+        del view, view_tree, view_act, radius, conv
         view, view_act = nb.force_view(p, scheme, hydro_active)
         scheme.forces(view, view_act)
         nb.keep_forces(p, view, hydro_active)
@@ -229,8 +232,9 @@ class HaloNeighbourhood:
 
     def begin(self, p, tree):
         self.trees = tree
-        # whether any rank has dark matter changes only with the particle set (a new tree)
-        built = (id(tree.distributed), p.n)
+        # whether any rank has dark matter changes only with the particle set (a new tree); the
+        # build count is the same on every rank, so every rank asks at the same steps
+        built = tree.builds
         if getattr(self, "_mixed_for", None) != built:
             self.mixed = self.comm.any(np.any(p.ptype != GAS))
             self._mixed_for = built

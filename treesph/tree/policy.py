@@ -40,6 +40,8 @@ class TreeBuilder:
         self.distributed = None
         self.stale = True
         self.built_at_step = -1
+        #: how many times the tree was built (a new particle set or order each time): the same on every rank
+        self.builds = 0
         if comm.parallel:
             from treesph.parallel.decomposition import Domains
 
@@ -98,9 +100,12 @@ class TreeBuilder:
                 self.distributed.moved(p.pos)
             return False
         self.built_at_step = state.step_number
+        self.builds += 1
         self.stale = False
         pos = p.pos[:, :self.dim]
         if self.comm.parallel:
+            # the old tree goes first: its cells and copies would otherwise add to the build's peak
+            self.distributed = self.hot = None
             self._build_distributed(p, pos)
             return True
         lo, size = _root_box(pos, self.periods)
@@ -126,5 +131,7 @@ class TreeBuilder:
         fields = dict(dtree.fields)
         fields["pos"] = dtree.pos3
         p.replace(ParticleSet.from_fields(fields, self.dim, adopt=True))
+        dtree.fields = None        # the particle set holds the arrays now; nothing else may keep old ones alive
+        del fields
         self.distributed = dtree
         self.hot = dtree.hot
