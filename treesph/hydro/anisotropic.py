@@ -152,6 +152,8 @@ class ASPHScheme(SPHScheme):
 
     def density(self, p, tree, act, list_radius, converged):
         t0 = time.perf_counter()
+        # the last round's lists go before the new ones are built (both at once: the memory peak)
+        self.offsets = self.index = None
         self.offsets, self.index, _ = neighbor_search(tree, list_radius, True, DEFAULT_NEIGHBOR_GROUP, False, act,
                                                       candidates=self.candidates)
         t1 = time.perf_counter()

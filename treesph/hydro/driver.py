@@ -131,6 +131,7 @@ class HydroDriver:
             # h outgrew the lists of some particles (or needs more iterations): longer
             # lists for those, then iterate them again from where they stopped
             scheme.grow_lists(p, act, list_radius, converged)
+            view = view_tree = view_act = radius = conv = None     # not alive while the next view is made
         else:
             scheme.not_converged(p, act, converged)
         scheme.finish_density(p, hydro_active)

@@ -134,6 +134,8 @@ class SPHScheme:
         """One round of neighbour lists (radius list_radius, symmetric) and the h iteration of the
         active, unconverged particles; returns how many need longer lists."""
         t0 = time.perf_counter()
+        # the last round's lists go before the new ones are built (both at once: the memory peak)
+        self.offsets = self.index = None
         self.offsets, self.index, _ = neighbor_search(tree, list_radius, True, DEFAULT_NEIGHBOR_GROUP, False, act,
                                                       candidates=self.candidates)
         t1 = time.perf_counter()
