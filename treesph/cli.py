@@ -27,9 +27,10 @@ def _run(args):
         sets.append(f"run.output_dir={args.out!r}")
     try:
         if args.restart:
-            sim = Simulation.from_snapshot(args.restart, sets=sets, comm=comm, overwrite=args.overwrite)
+            sim = Simulation.from_snapshot(args.restart, sets=sets, comm=comm, overwrite=args.overwrite,
+                                           quiet=args.quiet)
         else:
-            sim = Simulation.from_scene(args.scene, sets=sets, comm=comm, overwrite=args.overwrite)
+            sim = Simulation.from_scene(args.scene, sets=sets, comm=comm, overwrite=args.overwrite, quiet=args.quiet)
     except (SceneError, RunError, ValueError, FileNotFoundError, OSError) as exc:
         if comm.rank == 0:
             print(f"treesph: error: {exc}", file=sys.stderr)
@@ -40,7 +41,6 @@ def _run(args):
              f"gravity {sim.scene['physics']['gravity']}, end "
              f"{sim.diagnostics.clock(sim.stepper.end_ticks * sim.stepper.tick)}, {sim.stepper.n_outputs} outputs "
              f"to {sim.output_dir}/")
-    sim.quiet = args.quiet
     if args.log:
         from treesph.diagnostics import RunLog
 
