@@ -4,6 +4,7 @@
     python analysis/scaling.py --sizes 46 --steps 3   # quick
     python analysis/scaling.py --individual 3         # whole runs with individual time steps
     python analysis/scaling.py --memory               # peak memory slope per particle, 50^3 -> 100^3
+    python analysis/scaling.py --large 216 --steps 3  # one 2-rank run of 216^3 ~ 1e7 particles, per stage
 
 Workload: runs/sedov_gravity_3d.toml (3D Sedov blast with self-gravity in an
 isolated cube: tree gravity with the Salmon-Warren criterion, SPH with M4),
@@ -215,6 +216,34 @@ def memory_docs(rows, slopes, steps):
     write_page("scaling", "MPI scaling", INTRO, {"Memory per particle": body})
 
 
+def large(n, steps):
+    """One 2-rank run of n^3 particles (the scaling workload, global steps): the per-stage seconds per
+    step and the peak memory of each rank, as the strong-scaling rows give them."""
+    r = launch(2, n, steps)
+    print(f"2 ranks, N = {r['n']:,}: {r['total']:.1f} s per step (tree {r['tree']:.1f}, density {r['density']:.1f}, "
+          f"force {r['force']:.1f}, imbalance {r['imbalance']:.1f}, communication {r['communication']:.1f}); peak "
+          f"{max(r['peak_rss_mb_per_rank']):.0f} MB on the largest rank", flush=True)
+    return r
+
+
+def large_docs(r, steps):
+    from report import table as markdown, write_page
+
+    row = dict(r, memory=max(r["peak_rss_mb_per_rank"]) * 2 ** 20 / max(r["particles_per_rank"]),
+               peak=max(r["peak_rss_mb_per_rank"]) / 1024, updates=r["n"] / r["total"])
+    columns = [("ranks", "ranks"), ("n", "N"), ("tree", "tree"), ("density", "density"), ("force", "force"),
+               ("imbalance", "imbalance"), ("communication", "comm."), ("total", "total"),
+               ("updates", "particle updates/s"), ("peak", "peak GB (largest rank)"),
+               ("memory", "peak B/particle (largest rank)")]
+    fmt = {k: ".1f" for k in ("tree", "density", "force", "imbalance", "communication", "total")}
+    fmt.update(n=",", updates=".3g", peak=".1f", memory=".0f")
+    body = (f"The scaling workload (`runs/sedov_gravity_3d.toml`: SPH + tree self-gravity, global steps) at "
+            f"{r['n']:,} particles on the machine's 2 ranks, {steps} timed steps after the first force evaluation; "
+            "seconds per step of the slowest rank, as in the strong-scaling table above.  Each rank built only its "
+            "own share of the initial conditions.\n\n" + markdown([row], columns, fmt))
+    write_page("scaling", "MPI scaling", INTRO, {"Ten million particles": body})
+
+
 def individual_docs(rows):
     from report import table as markdown, write_page
 
@@ -236,6 +265,8 @@ def main():
     parser.add_argument("--steps", type=int, default=4)
     parser.add_argument("--out", default="analysis/out")
     parser.add_argument("--docs", action="store_true", help="write the tables to docs/validation/scaling.md")
+    parser.add_argument("--large", type=int, metavar="N_PER_AXIS", default=0,
+                        help="instead: one 2-rank run of N_PER_AXIS^3 particles (216: 1e7), per-stage timing and memory")
     parser.add_argument("--memory", action="store_true",
                         help="instead: the peak memory slope per particle between 50^3 and 100^3, serial and 2 ranks")
     parser.add_argument("--individual", type=int, metavar="REPEATS", default=0,
@@ -243,6 +274,11 @@ def main():
     args = parser.parse_args()
     if args.worker:
         worker(args)
+        return
+    if args.large:
+        r = large(args.large, args.steps)
+        if args.docs:
+            large_docs(r, args.steps)
         return
     if args.memory:
         rows, slopes = memory(args.steps)
