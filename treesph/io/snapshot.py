@@ -393,9 +393,10 @@ class Snapshot:
 
     def particle_fields(self, rank=0, size=1):
         """Gas and dark matter as one dict of ParticleSet fields in code units (gas first, each
-        type sorted by ID; `ptype` tells them apart), or the `rank`-th of `size` blocks of rows
-        of each type (what a rank of a restart reads).  Velocities are the canonical momenta a
-        comoving run integrates (TreesphMomentum), not GADGET's sqrt(a) dx/dt."""
+        type in file order, sorted by ID within each file; `ptype` tells them apart), or the
+        `rank`-th of `size` blocks of rows of each type (what a rank of a restart reads, and all it
+        reads).  Velocities are the canonical momenta a comoving run integrates (TreesphMomentum),
+        not GADGET's sqrt(a) dx/dt."""
         blocks = []
         for kind in (0, 1):
             count = sum(self._rows[kind])
