@@ -22,8 +22,8 @@ from treesph.schema import SceneError, apply_overrides
 #: what a restart may change: when and where the run ends and writes, how it reports, and the accuracy
 #: knobs the time steps and the tree walk re-read every step; everything else is the run's physics or
 #: its timeline, and a restart that changed it would be a different run from a state that is not its own
-SAFE_TO_CHANGE = ("run.end_time", "run.output_dir", "run.progress_interval", "run.files_per_snapshot", "cosmology.z_end",
-                  "integrator.courant", "integrator.acceleration_factor", "integrator.orbit_factor",
+SAFE_TO_CHANGE = ("run.end_time", "run.output_dir", "run.progress_interval", "run.files_per_snapshot",
+                  "cosmology.z_end", "integrator.courant", "integrator.acceleration_factor", "integrator.orbit_factor",
                   "integrator.kepler_orbit_factor", "integrator.limiter", "gravity.theta", "gravity.tolerance",
                   "relaxation.stop_ratio")
 
