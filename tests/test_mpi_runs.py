@@ -248,6 +248,12 @@ def test_each_rank_writes_its_own_part_and_every_reader_reads_the_set_whole(tmp_
     snap = pynbody.load(str(tmp_path / "parts" / "snapshot_0001"))
     assert len(snap.gas) == 16 ** 3
     assert np.array_equal(np.sort(np.asarray(snap.gas["iord"])), np.sort(one["ParticleIDs"]).astype(np.int64))
+    # a restart from the 2-part set that writes one file from then on: bit for bit the straight run
+    parallel(None, tmp_path / "restarted", ["run.files_per_snapshot=1"],
+             restart=tmp_path / "parts" / "snapshot_0000.hdf5")
+    assert (tmp_path / "restarted" / "snapshot_0001.hdf5").is_file()
+    again = by_id(load(tmp_path / "restarted" / "snapshot_0001.hdf5"))
+    assert [k for k in one if not np.array_equal(one[k], again[k])] == []
 
 
 def test_more_files_than_ranks_is_refused_before_anything_runs(tmp_path):
