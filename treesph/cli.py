@@ -126,8 +126,8 @@ def _stability(args):
     return 0 if all(r["verdict"] for r in results.values()) else 1
 
 
-#: the units `treesph info` shows a code unit in, besides cgs (the first that gives a value in
-#: 1e-3..1e4 wins)
+#: the named units `treesph info` may show a code unit in besides cgs (the one bringing the value
+#: closest to 1, if closer than cgs does)
 _NAMED_UNITS = ("Rsun", "au", "pc", "kpc", "Mpc", "Msun", "km / s", "s", "min", "h", "d", "yr", "Myr", "Gyr")
 
 

@@ -254,8 +254,12 @@ class HaloNeighbourhood:
         ghosts = self.halo.fetch({name: getattr(p, name) for name in DENSITY_FIELDS + scheme.density_fields}
                                  | {"radius": list_radius})
         view, self.order, act = self._combined(p, scheme, ghosts, active, DENSITY_FIELDS + scheme.density_fields)
-        # where each of the view's local particles sits in it (rows), in the order of local_index
-        self.local_rows = np.argsort(self.order)[:self.local_index.size]
+        # where each of the view's particles sits in it: the local ones (in the order of local_index),
+        # then the ghosts; and each local particle's row (-1: not in the view)
+        rows = np.argsort(self.order)
+        self.local_rows, self.ghost_rows = rows[:self.local_index.size], rows[self.local_index.size:]
+        self.row_of = np.full(p.n, -1, dtype=np.int64)
+        self.row_of[self.local_index] = self.local_rows
         radius = self._merge(list_radius, ghosts["radius"])
         conv = self._merge(converged, np.ones(self.halo.n_ghost, dtype=np.uint8))
         # dark matter (local or ghost) is never an SPH neighbour
@@ -268,15 +272,9 @@ class HaloNeighbourhood:
         """A per-particle array of the view: the selected local rows, then the ghosts, in view order."""
         return np.concatenate([local_values[self.local_index], ghost_values])[self.order]
 
-    def _rows_of(self, index):
-        """The view rows of local particles `index` (all must be in the view, as the active are)."""
-        where = np.full(self.local_index.size and int(self.local_index[-1]) + 1, -1, dtype=np.int64)
-        where[self.local_index] = self.local_rows
-        return where[index]
-
     def keep_density(self, p, scheme, view, active, converged, conv):
         done = np.flatnonzero(active & (converged == 0))   # the particles this round iterated
-        rows = self._rows_of(done)
+        rows = self.row_of[done]
         for name in ("h", "rho", "omega", "div_v", "neighbours", "curl_v") + tuple(scheme.density_results):
             getattr(p, name)[done] = getattr(view, name)[rows]
         out = converged.copy()
@@ -293,7 +291,7 @@ class HaloNeighbourhood:
 
     def keep_forces(self, p, view, active):
         index = np.flatnonzero(active)
-        rows = self._rows_of(index)
+        rows = self.row_of[index]
         p.acc[index] = view.acc[rows]
         p.du_dt[index] = view.du_dt[rows]
         p.v_signal[index] = view.v_signal[rows]
@@ -328,8 +326,7 @@ class HaloNeighbourhood:
         point (the same least fixed point the serial sweep reaches); wake-ups of ghosts go back
         to their owners.  Returns this rank's wake requests."""
         n_view = len(self.order)
-        local_rows = self.local_rows
-        ghost_rows = np.argsort(self.order)[self.local_index.size:]
+        local_rows, ghost_rows = self.local_rows, self.ghost_rows
         act = np.zeros(n_view, dtype=np.uint8)
         act[local_rows] = active[self.local_index]
         combined = np.empty(n_view, dtype=np.int16)

@@ -198,13 +198,12 @@ class SnapshotOutput:
         from treesph.io.snapshot import finish_snapshot, temporary_name
 
         index, group = self.group()
+        # the whole set's NumPart_Total: the particles of every rank, and each one-row group (the black
+        # hole, written in part 0) once
         counts = np.zeros(6, dtype=np.int64)
         for kind in (GAS, DARK_MATTER):
             counts[kind] = int(np.count_nonzero(p.ptype == kind))
-        for kind in groups:
-            counts[kind] = 1
-        # the one-row groups (the black hole) are all counted once, in part 0
-        total = np.asarray(self.comm.allreduce(np.where(np.isin(np.arange(6), list(groups)), 0, counts)))
+        total = np.asarray(self.comm.allreduce(counts))
         for kind in groups:
             total[kind] = 1
         whole = group.gather_particles(p)

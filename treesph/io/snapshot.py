@@ -352,7 +352,7 @@ class Snapshot:
                     for name in self.datasets[kind]:
                         out[name].append(group[name][a - first:b - first])
             first += count
-        return {name: np.concatenate(chunks) if chunks else np.zeros(0) for name, chunks in out.items() if chunks}
+        return {name: np.concatenate(chunks) for name, chunks in out.items() if chunks}
 
     def _whole(self, kind):
         if kind not in self._loaded:
@@ -403,9 +403,10 @@ class Snapshot:
             if count == 0:
                 continue
             rows = slice(count * rank // size, count * (rank + 1) // size)
-            columns = self._loaded[kind] if kind in self._loaded else self._read_rows(kind, rows.start, rows.stop)
-            if kind in self._loaded:
-                columns = {name: values[rows] for name, values in columns.items()}
+            if kind in self._loaded:      # read whole already: slice it, do not read again
+                columns = {name: values[rows] for name, values in self._loaded[kind].items()}
+            else:
+                columns = self._read_rows(kind, rows.start, rows.stop)
             fields = {field: columns["TreesphMomentum" if dataset == "Velocities" and "TreesphMomentum" in columns
                                      else dataset] for dataset, field in DATASETS.items() if dataset in columns}
             for name in ("shape", "velocity_gradient"):
