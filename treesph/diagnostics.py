@@ -79,10 +79,14 @@ class Diagnostics:
             parts.append(f"dp = {dp:.2e}")
         return ", ".join(parts)
 
-    def _steps(self):
+    def step_range(self):
+        """(shortest, longest) time step in use (collective)."""
         lo, hi = self.bin_range()
         dt_max = self.sim.stepper.dt_max
-        return f"dt = [{dt_max / 2 ** hi:.3g}, {dt_max / 2 ** lo:.3g}]"
+        return dt_max / 2 ** hi, dt_max / 2 ** lo
+
+    def _steps(self):
+        return "dt = [{:.3g}, {:.3g}]".format(*self.step_range())
 
     def output_line(self, path):
         de, dp = self.sim.conservation()
@@ -103,13 +107,13 @@ class Diagnostics:
         stepper = sim.stepper
         de, _ = sim.conservation()
         updates = float(self.state.comm.sum(float(sim.updates)))
-        lo, hi = self.bin_range()
+        dt_min, dt_max = self.step_range()
         record = {"step": sim.step_number, "time": float(stepper.time),
                   "end_time": float(stepper.end_ticks * stepper.tick),
                   "fraction": stepper.time_ticks / max(stepper.end_ticks, 1), "wall_s": wall,
                   "steps_per_s": steps / max(wall, 1e-9), "updates": int(updates),
                   "updates_per_s": updates / max(wall, 1e-9), "eta_s": eta,
-                  "dt_min": stepper.dt_max / 2 ** hi, "dt_max": stepper.dt_max / 2 ** lo}
+                  "dt_min": dt_min, "dt_max": dt_max}
         if stepper.timeline.cosmological:
             record["scale_factor"] = float(stepper.timeline.a(float(stepper.time)))
         else:

@@ -324,18 +324,18 @@ class DistributedTree:
     def _send_essential(self, parts):
         comm = self.comm
         keys = list(CELL_FIELDS) + ["closed", "pcount"]
-        received_cells = {}
-        received_particles = {}
-        for name in keys:
-            chunks = [parts[r][0][name] if parts[r] is not None else _empty_like_field(name) for r in range(comm.size)]
-            counts = [len(c) for c in chunks]
-            received_cells[name], _ = mpi.alltoallv(comm, np.concatenate(chunks), counts)
-        for name in ("pos", "mass", "support"):
-            chunks = [parts[r][1][name] if parts[r] is not None else
-                      (np.zeros((0, 3)) if name == "pos" else np.zeros(0)) for r in range(comm.size)]
-            counts = [len(c) for c in chunks]
-            received_particles[name], _ = mpi.alltoallv(comm, np.concatenate(chunks), counts)
-        return received_cells, received_particles
+        # every field of the cells in one message per rank pair, then every field of the particles
+        cells = {name: [parts[r][0][name] if parts[r] is not None else _empty_like_field(name)
+                        for r in range(comm.size)] for name in keys}
+        particles = {name: [parts[r][1][name] if parts[r] is not None else
+                            (np.zeros((0, 3)) if name == "pos" else np.zeros(0)) for r in range(comm.size)]
+                     for name in ("pos", "mass", "support")}
+        received = []
+        for group in (cells, particles):
+            counts = [len(c) for c in next(iter(group.values()))]
+            packed = {name: np.concatenate(chunks) for name, chunks in group.items()}
+            received.append(mpi.alltoallv_fields(comm, packed, counts))
+        return received[0], received[1]
 
     def _with_essential(self, base, received, support):
         cells, particles = received
