@@ -1,4 +1,6 @@
 """SPH runs on 2 ranks against 1 rank; restarts across rank counts; load balance; failures."""
+import tomllib
+
 import numpy as np
 import pytest
 
@@ -50,15 +52,21 @@ def parallel(scene, out, sets=(), restart=None):
     ("sedov_gravity_3d.toml", ["initial_conditions.n_per_axis=16", "run.output_interval=0.05"], 1),
     # ASPH's ellipsoids (halo radius by the longest axis), its shape fields and the suppressed viscosity
     ("sod_3d.toml", ["initial_conditions.n_left=48", "physics.hydro=asph", "viscosity.suppressed=true"], 4),
+    # the switches: the conductivity's density-pass fields (u, alpha in; lap u, max alpha out) and
+    # alpha_u in the force halo; Cullen-Dehnen's step-length derivative with individual steps
+    ("sod_3d.toml", ["initial_conditions.n_left=48", 'viscosity.switch="cullen_dehnen"', "viscosity.alpha_min=0.0",
+                     'conductivity.switch="price2008"'], 4),
 ])
 def test_two_ranks_match_one(tmp_path, scene, sets, last):
     overrides = {}
     for s in sets:
         key, value = s.split("=")
         section, name = key.split(".")
-        overrides.setdefault(section, {})[name] = (value == "true" if value in ("true", "false") else value
-                                                   if value.isalpha() else float(value) if "." in value
-                                                   else int(value))
+        try:
+            value = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            pass                                      # a bare word, as the CLI takes it
+        overrides.setdefault(section, {})[name] = value
     one = serial(scene, tmp_path / "one", **overrides)
     res = parallel(scene, tmp_path / "two", sets)
     assert "on 2 MPI ranks" in res.stdout

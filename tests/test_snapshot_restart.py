@@ -81,15 +81,18 @@ def test_yt_and_pynbody_read_snapshots(tmp_path):
     assert float(snap.properties["time"].in_units("s")) == pytest.approx(0.01, rel=1e-6)
 
 
-@pytest.mark.parametrize("hydro", ["sph", "asph", "tensor", "suppressed"])
+@pytest.mark.parametrize("hydro", ["sph", "asph", "tensor", "suppressed", "switches"])
 def test_restart_is_bit_for_bit(tmp_path, hydro):
     # ASPH and tensor SPH: a 2D tube, whose kernels deform (1D kernels cannot); the suppressed
-    # viscosity reads the neighbours' velocity gradients, which the snapshot must carry
-    extra = {} if hydro == "sph" else {"physics": {"hydro": "asph" if hydro == "suppressed" else hydro},
+    # viscosity reads the neighbours' velocity gradients, which the snapshot must carry; the
+    # Cullen-Dehnen and conductivity switches, their last div v and alpha_u
+    extra = {} if hydro in ("sph", "switches") else {"physics": {"hydro": "asph" if hydro == "suppressed" else hydro},
                                        "scene": {"dimension": 2},
                                        "initial_conditions": {"n_left": 40, "transverse_left": 16}}
     if hydro == "suppressed":
         extra["viscosity"] = {"suppressed": True}
+    if hydro == "switches":
+        extra.update(viscosity={"switch": "cullen_dehnen", "alpha_min": 0.0}, conductivity={"switch": "price2008"})
     straight = small_sod(tmp_path / "a", **extra).run()
     first = small_sod(tmp_path / "b", **extra).run(until=0.1)
     assert first.time == pytest.approx(0.1)

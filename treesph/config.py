@@ -93,13 +93,21 @@ SCHEMA = {
     },
     "viscosity": {
         "alpha": Field("float", 1.0, minimum=0.0, doc="constant alpha, or the initial alpha of a switch"),
-        "switch": Field("str", "none", allowed=["none", "balsara", "morris_monaghan"],
+        "switch": Field("str", "none", allowed=["none", "balsara", "morris_monaghan", "cullen_dehnen"],
                         doc="balsara: the Balsara (1995) factor; morris_monaghan: d alpha/dt = max(-div v, 0) - "
-                            "(alpha - alpha_min) / tau (Morris & Monaghan 1997)"),
-        "balsara": Field("bool", False, doc="multiply by the Balsara (1995) factor (any switch)"),
-        "alpha_min": Field("float", 0.1, minimum=0.0, doc="morris_monaghan: the floor alpha decays to"),
-        "alpha_max": Field("float", 2.0, above=0.0, doc="morris_monaghan: the ceiling"),
-        "decay": Field("float", 0.1, above=0.0, doc="Morris & Monaghan: tau = h / (decay * c)"),
+                            "(alpha - alpha_min) / tau (Morris & Monaghan 1997); cullen_dehnen: alpha set by the "
+                            "rate at which the flow starts to converge, -d(div v)/dt (Cullen & Dehnen 2010, in "
+                            "SPHENIX's form with the Balsara factor, Borrow et al. 2022), decaying behind the shock"),
+        "balsara": Field("bool", False, doc="multiply by the Balsara (1995) factor (any switch; cullen_dehnen "
+                                            "always does)"),
+        "alpha_min": Field("float", 0.1, minimum=0.0,
+                           doc="morris_monaghan, cullen_dehnen: the floor alpha decays to (SPHENIX uses 0)"),
+        "alpha_max": Field("float", 2.0, above=0.0, doc="morris_monaghan, cullen_dehnen: the ceiling"),
+        "decay": Field("float", 0.1, above=0.0, doc="morris_monaghan: tau = h / (decay * c)"),
+        "decay_length": Field("float", 0.05, above=0.0, maximum=1.0,
+                              doc="cullen_dehnen: alpha relaxes towards its local value on tau = H / "
+                                  "(decay_length * c), H = R h the kernel support (SPHENIX's 0.05: ~20 "
+                                  "sound crossings of H)"),
         "suppressed": Field("bool", False, doc="asph/tensor: Owen's pair-wise closing-time suppression"),
         "closing_momentum": Field("float", 1.5, minimum=1.0,
                                   doc="suppressed: viscous force only for pairs closing this many times faster "
@@ -108,7 +116,21 @@ SCHEMA = {
                                 doc="suppressed: viscous heating only for pairs closing this many times faster"),
     },
     "conductivity": {
-        "alpha": Field("float", 0.0, minimum=0.0, doc="Price (2008) artificial conductivity; 0 = off"),
+        "alpha": Field("float", 0.0, minimum=0.0,
+                       doc="Price (2008) artificial conductivity: the constant alpha_u, or a switch's initial "
+                           "value; 0 and switch = 'none' = off"),
+        "switch": Field("str", "none", allowed=["none", "price2008"],
+                        doc="price2008: each particle's alpha_u grows with beta H |lap u| / sqrt(u) and decays on "
+                            "H / v_sig (Price 2008, the decay of SPHENIX), limited where viscosity acts "
+                            "(sph only)"),
+        "alpha_min": Field("float", 0.0, minimum=0.0, doc="price2008: the floor alpha_u decays to"),
+        "alpha_max": Field("float", 1.0, above=0.0, doc="price2008: the ceiling"),
+        "beta": Field("float", 1.0, above=0.0, doc="price2008: the source's coefficient (SPHENIX's beta_D = 1)"),
+        "signal": Field("str", "pressure", allowed=["pressure", "velocity", "sphenix"],
+                        doc="the conduction speed: pressure = sqrt(|P_i - P_j| / rho_ij) (Price 2008; conducts "
+                            "in any pressure gradient, hydrostatic or not); velocity = |v_ij . e_ij| (Wadsley et "
+                            "al. 2008, Price et al. 2018: off in gas at rest, so safe in self-gravitating "
+                            "equilibria); sphenix = their mean (Borrow et al. 2022); sph only but 'pressure'"),
     },
     "conservative_smoothing": {
         "momentum": Field("float", 0.0, minimum=0.0, maximum=4.0,
@@ -463,6 +485,14 @@ def _cross_checks(scene):
     if visc["closing_energy"] < visc["closing_momentum"]:
         raise SceneError(f"viscosity.closing_energy = {visc['closing_energy']} must be >= "
                          f"viscosity.closing_momentum = {visc['closing_momentum']} (heating only where the force acts)")
+    cond = scene["conductivity"]
+    if phys["hydro"] in ("asph", "tensor") and (cond["switch"] != "none" or cond["signal"] != "pressure"):
+        key = "switch" if cond["switch"] != "none" else "signal"
+        raise SceneError(f"conductivity.{key} = {cond[key]!r} is for physics.hydro = 'sph' (the ellipsoidal loops "
+                         f"have the constant Price 2008 form only), got physics.hydro = {phys['hydro']!r}")
+    if cond["alpha_min"] > cond["alpha_max"]:
+        raise SceneError(f"conductivity.alpha_min = {cond['alpha_min']} exceeds conductivity.alpha_max = "
+                         f"{cond['alpha_max']}")
     if visc["alpha_min"] > visc["alpha_max"]:
         raise SceneError(f"viscosity.alpha_min = {visc['alpha_min']} exceeds viscosity.alpha_max = "
                          f"{visc['alpha_max']}")

@@ -53,6 +53,10 @@ OPTIONAL_FIELDS = {
     "stretch": (0, np.float64),             # longest semi-axis / h: 1 / sqrt(smallest eigenvalue of M)
     "entropy": (0, np.float64),             # A = P / rho^gamma, held fixed by a fixed-entropy relaxation
     "tree_key": (0, np.uint64),             # a checkpoint's: each particle's key at the tree's last build
+    "div_v_previous": (0, np.float64),      # cullen_dehnen: div v at the particle's last step end
+    "alpha_u": (0, np.float64),             # the conductivity switch: each particle's alpha_u
+    "laplace_u": (0, np.float64),           # ... and what it reads from the density pass
+    "alpha_neighbour_max": (0, np.float64),
 }
 IDENTITY9 = np.eye(3).ravel()
 

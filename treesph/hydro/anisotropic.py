@@ -112,7 +112,7 @@ def benz_step(metric, grad, drift):
 class ASPHScheme(SPHScheme):
     """`hydro = "asph"` (Owen) or `"tensor"` (Benz): SPHScheme's interface with the ellipsoidal loops."""
 
-    optional_fields = ("shape", "velocity_gradient", "moment", "stretch")
+    shape_fields = ("shape", "velocity_gradient", "moment", "stretch")
 
     def __init__(self, scene, box3, name="asph"):
         super().__init__(scene, box3)
@@ -129,7 +129,8 @@ class ASPHScheme(SPHScheme):
         self.force_fields = ("shape", "velocity_gradient") if self.suppressed else ("shape",)
 
     def attach(self, p):
-        for name in self.optional_fields:
+        super().attach(p)
+        for name in self.shape_fields:
             p.enable(name)
         # a restart brings the metric but not the stretch derived from it
         mu = np.linalg.eigvalsh(_blocks(p.shape, self.dim)) if p.n else np.ones((0, 1))

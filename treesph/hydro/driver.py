@@ -21,7 +21,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from treesph.integrate.timesteps import limit_bins
-from treesph.particles import GAS
+from treesph.particles import GAS, OPTIONAL_FIELDS
 from treesph.tree.api import DEFAULT_LEAF_SIZE
 from treesph.tree.hot import HashedOctTree
 
@@ -59,8 +59,8 @@ class HydroDriver:
         self.dim = dim
         self.box3 = box3
         self.neighbourhood = HaloNeighbourhood(comm, dim, box3) if comm.parallel else LocalNeighbourhood()
-        self.snapshot_datasets = SNAPSHOT_DATASETS + (ANISOTROPIC_SNAPSHOT_DATASETS if self.scheme.name != "sph"
-                                                      else ())
+        self.snapshot_datasets = (SNAPSHOT_DATASETS + (ANISOTROPIC_SNAPSHOT_DATASETS if self.scheme.name != "sph"
+                                                       else ()) + self.scheme.snapshot_datasets)
 
     # -- what the integrator and the output read -------------------------------------------
     @property
@@ -135,6 +135,8 @@ class HydroDriver:
         else:
             scheme.not_converged(p, act, converged)
         scheme.finish_density(p, hydro_active)
+        if scheme.needs_step_lengths:
+            scheme.update_switches(p, hydro_active, self._step_lengths(state, hydro_active))
         # the density pass's view and its tree go before the force pass's view is made (MPI: each
         # is a copy of the rank's reach; two at once would be the run's memory peak)
         del view, view_tree, view_act, radius, conv
@@ -145,6 +147,13 @@ class HydroDriver:
         self.comm.raise_if_any(scheme.support_problem(p, hydro_active))
         if scheme.fixed_entropy:
             p.du_dt[hydro_active] = 0.0
+
+    @staticmethod
+    def _step_lengths(state, active):
+        """The physical length of the steps ending now (0 at the start, before any step)."""
+        p = state.particles
+        tau_b, tau_e = state.clock.tau(p.t_begin[active]), state.clock.tau(p.t_end[active])
+        return np.asarray(state.clock.timeline.kick_hydro(tau_b, tau_e), dtype=np.float64)
 
     def timestep(self, state, active):
         """The Courant and flow-time limits of the active gas particles (inf for the others)."""
@@ -314,7 +323,8 @@ class HaloNeighbourhood:
                 setattr(view, name, np.zeros((n_all,) + shape))
         for name in scheme.density_results:
             if not hasattr(view, name):
-                setattr(view, name, np.zeros((n_all, 9)))
+                components = OPTIONAL_FIELDS[name][0]
+                setattr(view, name, np.zeros((n_all, components) if components else n_all))
         if "rho" not in names:
             # the density pass starts from the last density (it is only a guess for h)
             view.rho[:] = np.concatenate([p.rho[self.local_index], np.ones(n_ghost)])[order]

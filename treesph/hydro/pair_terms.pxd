@@ -26,3 +26,16 @@ cdef inline double viscous_pressure(double alpha_i, double alpha_j, double balsa
 cdef inline double conduction_speed(double pressure_i, double pressure_j, double rho_bar) noexcept nogil:
     """Price (2008): the conductivity's signal speed v_u = sqrt(|P_i - P_j| / rho_ij)."""
     return sqrt(fabs(pressure_i - pressure_j) / rho_bar)
+
+
+cdef inline double conduction_signal(int mode, double pressure_i, double pressure_j, double rho_bar,
+                                     double w_phys) noexcept nogil:
+    """The conductivity's signal speed by mode: 0 Price (2008) sqrt(|P_i - P_j| / rho_ij); 1 the
+    approach speed |v_ij . e_ij| (Wadsley et al. 2008; Price et al. 2018 for self-gravitating gas:
+    zero in gas at rest, so a hydrostatic pressure gradient conducts nothing); 2 the mean of the
+    two (Borrow et al. 2022, SPHENIX)."""
+    if mode == 1:
+        return fabs(w_phys)
+    if mode == 2:
+        return 0.5 * (sqrt(fabs(pressure_i - pressure_j) / rho_bar) + fabs(w_phys))
+    return sqrt(fabs(pressure_i - pressure_j) / rho_bar)

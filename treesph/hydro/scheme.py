@@ -18,6 +18,10 @@ from treesph.tree.api import DEFAULT_NEIGHBOR_GROUP
 from treesph.tree.neighbors import neighbor_search
 
 
+#: conductivity.signal -> the mode of pair_terms.conduction_signal
+CONDUCTION_SIGNALS = {"pressure": 0, "velocity": 1, "sphenix": 2}
+
+
 class SPHScheme:
     name = "sph"
 
@@ -35,12 +39,32 @@ class SPHScheme:
         self.eos = make_eos(hydro)
         visc = scene["viscosity"]
         self.switch = visc["switch"]
-        self.use_balsara = visc["balsara"] or visc["switch"] == "balsara"
+        self.cullen_dehnen = visc["switch"] == "cullen_dehnen"
+        # SPHENIX multiplies the Cullen & Dehnen alpha by the Balsara factor (shear stays inviscid)
+        self.use_balsara = visc["balsara"] or visc["switch"] in ("balsara", "cullen_dehnen")
         self.alpha0 = visc["alpha"]
         self.alpha_min = visc["alpha_min"]
         self.alpha_max = visc["alpha_max"]
         self.decay = visc["decay"]
-        self.alpha_u = scene["conductivity"]["alpha"]
+        self.decay_length = visc["decay_length"]
+        cond = scene["conductivity"]
+        self.alpha_u = cond["alpha"]
+        self.conductivity_switch = cond["switch"] == "price2008"
+        self.alpha_u_min = cond["alpha_min"]
+        self.alpha_u_max = cond["alpha_max"]
+        self.conductivity_beta = cond["beta"]
+        self.conduction_mode = CONDUCTION_SIGNALS[cond["signal"]]
+        #: the fields the switches evolve (and a restart needs), and what their halos carry
+        self.optional_fields = ((("div_v_previous",) if self.cullen_dehnen else ())
+                                + (("alpha_u", "laplace_u", "alpha_neighbour_max") if self.conductivity_switch
+                                   else ()))
+        self.snapshot_datasets = ((("TreesphVelocityDivergencePrevious",) if self.cullen_dehnen else ())
+                                  + (("ConductivityAlpha",) if self.conductivity_switch else ()))
+        if self.conductivity_switch:
+            # the Laplacian of u and the neighbours' largest alpha come from the density pass
+            self.density_fields = ("u", "alpha")
+            self.density_results = ("laplace_u", "alpha_neighbour_max")
+            self.force_fields = ("alpha_u",)
         self.smooth_momentum = scene["conservative_smoothing"]["momentum"]
         self.smooth_energy = scene["conservative_smoothing"]["energy"]
         self.stress_epsilon = scene["artificial_stress"]["epsilon"]
@@ -66,7 +90,9 @@ class SPHScheme:
     force_fields = ()
 
     def attach(self, p):
-        """Switch on the optional particle fields the scheme needs (SPH: none)."""
+        """Switch on the optional particle fields the scheme needs (SPH: only the switches')."""
+        for name in self.optional_fields:
+            p.enable(name)
 
     def list_radius(self, p):
         """Neighbour-list radius of every particle: the support R h plus the margin."""
@@ -107,7 +133,10 @@ class SPHScheme:
         self.update_alpha(p, active, dt)
 
     def initialise(self, p):
-        p.alpha[:] = self.alpha0 if self.switch != "morris_monaghan" else max(self.alpha0, self.alpha_min)
+        switched = self.switch in ("morris_monaghan", "cullen_dehnen")
+        p.alpha[:] = min(max(self.alpha0, self.alpha_min), self.alpha_max) if switched else self.alpha0
+        if self.conductivity_switch:
+            p.alpha_u[:] = min(max(self.alpha_u, self.alpha_u_min), self.alpha_u_max)
         self.update_eos(p)
 
     def update_eos(self, p, mask=slice(None)):
@@ -128,6 +157,8 @@ class SPHScheme:
         else:
             self.not_converged(p, act, converged)
         self.finish_density(p, active)
+        # alone (no integrator): no step behind the particles, so no time derivative for a switch
+        self.update_switches(p, active, np.zeros(int(np.count_nonzero(active))))
         self.forces(p, act)
 
     def density(self, p, tree, act, list_radius, converged):
@@ -141,10 +172,17 @@ class SPHScheme:
         t1 = time.perf_counter()
         need = sph.density(p.pos, p.vel, p.mass, p.h, act, self.offsets, self.index, list_radius, self.box3,
                            self.dim, self.kernel, self.eta, self.tolerance, self.max_iterations, p.rho, p.omega,
-                           p.div_v, p.curl_v, p.neighbours, converged, self.fixed_h)
+                           p.div_v, p.curl_v, p.neighbours, converged, self.fixed_h,
+                           **self._switch_inputs(p))
         self.timings["neighbour search"] += t1 - t0
         self.timings["density"] += time.perf_counter() - t1
         return need
+
+    def _switch_inputs(self, p):
+        """What the density pass reads and fills for the conductivity switch (nothing without it)."""
+        if not self.conductivity_switch:
+            return {}
+        return {"u": p.u, "alpha": p.alpha, "laplace_u": p.laplace_u, "alpha_neighbour_max": p.alpha_neighbour_max}
 
     def grow_lists(self, p, act, list_radius, converged):
         self.list_rebuilds += 1
@@ -179,10 +217,60 @@ class SPHScheme:
         sph.forces(p.pos, p.vel, p.mass, p.h, p.rho, p.omega, p.pressure, p.sound_speed, p.u, p.alpha,
                    p.balsara, act, self.offsets, self.index, self.box3, self.dim, self.kernel, self.symmetrisation,
                    self.alpha_u, p.acc, p.du_dt, p.v_signal, self.scale_factor, self.hubble,
-                   self.smooth_momentum, self.smooth_energy, self.stress_epsilon, self.stress_exponent, self.eta)
+                   self.smooth_momentum, self.smooth_energy, self.stress_epsilon, self.stress_exponent, self.eta,
+                   p.alpha_u if self.conductivity_switch else None, self.conduction_mode)
         self.timings["forces"] += time.perf_counter() - t0
         if not self.eos.evolves_energy:
             p.du_dt[act.astype(bool)] = 0.0
+
+    @property
+    def needs_step_lengths(self):
+        """Whether update_switches reads the length of the steps ending now."""
+        return self.cullen_dehnen or self.conductivity_switch
+
+    def update_switches(self, p, active, dt):
+        """The switches of the particles whose density is new, before their forces (as SPHENIX,
+        Borrow et al. 2022, sec. 2.4-2.5): dt (n_active,) the physical length of the step ending
+        now (0 at the start: no time derivative yet).
+
+        Cullen & Dehnen (2010): the shock indicator is the rate at which converging flow converges
+        faster, S = H^2 max(-d(div v)/dt, 0) where div v < 0 (H = R h the support; d/dt by the
+        difference over the particle's own step, so it works with individual steps), alpha_loc =
+        alpha_max S / (c^2 + S); alpha jumps up to alpha_loc and otherwise relaxes to it on
+        tau = H / (decay_length c), integrated implicitly (stable for any step; Price et al. 2018).
+
+        Conductivity (Price 2008): d alpha_u/dt = beta H |lap u| / sqrt(u) - (alpha_u - alpha_min)
+        v_sig / H, implicit in the decay; where viscosity switches on, alpha_u <= alpha_u,max (1 -
+        max_neighbours alpha / alpha_max) so a shock's heat is not conducted away (SPHENIX)."""
+        if not (self.cullen_dehnen or self.conductivity_switch):
+            return
+        rows = np.flatnonzero(active)
+        a = self.scale_factor
+        support = self.support * a * p.h[rows]                        # physical H
+        sound = np.maximum(p.sound_speed[rows], 1e-300)
+        if self.cullen_dehnen:
+            # physical div v: the peculiar part (canonical momenta / a^2) plus the Hubble flow
+            div = p.div_v[rows] / a ** 2 + self.dim * self.hubble
+            with np.errstate(divide="ignore", invalid="ignore"):
+                rate = np.where(dt > 0.0, (div - p.div_v_previous[rows]) / np.where(dt > 0.0, dt, 1.0), 0.0)
+            source = np.where(div < 0.0, support ** 2 * np.maximum(-rate, 0.0), 0.0)
+            alpha_loc = self.alpha_max * source / (sound ** 2 + source)
+            alpha = p.alpha[rows]
+            ratio = dt * self.decay_length * sound / support
+            relaxed = (alpha + alpha_loc * ratio) / (1.0 + ratio)
+            alpha = np.where(alpha_loc > alpha, alpha_loc, relaxed)
+            p.alpha[rows] = np.clip(alpha, self.alpha_min, self.alpha_max)
+            p.div_v_previous[rows] = div
+        if self.conductivity_switch:
+            source = (self.conductivity_beta * support * np.abs(p.laplace_u[rows]) / a ** 2
+                      / np.sqrt(np.maximum(p.u[rows], 1e-300)))
+            decay = p.v_signal[rows] / support
+            alpha_u = ((p.alpha_u[rows] + dt * (source + self.alpha_u_min * decay)) / (1.0 + dt * decay))
+            alpha_u = np.clip(alpha_u, self.alpha_u_min, self.alpha_u_max)
+            if self.switch in ("morris_monaghan", "cullen_dehnen"):
+                limit = self.alpha_u_max * (1.0 - p.alpha_neighbour_max[rows] / self.alpha_max)
+                alpha_u = np.clip(alpha_u, 0.0, np.maximum(limit, 0.0))
+            p.alpha_u[rows] = alpha_u
 
     def update_alpha(self, p, active, dt):
         """Morris & Monaghan (1997): d alpha/dt = max(-div v, 0) - (alpha - alpha_min) / tau,

@@ -28,7 +28,10 @@ pairs, w_ij = v_ij . r_ij / |r_ij| < 0:
     Pi_ij = -alpha_ij v_sig w_ij / rho_ij,  alpha_ij = (alpha_i + alpha_j)/2 * (f_i + f_j)/2
 with f the Balsara (1995) factor (1 when the switch is off).  Artificial
 conductivity (Price 2008): du_i/dt += sum_j m_j alpha_u v_u (u_i - u_j) F_ij / rho_ij,
-v_u = sqrt(|P_i - P_j| / rho_ij), F_ij = mean of dW/dr.
+v_u = sqrt(|P_i - P_j| / rho_ij) (or the approach speed, or their mean: pair_terms.pxd),
+F_ij = mean of dW/dr; alpha_u a constant, or each particle's own (the pair's mean) when
+the conductivity switch evolves it.  The switch reads the Laplacian of u from the density
+pass (Brookshaw 1985): lap u_i = 2/rho_i sum_j m_j (u_i - u_j) (dW/dr)(h_i) / r_ij.
 
 Conservative smoothing (Hicks, Swegle & Attaway, seed proceedings; Guenther et al. 1994),
 in rate form over every pair, approaching or not:
@@ -55,7 +58,7 @@ from libc.stdint cimport int64_t, int32_t, uint8_t
 from libc.math cimport sqrt, fabs, pow
 
 from treesph.hydro.kernels cimport kernel_f, kernel_norm, kernel_support
-from treesph.hydro.pair_terms cimport conduction_speed, physical_approach, signal_velocity, viscous_pressure
+from treesph.hydro.pair_terms cimport conduction_signal, physical_approach, signal_velocity, viscous_pressure
 from treesph.hydro.smoothing cimport h_step, pow_int
 from treesph.tree.hot cimport min_image
 
@@ -92,14 +95,18 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
             const double[::1] list_radius, const double[::1] box, int dim, str kernel, double eta,
             double tolerance, int max_iterations,
             double[::1] rho, double[::1] omega, double[::1] div_v, double[:, ::1] curl_v,
-            double[::1] neighbours, uint8_t[::1] converged, bint fixed_h=False):
+            double[::1] neighbours, uint8_t[::1] converged, bint fixed_h=False,
+            const double[::1] u=None, const double[::1] alpha=None, double[::1] laplace_u=None,
+            double[::1] alpha_neighbour_max=None):
     """Solve h_i = eta (m_i/rho_i)^(1/d) with rho_i by summation, for active, unconverged i.
 
     Newton-Raphson on f(h) = rho_sum(h) - m (eta/h)^d, with bisection inside
     the bracket whenever a Newton step leaves it.  A particle whose support
     R h outgrows its neighbour list (`list_radius`) stops with converged = 0
     and is handed back for a longer list; converged = 1 when |dh|/h < tolerance.
-    Then rho, Omega, div v, curl v and the neighbour count at the final h.
+    Then rho, Omega, div v, curl v and the neighbour count at the final h, and, when
+    laplace_u is given (the conductivity switch), the Laplacian of u and the largest alpha
+    among the neighbours and itself (the switch's viscous limiter).
     Returns the number of particles that need a longer list.
     """
     cdef int kind = KERNELS[kernel]
@@ -113,6 +120,10 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
     cdef double Lx = box[0], Ly = box[1], Lz = box[2]
     cdef int64_t need_longer = 0
     cdef bint done
+    cdef bint switches = laplace_u is not None
+    cdef double lap, amax
+    if switches and (u is None or alpha is None or alpha_neighbour_max is None):
+        raise ValueError("the conductivity switch's density pass needs u, alpha, laplace_u and alpha_neighbour_max")
     with nogil:
         for i in range(n):
             if not active[i] or converged[i]:
@@ -138,6 +149,8 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
                 cy = 0.0
                 cz = 0.0
                 count = 0.0
+                lap = 0.0
+                amax = 0.0
                 for k in range(offsets[i], offsets[i + 1]):
                     j = index[k]
                     dx = min_image(pos[i, 0] - pos[j, 0], Lx)
@@ -166,6 +179,10 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
                         cx += dvy * gz - dvz * gy
                         cy += dvz * gx - dvx * gz
                         cz += dvx * gy - dvy * gx
+                        if switches:
+                            lap += fac * (u[i] - u[j])
+                            if alpha[j] > amax:
+                                amax = alpha[j]
                 if fixed_h:
                     done = True
                     break
@@ -190,6 +207,9 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
             curl_v[i, 1] = cy / (omega[i] * rs)
             curl_v[i, 2] = cz / (omega[i] * rs)
             neighbours[i] = count
+            if switches:
+                laplace_u[i] = 2.0 * lap / rs
+                alpha_neighbour_max[i] = amax if amax > alpha[i] else alpha[i]
     return need_longer
 
 
@@ -200,7 +220,8 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
            const int32_t[::1] index, const double[::1] box, int dim, str kernel, str symmetrisation,
            double alpha_u, double[:, ::1] acc, double[::1] du_dt, double[::1] v_signal,
            double scale_factor=1.0, double hubble=0.0, double smooth_momentum=0.0, double smooth_energy=0.0,
-           double stress_epsilon=0.0, double stress_exponent=4.0, double eta=1.2):
+           double stress_epsilon=0.0, double stress_exponent=4.0, double eta=1.2,
+           const double[::1] alpha_u_particle=None, int conduction_mode=0):
     """Hydrodynamic accelerations, du/dt and the largest signal velocity of each active particle.
 
     Pairs with |r_ij| < max(R h_i, R h_j) contribute; the neighbour lists must
@@ -215,6 +236,9 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
     physical approach speed w = (p_ij . e)/a + H a r_ij (Hubble flow included,
     as GADGET-2 does) and its heating and the conductivity get 1/a (physical
     gradient over physical density).  a = 1, H = 0 is the Newtonian case.
+
+    Conductivity: alpha_u constant, or alpha_u_particle (each particle's, the conductivity
+    switch); conduction_mode picks the signal speed (pair_terms.conduction_signal).
     """
     cdef int kind = KERNELS[kernel]
     cdef int form = SYMMETRISATIONS[symmetrisation]
@@ -234,6 +258,9 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
     f_dp_inv = 1.0 / f_dp if f_dp > 0.0 else 0.0
     cdef double inv_a = 1.0 / scale_factor, inv_a2 = 1.0 / (scale_factor * scale_factor)
     cdef double hubble_a = hubble * scale_factor
+    cdef bint cond_switch = alpha_u_particle is not None
+    cdef bint conduct = alpha_u > 0.0 or cond_switch
+    cdef double alpha_u_ij = alpha_u
     with nogil:
         for i in range(n):
             if not active[i]:
@@ -318,9 +345,11 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
                                             sound_speed[j], w_phys, rho_bar)
                     fpair += visc * dWbar
                     de += 0.5 * visc * w_phys * dWbar * inv_a
-                if alpha_u > 0.0:
-                    vsig_u = conduction_speed(pressure[i], pressure[j], rho_bar)
-                    de += alpha_u * vsig_u * (u[i] - u[j]) * dWbar / rho_bar * inv_a
+                if conduct:
+                    if cond_switch:
+                        alpha_u_ij = 0.5 * (alpha_u_particle[i] + alpha_u_particle[j])
+                    vsig_u = conduction_signal(conduction_mode, pressure[i], pressure[j], rho_bar, w_phys)
+                    de += alpha_u_ij * vsig_u * (u[i] - u[j]) * dWbar / rho_bar * inv_a
                 if smoothing:
                     v2 = vx * vx + vy * vy + vz * vz
                     kappa = ((0.5 * (sound_speed[i] + sound_speed[j]) + sqrt(v2)) * Wbar

@@ -18,7 +18,9 @@ Layout (what yt's GadgetHDF5Dataset and pynbody's GadgetHDFSnap expect):
   the ellipsoid of support radii R h M^(-1/2): its eigenvectors are the
   kernel's axes, its eigenvalues the support along them), SmoothingMetric
   (N x 3 x 3, the unimodular metric M itself) and VelocityGradient (N x 3 x 3,
-  dv_a/dx_b, which the suppressed viscosity reads), for exact restarts.
+  dv_a/dx_b, which the suppressed viscosity reads), for exact restarts.  The switches add
+  what they evolve: ConductivityAlpha (conductivity.switch) and
+  TreesphVelocityDivergencePrevious (the Cullen & Dehnen switch's last div v).
 * ``Parameters`` attributes: the whole scene (flattened ``section.key``, and
   as JSON), and the units UnitLength_in_cm, UnitMass_in_g,
   UnitVelocity_in_cm_per_s, as GADGET-4 stores them (no ``Units`` group:
@@ -71,6 +73,8 @@ DATASETS = {
     "TreesphTreeKey": "tree_key",       # serial checkpoints: each particle's key at the tree's last build
     "SmoothingMetric": "shape",        # asph/tensor only: the unimodular metric M (N x 3 x 3)
     "VelocityGradient": "velocity_gradient",   # asph/tensor only: dv_a/dx_b (N x 3 x 3)
+    "ConductivityAlpha": "alpha_u",    # conductivity.switch only: each particle's alpha_u
+    "TreesphVelocityDivergencePrevious": "div_v_previous",   # cullen_dehnen only: div v at the last step end
 }
 
 #: what the integrator owns, for every particle type
@@ -332,6 +336,7 @@ class Snapshot:
             "Density": M / L ** d, "Pressure": M * V ** 2 / L ** d, "SmoothingLength": L,
             "SmoothingLengthH": L, "SmoothingTensor": L, "Acceleration": V / T, "InternalEnergyRate": V ** 2 / T,
             "SoundSpeed": V, "VelocityDivergence": 1 / T, "VelocityCurl": 1 / T, "SignalVelocity": V,
+            "TreesphVelocityDivergencePrevious": 1 / T,
             "Potential": V ** 2,
         }
         #: each dataset's code unit (astropy Quantity, cgs) where it has one
