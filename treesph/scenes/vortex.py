@@ -1,16 +1,20 @@
-"""A rotating gas ring: the Gresho-Chan vortex (Gresho & Chan 1990; Liska & Wendroff 2003) cut
-out of its box, the 2D angular-momentum bench of ASPH and tensor SPH.
+"""The Gresho-Chan vortex (Gresho & Chan 1990; Liska & Wendroff 2003): in its periodic unit box
+(physics.boundary = "periodic", the standard test: a steady, shock-free, shearing flow that
+any viscosity not switched off in shear spins down; Springel 2010 sec. 8.2), or cut out of
+the box as an isolated rotating ring (boundary "open", the 2D angular-momentum bench of
+ASPH and tensor SPH: a periodic box exchanges angular momentum with its images, so only an
+isolated body has a conserved L_z).
 
-A lattice of uniform density rho = 1 inside r < outer_radius about (0.5, 0.5),
-open boundaries (a periodic box would exchange angular momentum with its
-images, so only an isolated body has a conserved L_z), azimuthal velocity
+A lattice of uniform density rho = 1 filling the box, or inside r < outer_radius about
+(0.5, 0.5) when open, azimuthal velocity
     v_phi = 5 r (r < 0.2),  2 - 5 r (0.2 <= r < 0.4),  0 beyond,
 and the pressure that balances the centrifugal force, dP/dr = rho v_phi^2 / r:
     P = P0 + 12.5 r^2                              (r < 0.2)
     P = P0 + 4 + 12.5 r^2 - 20 r + 4 ln(5 r)       (0.2 <= r < 0.4)
     P = P0 + 4 ln 2 - 2                            (r >= 0.4)
-with P0 = 5 (Mach ~ 0.34 at the peak).  Inside, the steady vortex: the ring at
-r = 0.2 turns once in 2 pi 0.2 / 1 = 1.2566 time units (`info["orbit"]`);
+with P0 = 5 (Mach ~ 0.34 at the peak).  The ring at r = 0.2 turns once in
+2 pi 0.2 / 1 = 1.2566 time units (`info["orbit"]`).  In the box the vortex is an
+exact steady state: the error is v_phi(r) against the profile (`profile`).  Open:
 the free edge expands, and its rarefaction reaches the ring after about
 (outer_radius - 0.4) / c.  Angular momentum about the centre of mass is
 conserved by the equations whatever the edge does: SPH's radial pair forces
@@ -24,7 +28,8 @@ from treesph.scenes.lattice import cubic, gas
 PARAMETERS = {
     "n_per_axis": Field("int", 64, minimum=8, doc="lattice points across the box"),
     "background_pressure": Field("float", 5.0, above=0.0, doc="P0"),
-    "outer_radius": Field("float", 0.5, above=0.4, doc="the gas fills r < outer_radius"),
+    "outer_radius": Field("float", 0.5, above=0.4,
+                          doc="physics.boundary = 'open': the gas fills r < outer_radius (periodic: the box)"),
 }
 
 ORBIT = 2.0 * np.pi * 0.2
@@ -34,9 +39,10 @@ def check(scene):
     if scene["scene"]["dimension"] != 2:
         raise SceneError(f"initial_conditions = 'vortex' is a 2D scene, got scene.dimension = "
                          f"{scene['scene']['dimension']}")
-    if scene["physics"]["boundary"] != "open":
-        raise SceneError("initial_conditions = 'vortex' needs physics.boundary = 'open' (an isolated ring "
-                         f"conserves angular momentum), got {scene['physics']['boundary']!r}")
+    if scene["physics"]["boundary"] not in ("open", "periodic"):
+        raise SceneError("initial_conditions = 'vortex' needs physics.boundary = 'periodic' (the Gresho-Chan "
+                         "vortex in its unit box) or 'open' (the isolated ring), got "
+                         f"{scene['physics']['boundary']!r}")
     if scene["hydro"]["eos"] != "ideal":
         raise SceneError(f"initial_conditions = 'vortex' needs hydro.eos = 'ideal', got {scene['hydro']['eos']!r}")
 
@@ -69,8 +75,9 @@ def build(scene):
     n = ic["n_per_axis"]
     gamma = scene["hydro"]["gamma"]
     pos = cubic([n, n], [1.0 / n] * 2, [0.0, 0.0])
-    keep = np.hypot(pos[:, 0] - 0.5, pos[:, 1] - 0.5) < ic["outer_radius"]
-    if 2.0 * ic["outer_radius"] > 1.0:
+    periodic = scene["physics"]["boundary"] == "periodic"
+    keep = np.ones(len(pos), dtype=bool) if periodic else np.hypot(pos[:, 0] - 0.5, pos[:, 1] - 0.5) < ic["outer_radius"]
+    if not periodic and 2.0 * ic["outer_radius"] > 1.0:
         # a larger disc: the same spacing, more cells
         m = int(np.ceil(2.0 * ic["outer_radius"] * n))
         pos = cubic([m, m], [1.0 / n] * 2, [0.5 - 0.5 * m / n] * 2)
@@ -84,4 +91,5 @@ def build(scene):
     velocity = v[:, None] * ephi
     u = P / ((gamma - 1.0) * 1.0)
     particles = gas(pos, 1.0 / n ** 2, 1.0, u, 2, scene["hydro"]["eta"], velocity)
-    return particles, np.array([np.inf, np.inf]), {"orbit": ORBIT, "centre": (0.5, 0.5)}
+    periods = np.array([1.0, 1.0]) if periodic else np.array([np.inf, np.inf])
+    return particles, periods, {"orbit": ORBIT, "centre": (0.5, 0.5)}
