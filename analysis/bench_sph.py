@@ -4,6 +4,7 @@
     python analysis/bench_sph.py --n-per-axis 100 # N = 1e6 (long)
     python analysis/bench_sph.py --pysph-python /path/to/venv/bin/python   # PySPH in another environment
     python analysis/bench_sph.py --docs           # and write the tables to docs/validation/sph.md
+    python analysis/bench_sph.py --switch-cost --skip-pysph --docs   # what the switches cost (only)
 
 Part 1: runs/sedov_3d.toml (M4, ~58 neighbours, individual time steps with the
 limiter) at n^3 particles to t = 0.05; prints particle updates per second
@@ -14,6 +15,11 @@ Part 2: Sod 1D at PySPH's resolution, treesph against PySPH's
 gas_dynamics.sod_shocktube (its default scheme, cubic spline kernel) in the
 same run: wall time per step and L1 errors of both outputs against the same
 exact Riemann solution on |x| < 0.5 (PySPH's tube is centred on 0).
+
+--switch-cost: the Sedov run of part 1 with constant alpha = 1, the Cullen-Dehnen switch, and
+Cullen-Dehnen with the conductivity switch, interleaved (A B C A B C ...) `--repeats` times:
+the median updates per second of each and its ratio to constant alpha (the switches change the
+flow, hence the number of updates a little, so throughput is the measure).
 """
 import argparse
 import json
@@ -36,10 +42,19 @@ from treesph.simulation import Simulation
 RUNS = pathlib.Path(__file__).resolve().parents[1] / "runs"
 
 
-def sedov(n, end_time):
+SWITCHES = {
+    "α = 1": {"viscosity": {"alpha": 1.0, "switch": "none"}},
+    "Cullen–Dehnen": {"viscosity": {"alpha": 0.0, "switch": "cullen_dehnen", "alpha_min": 0.0}},
+    "Cullen–Dehnen + conductivity switch": {"viscosity": {"alpha": 0.0, "switch": "cullen_dehnen", "alpha_min": 0.0},
+                                            "conductivity": {"switch": "price2008"}},
+}
+
+
+def sedov(n, end_time, overrides=None, say=True):
     with tempfile.TemporaryDirectory() as tmp:
         sim = Simulation.from_scene(RUNS / "sedov_3d.toml", quiet=True, initial_conditions={"n_per_axis": n},
-                                    run={"output_dir": tmp, "end_time": end_time, "output_interval": end_time})
+                                    run={"output_dir": tmp, "end_time": end_time, "output_interval": end_time},
+                                    **(overrides or {}))
         t0 = time.perf_counter()
         sim.run()
         wall = time.perf_counter() - t0
@@ -49,6 +64,8 @@ def sedov(n, end_time):
     split["other hydro (EOS, switches)"] = hydro - sum(sim.hydro.timings.values())
     split["time integration"] = parts["integrate"]
     split["output"] = parts["output"]
+    if not say:
+        return {"n": sim.particles.n, "updates": sim.updates, "wall_s": wall, "updates_per_s": sim.updates / wall}
     print(f"3D Sedov, N = {sim.particles.n} ({n}^3), t = {end_time}: {sim.step_number} steps, "
           f"{sim.updates} particle updates in {wall:.1f} s -> {sim.updates / wall:.3g} updates/s per core; "
           f"median neighbours {np.median(sim.particles.neighbours):.0f}")
@@ -56,6 +73,23 @@ def sedov(n, end_time):
         print(f"    {key:>28}: {value:7.2f} s  ({100 * value / wall:4.1f}%)")
     return {"n": sim.particles.n, "steps": sim.step_number, "updates": sim.updates, "wall_s": wall,
             "updates_per_s": sim.updates / wall, "split_s": split}
+
+
+def switch_cost(n, end_time, repeats):
+    """Median throughput per switch setting, the settings interleaved (a shared machine's load
+    drifts; interleaving spreads it over all of them)."""
+    samples = {name: [] for name in SWITCHES}
+    for _ in range(repeats):
+        for name, overrides in SWITCHES.items():
+            samples[name].append(sedov(n, end_time, overrides, say=False))
+    base = float(np.median([s["updates_per_s"] for s in samples["α = 1"]]))
+    rows = []
+    for name, runs in samples.items():
+        rate = float(np.median([s["updates_per_s"] for s in runs]))
+        rows.append({"setting": name, "updates": int(np.median([s["updates"] for s in runs])), "rate": rate,
+                     "ratio": rate / base, "repeats": len(runs)})
+        print(f"{name:>36}: {rate:.4g} updates/s (median of {len(runs)}), {rate / base:.3f} of alpha = 1")
+    return {"n": samples["α = 1"][0]["n"], "end_time": end_time, "rows": rows}
 
 
 EXPORT = """
@@ -112,13 +146,24 @@ def docs(results):
     from convergence import SPH_INTRO
     from report import table, write_page
 
-    r = results["sedov"]
-    split = [{"stage": k, "s": v, "share": 100 * v / r["wall_s"]} for k, v in r["split_s"].items()]
-    sections = {"Throughput": (
-        f"`runs/sedov_3d.toml` at N = {r['n']:,} (M4, ~58 neighbours, individual time steps with the limiter) "
-        f"to t = 0.05 on one core: {r['steps']} steps, {r['updates']:,} particle updates in {r['wall_s']:.1f} s, "
-        f"**{r['updates_per_s']:.3g} particle updates per second**.\n\n"
-        + table(split, [("stage", "stage"), ("s", "seconds"), ("share", "% of the run")], {"s": ".2f", "share": ".1f"}))}
+    sections = {}
+    if "sedov" in results:
+        r = results["sedov"]
+        split = [{"stage": k, "s": v, "share": 100 * v / r["wall_s"]} for k, v in r["split_s"].items()]
+        sections["Throughput"] = (
+            f"`runs/sedov_3d.toml` at N = {r['n']:,} (M4, ~58 neighbours, individual time steps with the limiter) "
+            f"to t = 0.05 on one core: {r['steps']} steps, {r['updates']:,} particle updates in {r['wall_s']:.1f} s, "
+            f"**{r['updates_per_s']:.3g} particle updates per second**.\n\n"
+            + table(split, [("stage", "stage"), ("s", "seconds"), ("share", "% of the run")],
+                    {"s": ".2f", "share": ".1f"}))
+    if "switch_cost" in results:
+        r = results["switch_cost"]
+        sections["What the switches cost"] = (
+            f"`runs/sedov_3d.toml` at N = {r['n']:,} to t = {r['end_time']} on one core, the settings interleaved "
+            f"(A B C A B C ...), median throughput of each against constant α = 1:\n\n"
+            + table(r["rows"], [("setting", "viscosity / conductivity"), ("updates", "particle updates"),
+                                ("rate", "updates/s"), ("ratio", "÷ α = 1"), ("repeats", "runs")],
+                    {"rate": ".4g", "ratio": ".3f"}))
     if "sod_vs_pysph" in results:
         rows = []
         for pair in results["sod_vs_pysph"]:
@@ -145,8 +190,15 @@ def main():
                         help="PySPH --nl values (left-state particles on its half-unit left side)")
     parser.add_argument("--out", default="analysis/out")
     parser.add_argument("--docs", action="store_true", help="write the tables to docs/validation/sph.md")
+    parser.add_argument("--switch-cost", action="store_true", help="only the cost of the viscosity switches")
+    parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     os.makedirs(args.out, exist_ok=True)
+    if args.switch_cost:
+        results = {"switch_cost": switch_cost(args.n_per_axis, args.end_time, args.repeats)}
+        if args.docs:
+            docs(results)
+        return
     results = {"sedov": sedov(args.n_per_axis, args.end_time)}
     have_pysph = subprocess.run([args.pysph_python, "-c", "import pysph"], capture_output=True).returncode == 0
     if not args.skip_pysph and not have_pysph:

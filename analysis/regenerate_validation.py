@@ -16,7 +16,9 @@ PY = sys.executable
 COMMANDS = {
     "tree": [[PY, "analysis/bench_tree.py", "--docs"]],
     "sph": [[PY, "analysis/convergence.py", "--docs"], [PY, "analysis/bench_sph.py", "--docs"],
-            [PY, "analysis/hydro_accuracy.py", "--docs"]],
+            [PY, "analysis/hydro_accuracy.py", "--docs"],
+            [PY, "analysis/bench_sph.py", "--switch-cost", "--skip-pysph", "--docs"]],
+    "switches": [[PY, "analysis/switches.py", "--docs"]],
     "asph": [[PY, "analysis/asph_vs_sph.py", "--docs"]],
     "nbody": [[PY, "analysis/nbody_rebound.py", "--docs"]],
     "cosmology": [[PY, "analysis/pancake_convergence.py", "--docs"]],

@@ -35,7 +35,9 @@ def reference_rate(density_ratio=2.0, width=0.025, n=1024):
     return growth_rate(4.0 * np.pi, rho, vx)
 
 
-def kh_run(method, n_across=64, density_ratio=2.0, end_time=2.0, interval=0.05):
+def kh_run(method, n_across=64, density_ratio=2.0, end_time=2.0, interval=0.05, settings=None):
+    """One run: `method` a key of METHODS, or None with `settings` (scene sections that replace
+    the defaults below, e.g. another viscosity switch)."""
     from treesph.config import validate_scene
     from treesph.simulation import Simulation
     import time
@@ -48,8 +50,8 @@ def kh_run(method, n_across=64, density_ratio=2.0, end_time=2.0, interval=0.05):
            "viscosity": {"alpha": 1.0, "switch": "morris_monaghan", "balsara": True},
            "integrator": {"timestep": "individual"},
            "run": {"end_time": end_time, "output_interval": end_time, "output_dir": scratch("kelvin_helmholtz")},
-           **METHODS[method]}
-    sim = Simulation.from_config(validate_scene(raw, f"KH {method}"), quiet=True)
+           **(METHODS[method] if settings is None else settings)}
+    sim = Simulation.from_config(validate_scene(raw, f"KH {method or 'run'}"), quiet=True)
     p = sim.particles
     gamma = 5.0 / 3.0
     entropy_light = sim.scene["initial_conditions"]["pressure"] / 1.0 ** gamma
