@@ -96,3 +96,80 @@ def test_a_cached_star_keeps_its_glass_beside_it(tmp_path):
     assert path.parent == tmp_path / "cache" and path.exists()
     assert len(list((tmp_path / "cache").glob("glass_*.hdf5"))) == 1      # not under the working directory
     assert star.load_relaxed(path).n == 300
+
+
+# --- arrangement = "glass" in the shock tube -----------------------------------------------------
+
+def sod_3d(out, cache, arrangement, **ic):
+    return Simulation.from_scene(ROOT / "runs" / "sod_3d.toml", quiet=True, run={"output_dir": str(out)},
+                                 initial_conditions={"n_left": 48, "arrangement": arrangement,
+                                                     "glass_cache": str(cache), **ic})
+
+
+@pytest.fixture(scope="module")
+def sod_runs(tmp_path_factory, cache):
+    out = tmp_path_factory.mktemp("sod")
+    return {arrangement: sod_3d(out / arrangement, cache, arrangement).run() for arrangement in ("lattice", "glass")}
+
+
+def test_a_glass_shock_tube_beats_the_lattice(sod_runs):
+    """Sod 3D at half the shipped spacing along x (48 per unit, 12 across): the glass removes the
+    lattice's plateau error.  Measured L1(rho) on |x - 1| < 0.4: lattice 0.0320, glass 0.0177."""
+    from treesph.exact import shocktube_l1
+
+    errors = {name: shocktube_l1(sim, half_width=0.4) for name, sim in sod_runs.items()}
+    assert errors["glass"]["rho"] < 0.022, errors
+    assert errors["glass"]["rho"] < 0.7 * errors["lattice"]["rho"], errors
+    assert errors["glass"]["P"] < errors["lattice"]["P"], errors
+    sim = sod_runs["glass"]
+    assert abs(sim.conservation()[0]) < 1e-4
+
+
+def test_the_glass_tube_starts_at_its_densities_and_masses(cache, tmp_path):
+    sim = sod_3d(tmp_path, cache, "glass")
+    sim.initialise()
+    p, x = sim.particles, sim.particles.pos[:, 0]
+    ic = sim.scene["initial_conditions"]
+    # the two sides' masses fill their halves at their densities exactly ...
+    left = x < 1.0
+    width = 12 / 48
+    assert p.mass[left].sum() == pytest.approx(1.0 * 1.0 * width ** 2, rel=1e-12)
+    assert p.mass[~left].sum() == pytest.approx(0.125 * 1.0 * width ** 2, rel=1e-12)
+    assert left.sum() == 4 * 12 ** 3 and (~left).sum() == 4 * 6 ** 3        # whole tiles, 12^3 and 6^3
+    # ... and SPH's density away from the interfaces is the glass's (scatter measured 0.2-0.4%)
+    for side, rho, window in ((left, ic["left_density"], (0.2, 0.8)), (~left, ic["right_density"], (1.2, 1.8))):
+        inside = side & (x > window[0]) & (x < window[1])
+        assert np.median(p.rho[inside]) == pytest.approx(rho, rel=5e-3)
+        assert np.std(p.rho[inside]) / rho < 0.01
+    # the tiles meet without close pairs (the glass's own nearest-neighbour floor, 0.7 spacings)
+    periods = np.asarray(sim.periods)
+    nn = cKDTree(np.mod(p.pos, periods), boxsize=periods).query(p.pos[left] % periods, k=2)[0][:, 1]
+    assert nn.min() > 0.5 / 48
+
+
+def test_a_rank_builds_its_share_of_the_glass_tube(cache):
+    from treesph.config import load_scene
+    from treesph.scenes import shocktube
+
+    scene = load_scene(ROOT / "runs" / "sod_3d.toml",
+                       sets=["initial_conditions.n_left=48", "initial_conditions.arrangement=glass",
+                             f"initial_conditions.glass_cache={cache}"])
+    shocktube.prepare(scene, None)
+    whole = shocktube.build(scene)[0]
+    shares = [shocktube.build(scene, share=(rank, 3))[0] for rank in range(3)]
+    assert np.array_equal(np.vstack([s.pos for s in shares]), whole.pos)
+    assert np.array_equal(np.concatenate([s.ids for s in shares]), whole.ids)
+    assert np.array_equal(np.concatenate([s.mass for s in shares]), whole.mass)
+
+
+@pytest.mark.parametrize("sets,message", [
+    (["scene.dimension=1"], r"arrangement = 'glass' needs scene.dimension = 2 or 3"),
+    (["initial_conditions.n_left=50"], r"n_left = 50 must be a multiple of initial_conditions.transverse_left = 12"),
+    (["initial_conditions.transverse_left=8", "initial_conditions.n_left=48"],
+     r"transverse_left = 8 gives a glass of 4 particles per edge, fewer than the 5"),
+])
+def test_bad_glass_tubes_are_refused(sets, message):
+    from treesph.config import SceneError, load_scene
+
+    with pytest.raises(SceneError, match=message):
+        load_scene(ROOT / "runs" / "sod_3d.toml", sets=["initial_conditions.arrangement=glass"] + sets)

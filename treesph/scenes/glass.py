@@ -1,5 +1,6 @@
-"""Glass: a periodic unit cube of particles relaxed by SPH itself into a disordered, nearly
-force-free arrangement, made once per kernel and neighbour number and cached.
+"""Glass: a periodic unit cube (or square) of particles relaxed by SPH itself into a disordered,
+nearly force-free arrangement, made once per kernel, neighbour number, size and dimension and
+cached.
 
 A lattice is regular but anisotropic (and a stretched cubic lattice melts in SPH, heating what it
 starts); random points are isotropic but carry Poisson density noise of ~1/sqrt(N_ngb) at every
@@ -7,10 +8,10 @@ scale, which a star then spends tens of dynamical times damping away.  A glass h
 density scatter is that of the relaxed SPH state (~0.2% with Wendland C2 at the default eta) and its
 large-scale noise is suppressed (White 1996 made glasses by evolving random points with gravity
 reversed; here SPH pressure does that job).  Made here from a cubic lattice displaced by up to
-half a spacing (uniform), an
-isothermal gas (c = 1) with constant alpha = 1 viscosity and velocities damped on 0.3
+half a spacing (uniform), an isothermal gas (c = 1) with constant alpha = 1 viscosity and velocities damped on 0.3
 box sound-crossing times, for `GLASS_TIME` crossings; tiled periodically (exact, the box is
-periodic) to fill any region at any number density.
+periodic) to fill any region at any number density: a star's ball (`ball`), or the boxes of the
+lattice scenes' `arrangement = "glass"` (`tiled_rows`, a rank's share tile by tile).
 """
 import numpy as np
 
@@ -29,10 +30,18 @@ def glass_side(n_particles):
     return 16 if n_particles <= 20000 else 32
 
 
-def glass_scene(hydro, n_side, seed=1):
+def minimum_side(hydro):
+    """The fewest particles per edge of a glass whose kernel support (R eta / n_side) stays below
+    half its periodic box, for the kernel and eta of `hydro`."""
+    from treesph.hydro.sph import support_factor
+
+    return int(np.floor(2.0 * support_factor(hydro["kernel"]) * hydro["eta"])) + 1
+
+
+def glass_scene(hydro, n_side, seed=1, dim=3):
     """The glass-making run for the kernel and eta of `hydro` (a scene's [hydro] table)."""
     return {
-        "scene": {"dimension": 3, "initial_conditions": "box", "name": "glass"},
+        "scene": {"dimension": dim, "initial_conditions": "box", "name": "glass"},
         "initial_conditions": {"n_side": n_side, "noise": 0.5, "seed": seed},
         "physics": {"hydro": "sph", "gravity": "none", "boundary": "periodic"},
         "hydro": {"kernel": hydro["kernel"], "eta": hydro["eta"], "eos": "isothermal", "sound_speed": 1.0},
@@ -43,29 +52,56 @@ def glass_scene(hydro, n_side, seed=1):
     }
 
 
-def glass_file(hydro, n_side, cache, comm=None, claim=True, seed=1):
+def glass_file(hydro, n_side, cache, comm=None, claim=True, seed=1, dim=3):
     """Path of the cached glass (made first if needed, collective with comm; claim = False: the
     path alone)."""
     from treesph.parallel.comm import communicator
 
-    raw = glass_scene(hydro, n_side, seed)
+    raw = glass_scene(hydro, n_side, seed, dim)
     path = cache_path(cache, "glass", raw)
     if not claim:
         return path
     return cached_run(raw, path, _problem, "making the glass", "glass", communicator(comm),
-                      f"making an SPH glass of {n_side}^3 particles ({hydro['kernel']}, eta = {hydro['eta']:.4g})")
+                      f"making an SPH glass of {n_side}^{dim} particles ({hydro['kernel']}, eta = {hydro['eta']:.4g})")
 
 
 def _problem(path, raw):
     return settings_problem(path, raw, ("initial_conditions", "hydro"),
-                            count=raw["initial_conditions"]["n_side"] ** 3)
+                            count=raw["initial_conditions"]["n_side"] ** raw["scene"]["dimension"])
 
 
-def load_glass(path):
-    """The glass's positions, (N, 3) in the unit cube [0, 1)^3."""
+def load_glass(path, dim=3):
+    """The glass's positions, (N, dim) in the unit cube [0, 1)^dim."""
     from treesph.io import load
 
-    return np.mod(np.asarray(load(path).raw["Coordinates"], dtype=np.float64), 1.0)
+    return np.mod(np.asarray(load(path).raw["Coordinates"], dtype=np.float64)[:, :dim], 1.0)
+
+
+def tiled_rows(unit_glass, counts, edge, origin, start, stop):
+    """Rows [start, stop) of the glass tiled counts[a] times along axis a from `origin`, tile edge
+    `edge` (scalar or per axis), the tiles in C order and each tile's points in the glass's order:
+    a rank's share, built from the tiles it touches only."""
+    n_glass, dim = unit_glass.shape
+    if stop <= start:
+        return np.empty((0, dim))
+    first, last = start // n_glass, (stop - 1) // n_glass
+    corners = np.stack(np.unravel_index(np.arange(first, last + 1), counts), axis=1).astype(np.float64)
+    points = (unit_glass[None, :, :] + corners[:, None, :]) * np.asarray(edge) + np.asarray(origin, dtype=np.float64)
+    return points.reshape(-1, dim)[start - first * n_glass:stop - first * n_glass]
+
+
+def tiled_region(unit_glass, counts, edge, origin, lo, hi):
+    """The points of the same tiling inside the box [lo, hi] (from the tiles that meet it only)."""
+    dim = unit_glass.shape[1]
+    edge = np.broadcast_to(np.asarray(edge, dtype=np.float64), (dim,))
+    origin = np.asarray(origin, dtype=np.float64)
+    first = np.clip(np.floor((np.asarray(lo) - origin) / edge).astype(int), 0, np.asarray(counts) - 1)
+    last = np.clip(np.floor((np.asarray(hi) - origin) / edge).astype(int), 0, np.asarray(counts) - 1)
+    corners = np.stack(np.meshgrid(*[np.arange(first[a], last[a] + 1) for a in range(dim)], indexing="ij"),
+                       axis=-1).reshape(-1, dim)
+    points = ((unit_glass[None, :, :] + corners[:, None, :]) * edge + origin).reshape(-1, dim)
+    inside = np.all((points >= lo) & (points <= hi), axis=1)
+    return points[inside]
 
 
 def tile(unit_glass, number_density, lo, hi, offset=(0.0, 0.0, 0.0)):
