@@ -114,7 +114,8 @@ def sod_runs(tmp_path_factory, cache):
 
 def test_a_glass_shock_tube_beats_the_lattice(sod_runs):
     """Sod 3D at half the shipped spacing along x (48 per unit, 12 across): the glass removes the
-    lattice's plateau error.  Measured L1(rho) on |x - 1| < 0.4: lattice 0.0320, glass 0.0177."""
+    lattice's plateau error.  Measured L1(rho) on |x - 1| < 0.4: lattice 0.0320, glass (Wendland C2
+    made, M4 run) 0.0171."""
     from treesph.exact import shocktube_l1
 
     errors = {name: shocktube_l1(sim, half_width=0.4) for name, sim in sod_runs.items()}
@@ -136,12 +137,13 @@ def test_the_glass_tube_starts_at_its_densities_and_masses(cache, tmp_path):
     assert p.mass[left].sum() == pytest.approx(1.0 * 1.0 * width ** 2, rel=1e-12)
     assert p.mass[~left].sum() == pytest.approx(0.125 * 1.0 * width ** 2, rel=1e-12)
     assert left.sum() == 4 * 12 ** 3 and (~left).sum() == 4 * 6 ** 3        # whole tiles, 12^3 and 6^3
-    # ... and SPH's density away from the interfaces is the glass's (scatter measured 0.2-0.4%)
+    # ... and SPH's density away from the interfaces is the glass's (measured: median within 0.2%, scatter 0.27%)
     for side, rho, window in ((left, ic["left_density"], (0.2, 0.8)), (~left, ic["right_density"], (1.2, 1.8))):
         inside = side & (x > window[0]) & (x < window[1])
         assert np.median(p.rho[inside]) == pytest.approx(rho, rel=5e-3)
         assert np.std(p.rho[inside]) / rho < 0.01
-    # the tiles meet without close pairs (the glass's own nearest-neighbour floor, 0.7 spacings)
+    # the tiles and the two sides meet without close pairs (measured: closest 0.53 spacings, at the
+    # interface; a B-spline-made glass paired to 0.18)
     periods = np.asarray(sim.periods)
     nn = cKDTree(np.mod(p.pos, periods), boxsize=periods).query(p.pos[left] % periods, k=2)[0][:, 1]
     assert nn.min() > 0.5 / 48
@@ -166,7 +168,7 @@ def test_a_rank_builds_its_share_of_the_glass_tube(cache):
     (["scene.dimension=1"], r"arrangement = 'glass' needs scene.dimension = 2 or 3"),
     (["initial_conditions.n_left=50"], r"n_left = 50 must be a multiple of initial_conditions.transverse_left = 12"),
     (["initial_conditions.transverse_left=8", "initial_conditions.n_left=48"],
-     r"transverse_left = 8 gives a glass of 4 particles per edge, fewer than the 5"),
+     r"transverse_left = 8 gives a glass of 4 particles per edge, fewer than the 6"),
 ])
 def test_bad_glass_tubes_are_refused(sets, message):
     from treesph.config import SceneError, load_scene

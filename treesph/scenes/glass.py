@@ -1,5 +1,5 @@
 """Glass: a periodic unit cube (or square) of particles relaxed by SPH itself into a disordered,
-nearly force-free arrangement, made once per kernel, neighbour number, size and dimension and
+nearly force-free arrangement, made once per (Wendland) kernel, neighbour number, size and dimension and
 cached.
 
 A lattice is regular but anisotropic (and a stretched cubic lattice melts in SPH, heating what it
@@ -30,21 +30,39 @@ def glass_side(n_particles):
     return 16 if n_particles <= 20000 else 32
 
 
+def glass_kernel(hydro):
+    """The kernel and eta that make the glass for a scene whose [hydro] table is `hydro`: its own
+    if it is a Wendland kernel, else Wendland C2 at its default eta.  The B-splines' gradient
+    vanishes at r = 0, so particles that start close barely repel and stay paired: an M4 glass
+    (eta 1.2, 12^3) relaxed here kept 14% of its particles within half a spacing of another, its
+    closest pair at 0.18 spacings; Wendland kernels are stable against pairing at any neighbour
+    number (Dehnen & Aly 2012), and the same run made with Wendland C2 has its closest pair at
+    0.82 spacings.  A B-spline scene's density on that glass is flat to its SPH scatter (~0.3%)."""
+    from treesph.hydro.kernel_table import DEFAULT_ETA
+
+    if hydro["kernel"].startswith("wendland"):
+        return hydro["kernel"], hydro["eta"]
+    return "wendland_c2", DEFAULT_ETA["wendland_c2"]
+
+
 def minimum_side(hydro):
     """The fewest particles per edge of a glass whose kernel support (R eta / n_side) stays below
-    half its periodic box, for the kernel and eta of `hydro`."""
+    half its periodic box, for the glass-making kernel of `hydro` and for `hydro`'s own."""
     from treesph.hydro.sph import support_factor
 
-    return int(np.floor(2.0 * support_factor(hydro["kernel"]) * hydro["eta"])) + 1
+    kernel, eta = glass_kernel(hydro)
+    reach = max(support_factor(kernel) * eta, support_factor(hydro["kernel"]) * hydro["eta"])
+    return int(np.floor(2.0 * reach)) + 1
 
 
 def glass_scene(hydro, n_side, seed=1, dim=3):
-    """The glass-making run for the kernel and eta of `hydro` (a scene's [hydro] table)."""
+    """The glass-making run for a scene whose [hydro] table is `hydro` (kernel: `glass_kernel`)."""
+    kernel, eta = glass_kernel(hydro)
     return {
         "scene": {"dimension": dim, "initial_conditions": "box", "name": "glass"},
         "initial_conditions": {"n_side": n_side, "noise": 0.5, "seed": seed},
         "physics": {"hydro": "sph", "gravity": "none", "boundary": "periodic"},
-        "hydro": {"kernel": hydro["kernel"], "eta": hydro["eta"], "eos": "isothermal", "sound_speed": 1.0},
+        "hydro": {"kernel": kernel, "eta": eta, "eos": "isothermal", "sound_speed": 1.0},
         "viscosity": {"alpha": 1.0, "switch": "none"},
         "relaxation": {"enabled": True, "damping_time": GLASS_DAMPING, "entropy": "evolved"},
         "integrator": {"timestep": "global"},
@@ -62,7 +80,8 @@ def glass_file(hydro, n_side, cache, comm=None, claim=True, seed=1, dim=3):
     if not claim:
         return path
     return cached_run(raw, path, _problem, "making the glass", "glass", communicator(comm),
-                      f"making an SPH glass of {n_side}^{dim} particles ({hydro['kernel']}, eta = {hydro['eta']:.4g})")
+                      f"making an SPH glass of {n_side}^{dim} particles ({raw['hydro']['kernel']}, eta = "
+                      f"{raw['hydro']['eta']:.4g})")
 
 
 def _problem(path, raw):

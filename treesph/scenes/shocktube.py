@@ -62,8 +62,9 @@ def check(scene):
         small = min(_glass_sides(scene))
         if small < fewest:
             raise SceneError(f"initial_conditions.transverse_left = {ic['transverse_left']} gives a glass of {small} "
-                             f"particles per edge, fewer than the {fewest} its kernel support needs (under half "
-                             f"its box) with hydro.kernel = {scene['hydro']['kernel']!r}; use transverse_left >= "
+                             f"particles per edge, fewer than the {fewest} the kernel supports need (under half "
+                             f"its box) with hydro.kernel = {scene['hydro']['kernel']!r} (the glass is made with "
+                             f"{glass.glass_kernel(scene['hydro'])[0]!r}); use transverse_left >= "
                              f"{int(np.ceil(fewest * ic['transverse_left'] / small))}")
 
 
