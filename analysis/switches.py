@@ -11,7 +11,8 @@ alpha_u = 1.  Errors:
   sod1d   runs/sod_1d.toml: L1(rho) on |x - 1| < 0.5, the contact's pressure blip max |P - P*|,
           and where alpha sits (undisturbed gas, the shock)
   gresho  runs/gresho_2d.toml to t = 1: L1(v_phi) on r < 0.4 against the steady profile
-  sod3d   runs/sod_3d.toml (gamma = 1.4): L1(rho) on |x - 1| < 0.4
+  sod3d   runs/sod_3d.toml (gamma = 1.4), on its lattices and on the glass arrangement: L1(rho)
+          on |x - 1| < 0.4
   sedov   runs/sedov_3d.toml to t = 0.05: shock radius against the similarity solution
   noh     runs/noh_2d.toml to t = 0.6: post-shock and central density against the exact 16
   kh      McNally et al. (2012) layers (treesph.stability.kelvin_helmholtz): growth rate against
@@ -48,6 +49,9 @@ SCHEMES = {
 CONSTANT_CONDUCTIVITY = {"α = 1, α_u = 1": {"viscosity": {"alpha": 1.0, "switch": "none", "balsara": False},
                                             "conductivity": {"alpha": 1.0}}}
 P_STAR = 0.30313          # Sod's plateau pressure (gamma = 1.4)
+GLASS = ", glass"
+GLASS_CACHE = ROOT / "out" / "glass"     # made once (the first run's wall time includes making it)
+ON_GLASS = {**SCHEMES, **{name + GLASS: settings for name, settings in SCHEMES.items()}}
 
 
 def timed(scene, out, overrides):
@@ -86,7 +90,14 @@ def gresho(name, settings, n, tmp):
 
 
 def sod3d(name, settings, n, tmp):
-    sim, wall = timed("sod_3d.toml", tmp, {**settings, "initial_conditions": {"n_left": n}})
+    arrangement = {"arrangement": "glass", "glass_cache": str(GLASS_CACHE)} if name.endswith(GLASS) else {}
+    if arrangement:           # make (or find) the glasses outside the timed run
+        from treesph.config import load_scene
+        from treesph.scenes import shocktube
+
+        shocktube.prepare(load_scene(RUNS / "sod_3d.toml", overrides={"initial_conditions": {
+            "n_left": n, **arrangement}}), None)
+    sim, wall = timed("sod_3d.toml", tmp, {**settings, "initial_conditions": {"n_left": n, **arrangement}})
     l1 = shocktube_l1(sim, half_width=0.4)
     return {"error": l1["rho"], "P": l1["P"], "wall": wall, "updates": sim.updates}
 
@@ -139,9 +150,10 @@ TESTS = {
     "gresho": (gresho, (32, 64, 128), (32, 64), SCHEMES, "L1(v_φ)",
                "`runs/gresho_2d.toml` (P₀ = 5, Wendland C4) to t = 1 (0.8 turns of the ring), resolution = "
                "particles across the unit box; L1(v_φ) over r < 0.4 against the steady profile."),
-    "sod3d": (sod3d, (48, 96), (48,), SCHEMES, "L1(ρ)",
-              "`runs/sod_3d.toml` (γ = 1.4, lattices, t = 0.2), resolution = left-state particles per unit "
-              "length; L1 on |x − 1| < 0.4."),
+    "sod3d": (sod3d, (48, 96), (48,), ON_GLASS, "L1(ρ)",
+              "`runs/sod_3d.toml` (γ = 1.4, t = 0.2) on its lattices and (', glass') with "
+              "`initial_conditions.arrangement = \"glass\"`, resolution = left-state particles per unit "
+              "length; L1 on |x − 1| < 0.4.  The glasses are made before the timed runs."),
     "sedov": (sedov, (32, 48), (24, 32), SCHEMES, "|ΔR/R|",
               "`runs/sedov_3d.toml` (lattice, γ = 5/3, t = 0.05), resolution = particles per axis; the shock "
               "radius as the peak of the smoothed radial density profile against the similarity solution."),
