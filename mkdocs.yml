@@ -29,6 +29,7 @@ nav:
       - Overview: validation/index.md
       - Tree gravity and neighbours: validation/tree.md
       - SPH: validation/sph.md
+      - Viscosity and conductivity switches: validation/switches.md
       - ASPH and tensor SPH: validation/asph.md
       - N-body against REBOUND: validation/nbody.md
       - Cosmology: validation/cosmology.md

@@ -151,7 +151,7 @@ TESTS = {
                "`runs/gresho_2d.toml` (P₀ = 5, Wendland C4) to t = 1 (0.8 turns of the ring), resolution = "
                "particles across the unit box; L1(v_φ) over r < 0.4 against the steady profile."),
     "sod3d": (sod3d, (48, 96), (48,), ON_GLASS, "L1(ρ)",
-              "`runs/sod_3d.toml` (γ = 1.4, t = 0.2) on its lattices and (', glass') with "
+              "`runs/sod_3d.toml` (γ = 1.4, t = 0.2) on its lattices and (rows marked glass) with "
               "`initial_conditions.arrangement = \"glass\"`, resolution = left-state particles per unit "
               "length; L1 on |x − 1| < 0.4.  The glasses are made before the timed runs."),
     "sedov": (sedov, (32, 48), (24, 32), SCHEMES, "|ΔR/R|",
