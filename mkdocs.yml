@@ -30,6 +30,7 @@ nav:
       - Tree gravity and neighbours: validation/tree.md
       - SPH: validation/sph.md
       - Viscosity and conductivity switches: validation/switches.md
+      - Evrard collapse: validation/evrard.md
       - ASPH and tensor SPH: validation/asph.md
       - N-body against REBOUND: validation/nbody.md
       - Cosmology: validation/cosmology.md

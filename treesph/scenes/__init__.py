@@ -8,10 +8,11 @@ and optionally ``particle_count(scene)`` (how many particles build would make: t
 runs before it), ``prepare(scene, comm)`` (one-off work on all ranks: a glass, a relaxed star), ``summary(sim)`` (the
 line `treesph run` prints after the run) and ``COMOVING = True`` (cosmology.enabled may use it).
 """
-from treesph.scenes import box, geodesic, homologous, kelvin_helmholtz, nbody, noh, sedov, shocktube, star, tde, vortex, zeldovich
+from treesph.scenes import box, evrard, geodesic, homologous, kelvin_helmholtz, nbody, noh, sedov, shocktube, star, tde, vortex, zeldovich
 
 GENERATORS = {
     "box": box,
+    "evrard": evrard,
     "geodesic": geodesic,
     "homologous": homologous,
     "kelvin_helmholtz": kelvin_helmholtz,

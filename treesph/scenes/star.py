@@ -127,6 +127,22 @@ def unit_sphere(n, start, seed, glass_path=None):
     return pos[np.linalg.norm(pos, axis=1) < 1.0]
 
 
+def stretch_map(pos, radius_of_mass):
+    """Move points of the unit sphere radially so that the fraction of them a point enclosed
+    becomes the profile's enclosed mass fraction at its new radius, `radius_of_mass(fraction)`
+    (Herant 1994).  The fraction is rank-based, (k + 1/2) / n for the k-th nearest the centre, so
+    the outermost point sits just inside the surface.  Returns (positions, radii)."""
+    r0 = np.linalg.norm(pos, axis=1)
+    n = len(pos)
+    order = np.argsort(r0, kind="stable")
+    fraction = np.empty(n)
+    fraction[order] = (np.arange(n) + 0.5) / n
+    r = radius_of_mass(fraction)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        pos = np.where(r0[:, None] > 0, pos * (r / r0)[:, None], 0.0)
+    return pos, r
+
+
 def relaxation_scene(scene, index, mass, radius, n_particles, relax_time, stop_ratio, seed=1, method="damping",
                      timestep="individual", start="glass"):
     """The relaxation run of a star with `scene`'s hydro, gravity, viscosity, conductivity,
@@ -226,17 +242,8 @@ def build(scene):
     if ic["start"] == "glass":
         glass_path = glass.glass_file(scene["hydro"], glass.glass_side(ic["n_particles"]), ic["star_cache"],
                                       claim=False)
-    pos = unit_sphere(ic["n_particles"], ic["start"], ic["seed"], glass_path)
-    r0 = np.linalg.norm(pos, axis=1)
+    pos, r = stretch_map(unit_sphere(ic["n_particles"], ic["start"], ic["seed"], glass_path), star.radius_of_mass)
     n = len(pos)
-    # enclosed fraction of a point at r0 in the uniform sphere: rank-based, so the outermost point
-    # sits just inside the surface rather than on it
-    order = np.argsort(r0, kind="stable")
-    fraction = np.empty(n)
-    fraction[order] = (np.arange(n) + 0.5) / n
-    r = star.radius_of_mass(fraction)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        pos = np.where(r0[:, None] > 0, pos * (r / r0)[:, None], 0.0)
     rho = star.density(r)
     u = star.K * rho ** (1.0 / star.n) / (scene["hydro"]["gamma"] - 1.0)
     particles = gas(pos, star.mass / n, rho, u, 3, scene["hydro"]["eta"])

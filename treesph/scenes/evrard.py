@@ -1,0 +1,86 @@
+"""The Evrard (1988) collapse: a cold, self-gravitating gas sphere falling in on itself, bouncing
+and shocking: the standard 3D test of SPH with self-gravity (Evrard 1988; Hernquist & Katz 1989;
+Steinmetz & Mueller 1993; Springel 2005 sec. 6.2).
+
+Mass M, radius R, density rho = M / (2 pi R^2 r) (so m(<r) = M (r / R)^2), at rest, specific
+internal energy u = thermal_energy G M / R (0.05: thermal energy 5% of the binding energy
+|W| = 2 G M^2 / 3R), gamma = 5/3 (hydro.gamma).  Equal-mass particles: the innermost points of a
+tiled SPH glass (default), or the cubic lattice or uniform random points inside the unit sphere,
+stretch-mapped onto the profile (r = R sqrt(enclosed fraction)).  The free-fall time of the
+outer edge is (pi / 2) sqrt(R^3 / 2 G M) = 1.11; the infall bounces at t ~ 0.8-1 and the energies
+settle after t ~ 2.5.  The reference is a converged 1D spherical Lagrangian solution
+(`treesph.exact.evrard`).
+"""
+import numpy as np
+
+from treesph.schema import Field, SceneError
+from treesph.scenes import glass
+from treesph.scenes.lattice import gas
+from treesph.scenes.star import refuse_anisotropic_hydro, stretch_map, unit_sphere
+
+PARAMETERS = {
+    "mass": Field("float", 1.0, above=0.0, doc="M"),
+    "radius": Field("float", 1.0, above=0.0, doc="R"),
+    "thermal_energy": Field("float", 0.05, above=0.0, doc="the initial specific internal energy, in G M / R"),
+    "n_particles": Field("int", 10000, minimum=100,
+                         doc="random, glass: exactly this many; lattice: about this many"),
+    "arrangement": Field("str", "glass", allowed=["glass", "lattice", "random"],
+                         doc="the points stretch-mapped onto the profile: a cached SPH glass (made under "
+                             "glass_cache on first use), the cubic lattice, or uniform random points"),
+    "seed": Field("int", 1, minimum=0, doc="random: the generator's seed; glass: the tiling's offset"),
+    "glass_cache": Field("str", "out/glass", doc="arrangement = 'glass': where the glasses are kept"),
+}
+
+
+def check(scene):
+    refuse_anisotropic_hydro(scene)
+    if scene["scene"]["dimension"] != 3:
+        raise SceneError(f"initial_conditions = 'evrard' is 3D, got scene.dimension = {scene['scene']['dimension']}")
+    if scene["physics"]["boundary"] != "open":
+        raise SceneError(f"initial_conditions = 'evrard' needs physics.boundary = 'open', got "
+                         f"{scene['physics']['boundary']!r}")
+    if scene["physics"]["gravity"] == "none":
+        raise SceneError("initial_conditions = 'evrard' is a self-gravitating collapse: physics.gravity = 'none' "
+                         "leaves a sphere that only expands; use 'tree' (or 'direct')")
+    if scene["hydro"]["eos"] != "ideal":
+        raise SceneError(f"initial_conditions = 'evrard' needs hydro.eos = 'ideal', got {scene['hydro']['eos']!r}")
+
+
+def particle_count(scene):
+    return scene["initial_conditions"]["n_particles"]
+
+
+def _glass_path(scene, claim, comm=None):
+    ic = scene["initial_conditions"]
+    return glass.glass_file(scene["hydro"], glass.glass_side(ic["n_particles"]), ic["glass_cache"], comm,
+                            claim=claim)
+
+
+def prepare(scene, comm):
+    """Make (or find) the glass on all ranks before the build reads it (collective)."""
+    if scene["initial_conditions"]["arrangement"] == "glass":
+        _glass_path(scene, True, comm)
+
+
+def density(r, mass=1.0, radius=1.0):
+    """The initial profile, M / (2 pi R^2 r) inside R."""
+    from treesph.exact.evrard import evrard_density
+
+    return evrard_density(r, mass, radius)
+
+
+def build(scene):
+    ic = scene["initial_conditions"]
+    mass, radius, G = ic["mass"], ic["radius"], scene["gravity"]["G"]
+    path = _glass_path(scene, False) if ic["arrangement"] == "glass" else None
+    start = "glass" if path is not None else ic["arrangement"]
+    pos, r = stretch_map(unit_sphere(ic["n_particles"], start, ic["seed"], path),
+                         lambda fraction: radius * np.sqrt(fraction))
+    n = len(pos)
+    u = ic["thermal_energy"] * G * mass / radius
+    particles = gas(pos, mass / n, density(r, mass, radius), u, 3, scene["hydro"]["eta"])
+    # the free-fall time of the edge (pi / 2) sqrt(R^3 / 2 G M)
+    info = {"free_fall_time": 0.5 * np.pi * np.sqrt(radius ** 3 / (2.0 * G * mass)),
+            "binding_energy": 2.0 * G * mass ** 2 / (3.0 * radius)}
+    return particles, np.full(3, np.inf), info
+
