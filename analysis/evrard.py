@@ -5,8 +5,8 @@
 Per scheme and particle number: the whole run to t = 3 on one core (wall time), the energies
 against time (kinetic, thermal, potential, total) from the snapshots, and the radial profiles at
 t = 0.8 (density, radial velocity, entropy P / rho^gamma in logarithmic radial bins) against the
-1D reference (`treesph.exact.evrard`, `--shells` equal-width shells: 1000 and 2000 agree to
-better than 1% in density at 0.03 < r < 1 before the shock, see the page).  Errors:
+1D reference (`treesph.exact.evrard`, `--shells` equal-width shells; the page gives how far its
+profiles move when the shells are halved).  Errors:
   energy   max |E(t) - E(0)| / |E(0)| over the run (through the bounce)
   L1 log rho   mean |log10 rho_3D - log10 rho_1D| over bins in 0.05 < r < 0.8 at t = 0.8
   L1 v_r   the same for the radial velocity (in sqrt(G M / R))
