@@ -1,8 +1,8 @@
 """The Evrard collapse (runs/evrard_3d.toml) against a converged 1D spherical Lagrangian run.
 
-    python analysis/evrard.py [--n 10000 30000] [--schemes cd mm alpha1] [--shells 2000] [--docs]
+    python analysis/evrard.py [--n 10000 30000] [--schemes cd mm alpha1] [--shells 2000] [--end-time 1.5] [--docs]
 
-Per scheme and particle number: the whole run to t = 3 on one core (wall time), the energies
+Per scheme and particle number: the run to --end-time (through the bounce) on one core (wall time), the energies
 against time (kinetic, thermal, potential, total) from the snapshots, and the radial profiles at
 t = 0.8 (density, radial velocity, entropy P / rho^gamma in logarithmic radial bins) against the
 1D reference (`treesph.exact.evrard`, `--shells` equal-width shells; the page gives how far its
@@ -104,9 +104,9 @@ def profile_errors(measured, reference):
             "l1_logA": float(np.mean(np.abs(np.log10(measured["entropy"][inside] / at(reference, r, "entropy")))))}
 
 
-def reference_run(shells):
+def reference_run(shells, end_time=3.0):
     t0 = time.perf_counter()
-    snapshots, history = EvrardReference(shells).run([PROFILE_TIME, 3.0])
+    snapshots, history = EvrardReference(shells).run([PROFILE_TIME, max(end_time, PROFILE_TIME)])
     return snapshots[PROFILE_TIME], history, time.perf_counter() - t0
 
 
@@ -165,7 +165,7 @@ def cost_chart(rows, path):
         ax.loglog([r["wall"] for r in mine], [r["l1_logrho"] for r in mine], "o-", label=name)
         for r in mine:
             ax.annotate(str(r["n"]), (r["wall"], r["l1_logrho"]), fontsize=7, xytext=(3, 3), textcoords="offset points")
-    ax.set_xlabel("wall time of the run to t = 3 [s] (one core)")
+    ax.set_xlabel("wall time of the run [s] (one core)")
     ax.set_ylabel("L1(log10 ρ) at t = 0.8, 0.05 < r < 0.8")
     ax.set_title("Evrard collapse: error against cost (labels: N)")
     ax.legend(fontsize=7)
@@ -179,10 +179,12 @@ def main():
     ap.add_argument("--n", type=int, nargs="+", default=[10000, 30000])
     ap.add_argument("--schemes", nargs="+", default=list(SCHEMES), choices=list(SCHEMES))
     ap.add_argument("--shells", type=int, default=2000)
+    ap.add_argument("--end-time", type=float, default=1.5,
+                    help="through the bounce (the thermal peak is at t = 1.07); the scene runs to 3")
     ap.add_argument("--docs", action="store_true")
     args = ap.parse_args()
-    reference, history, ref_wall = reference_run(args.shells)
-    coarse, _, _ = reference_run(args.shells // 2)
+    reference, history, ref_wall = reference_run(args.shells, args.end_time)
+    coarse, _, _ = reference_run(args.shells // 2, PROFILE_TIME)
     ref_check = profile_errors({k: coarse[k] for k in ("r", "rho", "v", "entropy")}, reference)
     e = history[:, 1:].sum(1)
     print(f"1D reference, {args.shells} shells: {ref_wall:.0f} s, max |dE/E| {np.max(np.abs(e - e[0])) / abs(e[0]):.1e}, "
@@ -194,7 +196,7 @@ def main():
             label, viscosity = SCHEMES[key]
             for n in args.n:
                 out = pathlib.Path(tmp) / f"{key}-{n}"
-                sim, wall = run_3d(n, viscosity, out)
+                sim, wall = run_3d(n, viscosity, out, args.end_time)
                 energies = snapshot_energies(out)
                 total = energies[:, 1:].sum(1)
                 snap = out / f"snapshot_{int(round(PROFILE_TIME / 0.1)):04d}.hdf5"
@@ -215,9 +217,9 @@ def main():
     cost_chart(rows, PAGES / "evrard_cost.png")
     ref_thermal, ref_when = peak(history, 2)
     body = f"""`runs/evrard_3d.toml` (G = M = R = 1, ρ = 1/(2πr), u = 0.05, γ = 5/3; Wendland C2, tree gravity to
-relative force error 1e-3, Plummer softening 0.02 (10⁴/N)^(1/3), individual time steps) run to t = 3
-per viscosity scheme and particle number, one core, one run after another (compare rows, not
-pages).  The reference is treesph's own 1D spherical Lagrangian code (`treesph.exact.evrard`,
+relative force error 1e-3, Plummer softening 0.02 (10⁴/N)^(1/3), individual time steps) run
+to t = {args.end_time:g} (through the bounce) per viscosity scheme and particle number, one core, one run
+after another (compare rows, not pages).  The reference is treesph's own 1D spherical Lagrangian code (`treesph.exact.evrard`,
 {args.shells} equal-width shells, von Neumann–Richtmyer viscosity; its total energy holds to
 {np.max(np.abs(e - e[0])) / abs(e[0]):.1e}), the role Steinmetz & Müller's (1993) 1D PPM run plays in
 Springel (2005, fig. 11); halving its shells moves its t = 0.8 profiles by L1(log ρ) =
