@@ -1,6 +1,6 @@
 """Speed against accuracy of the viscosity and conductivity schemes, test by test.
 
-    python analysis/switches.py [--tests sod1d gresho sod3d sedov noh kh] [--quick] [--docs]
+    python analysis/switches.py [--tests sod1d gresho sod3d sedov noh kh square] [--quick] [--docs]
 
 Per test and per scheme, at two or three resolutions: the error against the exact solution and
 the wall time of the whole run (one core, one run after another on a shared machine: ratios
@@ -17,6 +17,7 @@ alpha_u = 1.  Errors:
   noh     runs/noh_2d.toml to t = 0.6: post-shock and central density against the exact 16
   kh      McNally et al. (2012) layers (treesph.stability.kelvin_helmholtz): growth rate against
           linear theory
+  square  runs/square_2d.toml to t = 1: how square the dense square stays (its four-fold moment)
 --docs writes docs/validation/switches.md (a table and a chart of error against wall time per
 test; a run with --tests replaces only those tests' sections).
 """
@@ -129,6 +130,24 @@ def noh(name, settings, n, tmp):
             "updates": sim.updates}
 
 
+def square(name, settings, n, tmp):
+    from treesph.io import load
+    from treesph.scenes.square import squareness
+
+    sim, wall = timed("square_2d.toml", tmp, {**settings, "initial_conditions": {"n_across": n},
+                                              "run": {"end_time": 1.0, "output_interval": 0.05}})
+    count = sim.info["square_particles"]
+    times, shape = [], []
+    for path in sorted(pathlib.Path(tmp).glob("snapshot_*.hdf5")):
+        raw = load(path).raw
+        times.append(float(load(path).header["Time"]))
+        shape.append(squareness(np.asarray(raw["ParticleIDs"]), np.asarray(raw["Coordinates"]), count))
+    times, shape = np.asarray(times), np.asarray(shape)
+    below = np.flatnonzero(shape < 0.5)
+    return {"error": abs(1.0 - float(np.interp(0.5, times, shape))), "lifetime": float(times[below[0]]) if len(below)
+            else float("inf"), "shape_1": float(shape[-1]), "wall": wall, "updates": sim.updates}
+
+
 def kh(name, settings, n, tmp):
     from treesph.stability.kelvin_helmholtz import kh_run, reference_rate
 
@@ -160,6 +179,12 @@ TESTS = {
     "noh": (noh, (60, 120), (60,), {**SCHEMES, **CONSTANT_CONDUCTIVITY}, "|ρ_c/16 − 1|",
             "`runs/noh_2d.toml` (γ = 5/3, t = 0.6), resolution = particles across; central density (r < 0.05 "
             "= R_shock/4) and the post-shock shell (median over 0.1 < r < 0.18) against the exact 16."),
+    "square": (square, (32, 64, 128), (32, 64), {**SCHEMES, **CONSTANT_CONDUCTIVITY}, "1 − squareness(t = 0.5)",
+               "`runs/square_2d.toml` (Saitoh & Makino 2013: density 4 inside, 1 outside, P = 2.5, γ = 5/3, "
+               "Wendland C4) to t = 1, resolution = particles across the box outside the square; squareness = "
+               "the four-fold moment of the square's particles over a uniform square's (1: square, 0: disc; "
+               "`treesph.scenes.square.squareness`); lifetime = the first output (every 0.05) where it falls "
+               "below 0.5."),
     "kh": (kh, (64, 128), (64,), SCHEMES, "|rate/linear − 1|",
            "McNally et al. (2012) layers, density ratio 2 (`treesph.stability.kelvin_helmholtz`), resolution = "
            "particles per light-stream row; the seeded mode's growth rate against linear theory (3.02)."),
@@ -170,6 +195,7 @@ EXTRA_COLUMNS = {
     "sod3d": [("P", "L1(P)", ".4f")],
     "sedov": [("signed", "ΔR/R", "+.2%"), ("energy", "dE/E", ".1e")],
     "noh": [("centre", "central ρ", ".2f"), ("plateau", "shell ρ", ".2f")],
+    "square": [("lifetime", "lifetime", ".2f"), ("shape_1", "squareness at t = 1", ".2f")],
     "kh": [("rate", "growth rate", ".2f")],
 }
 
