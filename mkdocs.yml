@@ -31,6 +31,7 @@ nav:
       - SPH: validation/sph.md
       - Viscosity and conductivity switches: validation/switches.md
       - Evrard collapse: validation/evrard.md
+      - Cold stream through pericentre: validation/stream.md
       - ASPH and tensor SPH: validation/asph.md
       - N-body against REBOUND: validation/nbody.md
       - Cosmology: validation/cosmology.md

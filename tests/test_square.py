@@ -50,6 +50,22 @@ def test_squareness_knows_a_disc_and_a_moving_square():
     assert inside(moved, 0.6, 1.0).all()
 
 
+def test_conductivity_keeps_the_square(tmp_path):
+    """32 across, t = 0.5: the contact's pressure blip rounds the square; conductivity smooths it.
+    Measured squareness 0.25 with alpha = 1 alone, 0.57 with alpha_u = 1, 0.42 with the shipped
+    Cullen-Dehnen + conductivity switch (at 64 across: 0.54, 0.75, 0.68)."""
+    def shape(**sections):
+        sim = square(tmp_path / str(len(list(tmp_path.iterdir()))), 32, **sections)
+        sim.run(until=0.5)
+        return squareness(sim.particles.ids, sim.particles.pos, sim.info["square_particles"])
+
+    plain = shape(viscosity={"alpha": 1.0, "switch": "none"}, conductivity={"alpha": 0.0, "switch": "none"})
+    conducting = shape(viscosity={"alpha": 1.0, "switch": "none"}, conductivity={"alpha": 1.0, "switch": "none"})
+    shipped = shape()
+    assert plain < 0.4 and conducting > 0.5 and conducting > plain + 0.2
+    assert plain < shipped < conducting
+
+
 @pytest.mark.parametrize("sets,message", [
     (["initial_conditions.n_across=30"], r"n_across must be a multiple of 4"),
     (["initial_conditions.density_contrast=2"], r"n_across sqrt\(contrast\) / 2 a whole number"),

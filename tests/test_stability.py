@@ -50,8 +50,9 @@ def test_toro_problems_against_the_exact_solution():
 
 def test_homologous_compression_heats_with_viscosity_but_not_with_suppression():
     """Collapse to 8x density, 12 points across: entropy gain measured +10.8 (alpha = 1),
-    +10.8 (Balsara: curl-free flow, no help), -0.007 inviscid and -0.007 with ASPH's
-    suppressed viscosity; in the expansion alpha = 1 adds nothing."""
+    +10.8 (Balsara: curl-free flow, no help), +17.7 (Cullen-Dehnen: the steepening compression
+    reads as a shock), -0.007 inviscid and -0.007 with ASPH's suppressed viscosity; in the
+    expansion alpha = 1 and Cullen-Dehnen add nothing."""
     from treesph.stability import homologous
 
     inviscid = homologous.homologous_run("no viscosity", -1.0, 12)
@@ -61,10 +62,13 @@ def test_homologous_compression_heats_with_viscosity_but_not_with_suppression():
     assert abs(inviscid["entropy_change"]) < 0.02
     assert abs(inviscid["density_error"]) < 0.03        # rho = rho_0 (1 + H t)^-3
     assert plain["entropy_change"] > 5.0 and balsara["entropy_change"] > 5.0
+    assert homologous.homologous_run("cullen_dehnen", -1.0, 12)["entropy_change"] > 5.0
     assert abs(suppressed["entropy_change"] - inviscid["entropy_change"]) < homologous.THRESHOLD
     expanding = homologous.homologous_run("alpha=1", 1.0, 12)
     expanding_inviscid = homologous.homologous_run("no viscosity", 1.0, 12)
     assert abs(expanding["entropy_change"] - expanding_inviscid["entropy_change"]) < homologous.THRESHOLD
+    expanding_cd = homologous.homologous_run("cullen_dehnen", 1.0, 12)
+    assert abs(expanding_cd["entropy_change"] - expanding_inviscid["entropy_change"]) < homologous.THRESHOLD
 
 
 def test_negative_stress_dispersion_relation():

@@ -8,7 +8,7 @@ and optionally ``particle_count(scene)`` (how many particles build would make: t
 runs before it), ``prepare(scene, comm)`` (one-off work on all ranks: a glass, a relaxed star), ``summary(sim)`` (the
 line `treesph run` prints after the run) and ``COMOVING = True`` (cosmology.enabled may use it).
 """
-from treesph.scenes import box, evrard, geodesic, homologous, kelvin_helmholtz, nbody, noh, sedov, shocktube, square, star, tde, vortex, zeldovich
+from treesph.scenes import box, evrard, geodesic, homologous, kelvin_helmholtz, nbody, noh, sedov, shocktube, square, star, stream, tde, vortex, zeldovich
 
 GENERATORS = {
     "box": box,
@@ -24,5 +24,6 @@ GENERATORS = {
     "vortex": vortex,
     "nbody": nbody,
     "star": star,
+    "stream": stream,
     "tde": tde,
 }

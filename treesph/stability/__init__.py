@@ -7,10 +7,10 @@ Each case module has ``NAME``, ``DESCRIPTION``, ``run(fast=False, out=None) -> d
 ``treesph stability [NAME] [--fast] [--out DIR]`` runs them (all by default).
 """
 from treesph.stability import (angular_momentum, homologous, kelvin_helmholtz, negative_stress, pairing, riemann,
-                               tensile, wall_heating)
+                               stream, tensile, wall_heating)
 
 CASES = {module.NAME: module for module in (negative_stress, tensile, pairing, wall_heating, riemann, homologous,
-                                            kelvin_helmholtz, angular_momentum)}
+                                            kelvin_helmholtz, angular_momentum, stream)}
 
 
 def run(names=None, fast=False, out=None):

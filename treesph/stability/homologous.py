@@ -9,8 +9,10 @@ the mean A / A_0 - 1 of the particles that started inside 0.6 R (away from the s
 rarefaction).  Methods: no viscosity (the scheme's own entropy error), constant
 alpha = 1 (Monaghan 1997 signal-velocity form), the Balsara factor (no help: the flow is
 curl-free), Morris & Monaghan's switch (its source is -div v, which a compression feeds),
-and ASPH with Owen's suppressed viscosity (pairs closing at the rate the linear velocity
-gradient predicts get none).  Cullen & Dehnen's switch is not implemented.  The verdict
+Cullen & Dehnen's (2010) switch (its shock indicator is the rate at which div v grows more
+negative, which a uniform compression also feeds: (1 + H t)^-1 steepens), and ASPH with Owen's
+suppressed viscosity (pairs closing at the rate the linear velocity gradient predicts get none).
+The verdict
 reads the viscosity's share, A / A_0 minus the inviscid run's A / A_0 of the same flow and
 scheme (ASPH against inviscid ASPH): below 1e-2 = no spurious heating.
 """
@@ -27,6 +29,7 @@ METHODS = {
     "alpha=1": ("sph", {"alpha": 1.0, "switch": "none"}),
     "balsara": ("sph", {"alpha": 1.0, "switch": "balsara"}),
     "morris_monaghan": ("sph", {"alpha": 1.0, "switch": "morris_monaghan"}),
+    "cullen_dehnen": ("sph", {"alpha": 0.0, "switch": "cullen_dehnen", "alpha_min": 0.0}),
     "asph + suppressed": ("asph", {"alpha": 1.0, "switch": "none", "suppressed": True}),
     "asph inviscid": ("asph", {"alpha": 0.0, "switch": "none"}),      # the ASPH rows' baseline
 }
@@ -65,7 +68,7 @@ def run(fast=False, out=None):
         inviscid_asph = homologous_run("asph inviscid", rate, n_across) if flow == "collapse" else None
         for method in METHODS:
             if method == "asph inviscid" or (flow == "expansion"
-                                             and method not in ("no viscosity", "alpha=1", "morris_monaghan")):
+                                             and method not in ("no viscosity", "alpha=1", "morris_monaghan", "cullen_dehnen")):
                 continue
             r = inviscid if method == "no viscosity" else homologous_run(method, rate, n_across)
             baseline = inviscid_asph if method.startswith("asph") else inviscid
