@@ -175,3 +175,39 @@ def test_bad_glass_tubes_are_refused(sets, message):
 
     with pytest.raises(SceneError, match=message):
         load_scene(ROOT / "runs" / "sod_3d.toml", sets=["initial_conditions.arrangement=glass"] + sets)
+
+
+# --- arrangement = "glass" in the Sedov box -------------------------------------------------------
+
+def test_a_glass_sedov_box_is_flat_and_carries_the_blast_exactly(cache, tmp_path):
+    from treesph.config import load_scene
+    from treesph.scenes import sedov
+
+    scene = load_scene(ROOT / "runs" / "sedov_3d.toml",
+                       sets=["initial_conditions.n_per_axis=24", "initial_conditions.arrangement=glass",
+                             f"initial_conditions.glass_cache={cache}"])
+    assert sedov.glass_side(scene) == 12                   # 2^3 tiles of a 12^3 glass
+    sedov.prepare(scene, None)
+    whole, _, info = sedov.build(scene)
+    assert whole.n == 24 ** 3 and np.sum(whole.mass * whole.u) == pytest.approx(1.0 + 1e-6 * 1.5, rel=1e-12)
+    shares = [sedov.build(scene, share=(rank, 3))[0] for rank in range(3)]
+    assert np.array_equal(np.vstack([s.pos for s in shares]), whole.pos)
+    assert np.array_equal(np.concatenate([s.u for s in shares]), whole.u)
+    sim = Simulation.from_scene(ROOT / "runs" / "sedov_3d.toml", quiet=True, run={"output_dir": str(tmp_path)},
+                                initial_conditions={"n_per_axis": 24, "arrangement": "glass",
+                                                    "glass_cache": str(cache)})
+    sim.initialise()
+    # SPH density of the tiled glass (M4 on a Wendland C2 glass): measured scatter 0.3%
+    assert np.std(sim.particles.rho) / np.mean(sim.particles.rho) < 0.01
+    assert np.mean(sim.particles.rho) == pytest.approx(1.0, rel=0.01)
+
+
+@pytest.mark.parametrize("sets,message", [
+    (["initial_conditions.n_per_axis=34"], r"n_per_axis = 34 has no divisor between 6"),
+    (["physics.boundary=open"], r"arrangement = 'glass' needs scene.dimension = 2 or 3 and physics.boundary"),
+])
+def test_bad_glass_sedov_boxes_are_refused(sets, message):
+    from treesph.config import SceneError, load_scene
+
+    with pytest.raises(SceneError, match=message):
+        load_scene(ROOT / "runs" / "sedov_3d.toml", sets=["initial_conditions.arrangement=glass"] + sets)

@@ -6,10 +6,16 @@ A cell-centred cubic lattice of `n_per_axis`^d particles fills the box
 blast energy is deposited as internal energy in the particles around the box
 centre, weighted by the M4 kernel of the lattice's smoothing length (a
 standard smooth start; the total is exactly `energy`).
+
+`arrangement = "glass"` (2D, 3D, periodic): the box is tiled with a cached SPH glass
+(`treesph/scenes/glass.py`) of s^d particles, s the largest divisor of n_per_axis up to 16 that
+the kernel's support allows, (n_per_axis / s)^d tiles: the same particle number and mass, and no
+lattice planes for the blast to run along.
 """
 import numpy as np
 
 from treesph.schema import Field, SceneError
+from treesph.scenes import glass
 from treesph.scenes.lattice import cubic, cubic_rows, gas
 from treesph.scenes.lattice import share as lattice_share
 
@@ -21,7 +27,12 @@ PARAMETERS = {
     "energy": Field("float", 1.0, above=0.0, doc="blast energy, deposited at the centre"),
     "injection_smoothing": Field("float", 1.0, above=0.0,
                                  doc="energy spread over the M4 kernel of this many lattice smoothing lengths"),
+    "arrangement": Field("str", "lattice", allowed=["lattice", "glass"],
+                         doc="lattice: the cubic lattice; glass: tiles of a cached SPH glass (2D/3D, periodic), "
+                             "n_per_axis^d particles all the same"),
+    "glass_cache": Field("str", "out/glass", doc="arrangement = 'glass': where the glasses are kept"),
 }
+GLASS_LARGEST = 16
 
 
 def check(scene):
@@ -29,6 +40,52 @@ def check(scene):
     # treesph has for open boundaries only) -- its edge barely moves by the usual end time
     if scene["hydro"]["eos"] != "ideal":
         raise SceneError(f"initial_conditions = 'sedov' needs hydro.eos = 'ideal', got {scene['hydro']['eos']!r}")
+    ic = scene["initial_conditions"]
+    if ic["arrangement"] == "glass":
+        if scene["scene"]["dimension"] == 1 or scene["physics"]["boundary"] != "periodic":
+            raise SceneError("initial_conditions.arrangement = 'glass' needs scene.dimension = 2 or 3 and "
+                             f"physics.boundary = 'periodic' (whole periodic tiles), got dimension "
+                             f"{scene['scene']['dimension']}, boundary {scene['physics']['boundary']!r}")
+        if glass_side(scene) is None:
+            fewest = glass.minimum_side(scene["hydro"])
+            raise SceneError(f"initial_conditions.n_per_axis = {ic['n_per_axis']} has no divisor between {fewest} "
+                             f"(the fewest per glass edge the kernel's support allows) and {GLASS_LARGEST} for "
+                             "arrangement = 'glass'; use a multiple of 8, 12 or 16")
+
+
+def glass_side(scene):
+    """Particles per edge of the glass tile: the largest divisor of n_per_axis in [the kernel's
+    minimum, 16], or None."""
+    n = scene["initial_conditions"]["n_per_axis"]
+    sides = [s for s in range(glass.minimum_side(scene["hydro"]), GLASS_LARGEST + 1) if n % s == 0]
+    return max(sides) if sides else None
+
+
+def prepare(scene, comm):
+    """Make (or find) the glass before the build reads it (collective)."""
+    ic = scene["initial_conditions"]
+    if ic["arrangement"] == "glass":
+        glass.glass_file(scene["hydro"], glass_side(scene), ic["glass_cache"], comm, dim=scene["scene"]["dimension"])
+
+
+def _points(scene, start, stop, lo=None, hi=None):
+    """Rows [start, stop) of the arrangement, or (lo, hi given) its points inside that box."""
+    ic = scene["initial_conditions"]
+    dim = scene["scene"]["dimension"]
+    n, L = ic["n_per_axis"], ic["box_length"]
+    if ic["arrangement"] == "lattice":
+        if lo is None:
+            return cubic_rows([n] * dim, [L / n] * dim, [0.0] * dim, start, stop)
+        dx = L / n
+        first = np.maximum(np.floor(np.asarray(lo) / dx - 0.5).astype(int), 0)
+        last = np.minimum(np.ceil(np.asarray(hi) / dx - 0.5).astype(int) + 1, n)
+        return cubic(list(last - first), [dx] * dim, list(first * dx))
+    side = glass_side(scene)
+    unit = glass.load_glass(glass.glass_file(scene["hydro"], side, ic["glass_cache"], claim=False, dim=dim), dim)
+    tiles, edge = [n // side] * dim, L * side / n
+    if lo is None:
+        return glass.tiled_rows(unit, tiles, edge, [0.0] * dim, start, stop)
+    return glass.tiled_region(unit, tiles, edge, [0.0] * dim, lo, hi)
 
 
 def _m4(q):
@@ -59,16 +116,14 @@ def build(scene, share=(0, 1)):
     n, L = ic["n_per_axis"], ic["box_length"]
     dx = L / n
     start, stop = lattice_share(n ** dim, *share)
-    pos = cubic_rows([n] * dim, [dx] * dim, [0.0] * dim, start, stop)
+    pos = _points(scene, start, stop)
     mass = ic["density"] * dx ** dim
     u_ambient = ic["ambient_pressure"] / ((gamma - 1.0) * ic["density"])
     centre = np.full(dim, 0.5 * L)
     h0 = scene["hydro"]["eta"] * dx * ic["injection_smoothing"]
-    # the weights' sum from the lattice points inside the kernel's support only (a small block,
-    # the same on every rank), so the energy is exact whatever the rank count
-    lo = max(int(np.floor((0.5 * L - 2.0 * h0) / dx - 0.5)), 0)
-    hi = min(int(np.ceil((0.5 * L + 2.0 * h0) / dx - 0.5)) + 1, n)
-    block = cubic([hi - lo] * dim, [dx] * dim, [lo * dx] * dim)
+    # the weights' sum from the points inside the kernel's support only (a small block, the same
+    # on every rank), so the energy is exact whatever the rank count
+    block = _points(scene, 0, 0, centre - 2.0 * h0, centre + 2.0 * h0)
     block_weight = injection_weights(block, centre, h0)
     weight = injection_weights(pos, centre, h0)
     u = u_ambient + ic["energy"] * weight / (mass * block_weight.sum())
