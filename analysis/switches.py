@@ -110,7 +110,14 @@ def smoothed_peak(r, rho, width):
 
 
 def sedov(name, settings, n, tmp):
-    sim, wall = timed("sedov_3d.toml", tmp, {**settings, "initial_conditions": {"n_per_axis": n}})
+    arrangement = {"arrangement": "glass", "glass_cache": str(GLASS_CACHE)} if name.endswith(GLASS) else {}
+    if arrangement:           # make (or find) the glass outside the timed run
+        from treesph.config import load_scene
+        from treesph.scenes import sedov as generator
+
+        generator.prepare(load_scene(RUNS / "sedov_3d.toml", overrides={"initial_conditions": {
+            "n_per_axis": n, **arrangement}}), None)
+    sim, wall = timed("sedov_3d.toml", tmp, {**settings, "initial_conditions": {"n_per_axis": n, **arrangement}})
     p = sim.particles
     r = np.linalg.norm(p.pos - 0.5, axis=1)
     shell = (r > 0.2) & (r < 0.45)
@@ -173,8 +180,9 @@ TESTS = {
               "`runs/sod_3d.toml` (γ = 1.4, t = 0.2) on its lattices and (rows marked glass) with "
               "`initial_conditions.arrangement = \"glass\"`, resolution = left-state particles per unit "
               "length; L1 on |x − 1| < 0.4.  The glasses are made before the timed runs."),
-    "sedov": (sedov, (32, 48), (24, 32), SCHEMES, "|ΔR/R|",
-              "`runs/sedov_3d.toml` (lattice, γ = 5/3, t = 0.05), resolution = particles per axis; the shock "
+    "sedov": (sedov, (32, 48, 64), (24, 32), ON_GLASS, "|ΔR/R|",
+              "`runs/sedov_3d.toml` (γ = 5/3, t = 0.05) on its lattice and (rows marked glass) on tiles of a "
+              "cached glass, resolution = particles per axis; the shock "
               "radius as the peak of the smoothed radial density profile against the similarity solution."),
     "noh": (noh, (60, 120), (60,), {**SCHEMES, **CONSTANT_CONDUCTIVITY}, "|ρ_c/16 − 1|",
             "`runs/noh_2d.toml` (γ = 5/3, t = 0.6), resolution = particles across; central density (r < 0.05 "
