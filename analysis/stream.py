@@ -30,6 +30,7 @@ def main():
         for method in stream.METHODS:
             r = stream.stream_run(method, n)
             rows.append({"method": method, "n_across": n, "particles": r["n"], "wall": r["wall"],
+                         "outcome": r["outcome"], "end_time": r["end_time"],
                          **{f"{k}_passage": v for k, v in r["passage"].items()}, **r["end"]})
             print({k: (round(v, 5) if isinstance(v, float) else v) for k, v in rows[-1].items()}, flush=True)
             if first is None or n == args.n_across[0]:
@@ -40,7 +41,7 @@ def main():
     from report import PAGES, table, write_page
 
     stream.chart(first, PAGES)
-    formats = {k: ".3g" for k in rows[0] if k not in ("method", "n_across", "particles")}
+    formats = {k: ".3g" for k in rows[0] if k not in ("method", "n_across", "particles", "outcome")}
     formats["wall"] = ".1f"
     body = f"""`runs/stream_2d.toml`: a Mach-100 gas stream (γ = 5/3, Wendland C4) on confocal parabolas about
 a point mass (G M = 1, pericentres 0.95–1.05 q0, no self-gravity, the Kepler split), falling in from
@@ -50,12 +51,14 @@ any entropy gain is numerical.  After Nixon, Coughlin et al. (2026), who find th
 switches and Riemann solvers heat such a stream and fan its debris out.  Columns: the mean and
 largest relative entropy gain, the rms spread of orbital energy (G M / q0) and of pericentres (q0;
 0.0289 at the start) at the centre's pericentre passage ("peri") and at the end; wall time, one
-core, one run after another.  The stability bench runs the same case (`treesph stability stream`).
+core, one run after another.  "end" is the last measurement of a run that stopped early (its
+outcome says when and why).  The stability bench runs the same case (`treesph stability stream`).
 
 {table(rows, [("method", "method"), ("n_across", "n_across"), ("particles", "N"),
               ("entropy_gain_passage", "ΔA/A peri"), ("entropy_gain", "ΔA/A end"),
               ("entropy_gain_max", "max ΔA/A end"), ("energy_spread_passage", "σ(ε) peri"),
-              ("energy_spread", "σ(ε) end"), ("q_spread", "σ(q) end"), ("wall", "wall [s]")], formats)}
+              ("energy_spread", "σ(ε) end"), ("q_spread", "σ(q) end"), ("wall", "wall [s]"),
+              ("outcome", "outcome")], formats)}
 ![entropy gain and orbit spread against time](stability_stream.png)
 """
     write_page("stream", "Cold stream through pericentre: numerical heating", body)

@@ -17,6 +17,7 @@ inviscid run's, at the end: below 1e-2 = no spurious heating.
 import numpy as np
 
 from treesph.config import load_scene
+from treesph.errors import RunError
 from treesph.scenes import shipped
 from treesph.scenes.stream import orbital_elements, start_time, stream_measures
 from treesph.simulation import Simulation
@@ -66,15 +67,20 @@ def stream_run(method, n_across=12, samples=34):
     end = scene["run"]["end_time"]
     passage = -start_time(ic, mu)
     times = sorted(set(np.linspace(0.0, end, samples + 1)[1:].tolist()) | {passage})
-    history, at_passage = [(0.0, measure())], None
+    history, at_passage, outcome = [(0.0, measure())], None, "ran to the end"
     t0 = time.perf_counter()
     for t in times:
-        sim.run(until=t)
+        try:
+            sim.run(until=t)
+        except RunError as exc:      # a method that breaks down here is a result, not a crash
+            outcome = f"stopped at t = {sim.time:.4g}: " + str(exc).split(": ", 2)[-1]
+            break
         history.append((sim.time, measure()))
         if t == passage:
             at_passage = history[-1][1]
-    return {"passage": at_passage, "end": history[-1][1], "history": history, "wall": time.perf_counter() - t0,
-            "n": sim.particles.n, "passage_time": passage}
+    return {"passage": at_passage or history[-1][1], "end": history[-1][1], "history": history,
+            "wall": time.perf_counter() - t0, "n": sim.particles.n, "passage_time": passage, "outcome": outcome,
+            "end_time": history[-1][0]}
 
 
 def run(fast=False, out=None):
@@ -86,7 +92,8 @@ def run(fast=False, out=None):
         viscous = r["end"]["entropy_gain"] - baseline
         rows.append({"method": method, "measure": "mean A/A0 - 1 at the end", "value": r["end"]["entropy_gain"],
                      "threshold": f"abs(. - inviscid) < {THRESHOLD:g}",
-                     "verdict": "no spurious heating" if abs(viscous) < THRESHOLD else "heats", "wall": r["wall"],
+                     "verdict": ("no spurious heating" if abs(viscous) < THRESHOLD else "heats")
+                     + ("" if r["outcome"] == "ran to the end" else f" ({r['outcome']})"), "wall": r["wall"],
                      "name": method, "viscous_share": viscous, "n": r["n"],
                      **{f"{k}_passage": v for k, v in r["passage"].items()}, **r["end"]})
     by = {row["name"]: row for row in rows}
