@@ -1,6 +1,7 @@
 """The Evrard collapse (runs/evrard_3d.toml) against a converged 1D spherical Lagrangian run.
 
-    python analysis/evrard.py [--n 10000 30000] [--schemes cd mm alpha1] [--shells 2000] [--end-time 1.5] [--docs]
+    python analysis/evrard.py [--n 10000 20000] [--n-others 10000] [--schemes cd mm alpha1] [--shells 2000]
+                              [--end-time 1.5] [--docs]
 
 Per scheme and particle number: the run to --end-time (through the bounce) on one core (wall time), the energies
 against time (kinetic, thermal, potential, total) from the snapshots, and the radial profiles at
@@ -176,7 +177,9 @@ def cost_chart(rows, path):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--n", type=int, nargs="+", default=[10000, 30000])
+    ap.add_argument("--n", type=int, nargs="+", default=[10000, 20000], help="particle numbers of the first scheme")
+    ap.add_argument("--n-others", type=int, nargs="+", default=None,
+                    help="particle numbers of the other schemes (default: the smallest of --n)")
     ap.add_argument("--schemes", nargs="+", default=list(SCHEMES), choices=list(SCHEMES))
     ap.add_argument("--shells", type=int, default=2000)
     ap.add_argument("--end-time", type=float, default=1.5,
@@ -194,7 +197,7 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         for key in args.schemes:
             label, viscosity = SCHEMES[key]
-            for n in args.n:
+            for n in (args.n if key == args.schemes[0] else args.n_others or [min(args.n)]):
                 out = pathlib.Path(tmp) / f"{key}-{n}"
                 sim, wall = run_3d(n, viscosity, out, args.end_time)
                 energies = snapshot_energies(out)
