@@ -155,24 +155,10 @@ def chart(reference, history, runs, path):
 
 
 def cost_chart(rows, path):
-    import matplotlib
+    from report import cost_chart as chart_of
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5.5, 4))
-    for name in dict.fromkeys(r["scheme"] for r in rows):
-        mine = [r for r in rows if r["scheme"] == name]
-        ax.loglog([r["wall"] for r in mine], [r["l1_logrho"] for r in mine], "o-", label=name)
-        for r in mine:
-            ax.annotate(str(r["n"]), (r["wall"], r["l1_logrho"]), fontsize=7, xytext=(3, 3), textcoords="offset points")
-    ax.set_xlabel("wall time of the run [s] (one core)")
-    ax.set_ylabel("L1(log10 ρ) at t = 0.8, 0.05 < r < 0.8")
-    ax.set_title("Evrard collapse: error against cost (labels: N)")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    chart_of(rows, "l1_logrho", "L1(log10 ρ) at t = 0.8, 0.05 < r < 0.8", "Evrard collapse: error against cost "
+             "(labels: N)", path)
 
 
 def main():

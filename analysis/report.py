@@ -94,3 +94,27 @@ def write_page(name, title, body, sections=None):
     path.write_text(text)
     print(f"wrote {path}")
     return path
+
+
+def cost_chart(rows, error, ylabel, title, path):
+    """Error against wall time, one line per row["scheme"], each point labelled with row["n"] (the
+    resolution): the speed-against-accuracy chart of the hydro validation pages."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for name in dict.fromkeys(r["scheme"] for r in rows):
+        mine = [r for r in rows if r["scheme"] == name]
+        ax.loglog([r["wall"] for r in mine], [max(r[error], 1e-6) for r in mine], "o-", label=name)
+        for r in mine:
+            ax.annotate(str(r["n"]), (r["wall"], max(r[error], 1e-6)), fontsize=7, xytext=(3, 3),
+                        textcoords="offset points")
+    ax.set_xlabel("wall time of the run [s] (one core)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -20,7 +20,7 @@ import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 
-from switches import GLASS_CACHE, INTRO, RUNS, SCHEMES  # noqa: E402
+from switches import GLASS_CACHE, INTRO, RUNS, SCHEMES, prepare_glass  # noqa: E402
 from treesph.exact import shocktube_l1  # noqa: E402
 from treesph.exact.riemann import solve  # noqa: E402
 from treesph.simulation import Simulation  # noqa: E402
@@ -58,10 +58,7 @@ def intermediate_errors(sim):
 def run(gamma, arrangement, scheme, n_left, out):
     ic = {"n_left": n_left, "arrangement": arrangement, "glass_cache": str(GLASS_CACHE)}
     if arrangement == "glass":             # the glasses are made outside the timed run
-        from treesph.config import load_scene
-        from treesph.scenes import shocktube
-
-        shocktube.prepare(load_scene(RUNS / "sod_3d.toml", overrides={"initial_conditions": ic}), None)
+        prepare_glass("sod_3d.toml", ic)
     sim = Simulation.from_scene(RUNS / "sod_3d.toml", quiet=True, overwrite=True, run={"output_dir": str(out)},
                                 hydro={"gamma": gamma}, initial_conditions=ic, **SCHEMES[scheme])
     t0 = time.perf_counter()

@@ -64,6 +64,26 @@ def timed(scene, out, overrides):
     return sim, time.perf_counter() - t0
 
 
+def prepare_glass(scene, ic):
+    """Make (or find) the glasses scene file `scene` with initial conditions `ic` needs, outside
+    any timed run."""
+    from treesph.config import load_scene
+    from treesph.scenes import GENERATORS
+
+    loaded = load_scene(RUNS / scene, overrides={"initial_conditions": ic})
+    GENERATORS[loaded["scene"]["initial_conditions"]].prepare(loaded, None)
+
+
+def arranged(name, scene, ic):
+    """The initial conditions of row `name`: `ic`, on the glass arrangement (its glasses made) if
+    the row is marked glass."""
+    if not name.endswith(GLASS):
+        return ic
+    ic = {**ic, "arrangement": "glass", "glass_cache": str(GLASS_CACHE)}
+    prepare_glass(scene, ic)
+    return ic
+
+
 def window_max(x, values, lo, hi):
     inside = (x > lo) & (x < hi)
     return float(np.max(values[inside]))
@@ -91,14 +111,8 @@ def gresho(name, settings, n, tmp):
 
 
 def sod3d(name, settings, n, tmp):
-    arrangement = {"arrangement": "glass", "glass_cache": str(GLASS_CACHE)} if name.endswith(GLASS) else {}
-    if arrangement:           # make (or find) the glasses outside the timed run
-        from treesph.config import load_scene
-        from treesph.scenes import shocktube
-
-        shocktube.prepare(load_scene(RUNS / "sod_3d.toml", overrides={"initial_conditions": {
-            "n_left": n, **arrangement}}), None)
-    sim, wall = timed("sod_3d.toml", tmp, {**settings, "initial_conditions": {"n_left": n, **arrangement}})
+    ic = arranged(name, "sod_3d.toml", {"n_left": n})
+    sim, wall = timed("sod_3d.toml", tmp, {**settings, "initial_conditions": ic})
     l1 = shocktube_l1(sim, half_width=0.4)
     return {"error": l1["rho"], "P": l1["P"], "wall": wall, "updates": sim.updates}
 
@@ -110,14 +124,8 @@ def smoothed_peak(r, rho, width):
 
 
 def sedov(name, settings, n, tmp):
-    arrangement = {"arrangement": "glass", "glass_cache": str(GLASS_CACHE)} if name.endswith(GLASS) else {}
-    if arrangement:           # make (or find) the glass outside the timed run
-        from treesph.config import load_scene
-        from treesph.scenes import sedov as generator
-
-        generator.prepare(load_scene(RUNS / "sedov_3d.toml", overrides={"initial_conditions": {
-            "n_per_axis": n, **arrangement}}), None)
-    sim, wall = timed("sedov_3d.toml", tmp, {**settings, "initial_conditions": {"n_per_axis": n, **arrangement}})
+    ic = arranged(name, "sedov_3d.toml", {"n_per_axis": n})
+    sim, wall = timed("sedov_3d.toml", tmp, {**settings, "initial_conditions": ic})
     p = sim.particles
     r = np.linalg.norm(p.pos - 0.5, axis=1)
     shell = (r > 0.2) & (r < 0.45)
@@ -220,25 +228,9 @@ def measure(test, quick, tmp):
 
 
 def chart(test, rows, path):
-    import matplotlib
+    from report import cost_chart
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5.5, 4))
-    for name in dict.fromkeys(r["scheme"] for r in rows):
-        mine = [r for r in rows if r["scheme"] == name]
-        ax.loglog([r["wall"] for r in mine], [max(r["error"], 1e-6) for r in mine], "o-", label=name)
-        for r in mine:
-            ax.annotate(str(r["n"]), (r["wall"], max(r["error"], 1e-6)), fontsize=7, xytext=(3, 3),
-                        textcoords="offset points")
-    ax.set_xlabel("wall time of the run [s] (one core)")
-    ax.set_ylabel(f"error: {TESTS[test][4]}")
-    ax.set_title(f"{test}: error against cost (labels: resolution)")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    cost_chart(rows, "error", f"error: {TESTS[test][4]}", f"{test}: error against cost (labels: resolution)", path)
 
 
 def main():
