@@ -7,8 +7,9 @@ internal energy u = thermal_energy G M / R (0.05: thermal energy 5% of the bindi
 |W| = 2 G M^2 / 3R), gamma = 5/3 (hydro.gamma).  Equal-mass particles: the innermost points of a
 tiled SPH glass (default), or the cubic lattice or uniform random points inside the unit sphere,
 stretch-mapped onto the profile (r = R sqrt(enclosed fraction)).  The free-fall time of the
-outer edge is (pi / 2) sqrt(R^3 / 2 G M) = 1.11; the infall bounces at t ~ 0.8-1 and the energies
-settle after t ~ 2.5.  The reference is a converged 1D spherical Lagrangian solution
+outer edge is (pi / 2) sqrt(R^3 / 2 G M) = 1.11; the core bounces at t ~ 1 (the thermal energy
+peaks at t = 1.07 in the 1D reference) and the energies change little after t ~ 1.5 (1D: thermal
+0.75 +- 0.04 from t = 1.5 to 3).  The reference is a converged 1D spherical Lagrangian solution
 (`treesph.exact.evrard`).
 """
 import numpy as np
