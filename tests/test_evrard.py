@@ -70,13 +70,13 @@ def test_the_3d_collapse_holds_its_energy_and_follows_the_reference(collapse, re
     from treesph.io import load
 
     sim, out = collapse
-    # total energy through the bounce (issue 16: 1%); measured 9.2e-4 to t = 1.2 at 2000 particles
+    # total energy through the bounce (issue 16: 1%); measured 1.4e-3 to t = 1.2 at 2000 particles (alpha = 1, as shipped)
     assert abs(sim.conservation()[0]) < 1e-2
     snap = load(out / "snapshot_0005.hdf5").raw
     m = np.asarray(snap["Masses"])
     r = np.sort(np.linalg.norm(np.asarray(snap["Coordinates"]), axis=1))
-    # half-mass and 90% radii at t = 0.5 against the 1D run's Lagrangian radii: measured +0.7% and
-    # +2.2% here (+0.2% and +2.3% at 10^4 particles: the SPH edge lags, its density underestimated)
+    # half-mass and 90% radii at t = 0.5 against the 1D run's Lagrangian radii: measured +0.2% and
+    # +2.2% here (the SPH edge lags: its density is underestimated there)
     ref = EvrardReference(400)
     ref.run([0.5])
     enclosed = np.cumsum(ref.dm)
@@ -84,7 +84,7 @@ def test_the_3d_collapse_holds_its_energy_and_follows_the_reference(collapse, re
         measured = r[int(fraction * len(r))]
         assert measured == pytest.approx(np.interp(fraction * m.sum(), enclosed, ref.edges[1:]), rel=tolerance)
     # the thermal energy at t = 1.2, just after the bounce, against the 1D run's 1.41: measured
-    # 1.09 at 2000 particles (the central infall is resolution-limited at this N: see the page)
+    # 1.23 at 2000 particles (the central infall is resolution-limited at this N: see the page)
     _, (_, history) = reference
     expected = np.interp(1.2, history[:, 0], history[:, 2])
     p = sim.particles
