@@ -12,6 +12,7 @@ profiles move when the shells are halved).  Errors:
   L1 log rho   mean |log10 rho_3D - log10 rho_1D| over bins in 0.05 < r < 0.8 at t = 0.8
   L1 v_r   the same for the radial velocity (in sqrt(G M / R))
   E_th peak    the thermal energy's maximum and when, against the reference's
+  A/A_1D ahead the median entropy of the still-infalling gas (0.2 < r < 0.6) over the 1D run's
 --docs writes docs/validation/evrard.md with the charts.
 """
 import argparse
@@ -37,7 +38,11 @@ SCHEMES = {
     "cd": ("Cullen–Dehnen", {"alpha": 0.0, "switch": "cullen_dehnen", "alpha_min": 0.0}),
     "mm": ("Morris–Monaghan", {"alpha": 0.1, "switch": "morris_monaghan", "alpha_min": 0.1}),
     "alpha1": ("α = 1", {"alpha": 1.0, "switch": "none"}),
+    # the diagnostic row: no shock capturing, so it is wrong behind the shock, but it shows what
+    # the infall ahead of the shock does without viscosity
+    "inviscid": ("α = 0 (no viscosity)", {"alpha": 0.0, "switch": "none"}),
 }
+PRE_SHOCK = (0.2, 0.6)       # at t = 0.8 the 1D shock is at r = 0.14: this gas is still falling in
 
 
 def softening(n):
@@ -100,7 +105,10 @@ def at(reference, r, key):
 def profile_errors(measured, reference):
     inside = (measured["r"] > WINDOW[0]) & (measured["r"] < WINDOW[1])
     r = measured["r"][inside]
-    return {"l1_logrho": float(np.mean(np.abs(np.log10(measured["rho"][inside] / at(reference, r, "rho"))))),
+    ahead = (measured["r"] > PRE_SHOCK[0]) & (measured["r"] < PRE_SHOCK[1])
+    return {"pre_shock_entropy": float(np.median(measured["entropy"][ahead] / at(reference, measured["r"][ahead],
+                                                                                  "entropy"))),
+            "l1_logrho": float(np.mean(np.abs(np.log10(measured["rho"][inside] / at(reference, r, "rho"))))),
             "l1_v": float(np.mean(np.abs(measured["v"][inside] - at(reference, r, "v")))),
             "l1_logA": float(np.mean(np.abs(np.log10(measured["entropy"][inside] / at(reference, r, "entropy")))))}
 
@@ -217,10 +225,18 @@ energy peaks at {ref_thermal:.3f} at t = {ref_when:.2f}.  Targets (issue 16): to
 through the bounce.
 
 {table(rows, [("scheme", "scheme"), ("n", "N"), ("energy", "max dE/E"), ("l1_logrho", "L1(log ρ)"),
-              ("l1_v", "L1(v_r)"), ("l1_logA", "L1(log A)"), ("thermal_peak", "E_th peak"),
+              ("l1_v", "L1(v_r)"), ("l1_logA", "L1(log A)"), ("pre_shock_entropy", "A/A_1D ahead"),
+              ("thermal_peak", "E_th peak"),
               ("peak_time", "at t"), ("updates", "updates"), ("wall", "wall [s]")],
-       {"energy": ".1e", "l1_logrho": ".3f", "l1_v": ".3f", "l1_logA": ".3f", "thermal_peak": ".3f",
+       {"energy": ".1e", "l1_logrho": ".3f", "l1_v": ".3f", "l1_logA": ".3f", "pre_shock_entropy": ".2f",
+        "thermal_peak": ".3f",
         "peak_time": ".1f", "wall": ".0f"})}
+"A/A_1D ahead" is the median entropy of the gas still falling in (0.2 < r < 0.6 at t = 0.8, ahead of
+the 1D shock at r = 0.14) over the 1D run's: the exact infall is adiabatic, and a viscosity that
+heats this converging, shock-free flow (the stability bench's homologous and stream cases) raises
+its pressure and slows the collapse, which is most of the gap to the 1D profiles and energies.
+The inviscid row is a diagnostic (no shock capturing: wrong behind the shock).
+
 The energies are summed from the snapshots (every 0.1; the potential is 1/2 Σ m φ of the tree), so
 a peak between outputs is missed by up to the output interval.
 
