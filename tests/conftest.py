@@ -14,3 +14,10 @@ def plummer(n, rng, scale=1.0):
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(scope="session")
+def glass_cache(tmp_path_factory):
+    """One cache of SPH glasses for the whole test run: a 16^3 glass takes ~30 s to make, and the
+    glass, Evrard and Sedov tests share them as runs share out/glass."""
+    return tmp_path_factory.mktemp("glasses")

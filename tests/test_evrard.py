@@ -56,10 +56,10 @@ def test_the_reference_conserves_energy_and_converges(reference):
 
 
 @pytest.fixture(scope="module")
-def collapse(tmp_path_factory):
+def collapse(tmp_path_factory, glass_cache):
     out = tmp_path_factory.mktemp("evrard")
     sim = Simulation.from_scene(ROOT / "runs" / "evrard_3d.toml", quiet=True,
-                                initial_conditions={"n_particles": 2000, "glass_cache": str(out / "glass")},
+                                initial_conditions={"n_particles": 2000, "glass_cache": str(glass_cache)},
                                 gravity={"softening": 0.034},
                                 run={"output_dir": str(out / "run"), "end_time": 1.2, "output_interval": 0.1})
     sim.run()

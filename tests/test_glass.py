@@ -15,14 +15,14 @@ HYDRO = {"kernel": "wendland_c2", "eta": DEFAULT_ETA["wendland_c2"]}   # runs/td
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    return tmp_path_factory.mktemp("glass")
+def cache(glass_cache):
+    return glass_cache
 
 
 @pytest.fixture(scope="module")
 def made(cache):
     path = glass.glass_file(HYDRO, 16, cache)
-    return path, glass.load_glass(path)
+    return path, glass.load_glass(path), path.stat().st_mtime_ns
 
 
 def nearest(points, box=None):
@@ -32,7 +32,7 @@ def nearest(points, box=None):
 def test_the_glass_has_no_close_pairs_and_flat_density(made):
     from treesph.io import load
 
-    path, unit = made
+    path, unit, _ = made
     assert unit.shape == (16 ** 3, 3) and unit.min() >= 0.0 and unit.max() < 1.0
     spacing = 1.0 / 16
     start = np.random.default_rng(1).uniform(size=(4096, 3))
@@ -46,7 +46,7 @@ def test_the_glass_has_no_close_pairs_and_flat_density(made):
 
 
 def test_tiles_join_without_seams_and_the_ball_is_exact(made):
-    _, unit = made
+    _, unit, _ = made
     # periodic tiling is exact: across tile faces the closest pair is the glass's own
     tiled = glass.tile(unit, 4096.0 * 8, [0.0] * 3, [1.0] * 3)        # 2 x 2 x 2 tiles of edge 1/2
     assert len(tiled) == 8 * 4096
@@ -79,8 +79,8 @@ def test_a_star_from_the_glass_starts_near_its_profile(made, cache, tmp_path):
     # 1.21, 45%)
     assert np.median(ratio[middle]) == pytest.approx(1.0, abs=0.03)
     assert np.std(ratio[middle]) < 0.025
-    # the cached glass was reused (made once for the module)
-    assert len(list(cache.glob("glass_*.hdf5"))) == 1
+    # the cached glass was reused, not made again
+    assert made[0].stat().st_mtime_ns == made[2]
 
 
 def test_a_cached_star_keeps_its_glass_beside_it(tmp_path):
