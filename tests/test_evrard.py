@@ -95,6 +95,7 @@ def test_the_3d_collapse_holds_its_energy_and_follows_the_reference(collapse, re
     (["scene.dimension=2"], r"initial_conditions = 'evrard' is 3D"),
     (["physics.gravity=none"], r"physics.gravity = 'none' leaves a sphere that only expands"),
     (["initial_conditions.arrangement=hexagonal"], r"arrangement"),
+    (["physics.hydro=asph"], r"physics.hydro = 'asph' is not supported yet"),
 ])
 def test_bad_evrard_scenes_are_refused(sets, message):
     from treesph.config import SceneError, load_scene

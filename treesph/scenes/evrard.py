@@ -17,7 +17,7 @@ import numpy as np
 from treesph.schema import Field, SceneError
 from treesph.scenes import glass
 from treesph.scenes.lattice import gas
-from treesph.scenes.star import refuse_anisotropic_hydro, stretch_map, unit_sphere
+from treesph.scenes.star import stretch_map, unit_sphere
 
 PARAMETERS = {
     "mass": Field("float", 1.0, above=0.0, doc="M"),
@@ -34,7 +34,10 @@ PARAMETERS = {
 
 
 def check(scene):
-    refuse_anisotropic_hydro(scene)
+    if scene["physics"]["hydro"] != "sph":
+        raise SceneError(f"initial_conditions = 'evrard' with physics.hydro = {scene['physics']['hydro']!r} is not "
+                         "supported yet (ASPH and tensor SPH are untested on a self-gravitating collapse); use "
+                         "physics.hydro = 'sph'")
     if scene["scene"]["dimension"] != 3:
         raise SceneError(f"initial_conditions = 'evrard' is 3D, got scene.dimension = {scene['scene']['dimension']}")
     if scene["physics"]["boundary"] != "open":
