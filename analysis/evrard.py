@@ -234,8 +234,8 @@ through the bounce.
 "A/A_1D ahead" is the median entropy of the gas still falling in (0.2 < r < 0.6 at t = 0.8, ahead of
 the 1D shock at r = 0.14) over the 1D run's: the exact infall is adiabatic, and a viscosity that
 heats this converging, shock-free flow (the stability bench's homologous and stream cases) raises
-its pressure and slows the collapse, which is most of the gap to the 1D profiles and energies.
-The inviscid row is a diagnostic (no shock capturing: wrong behind the shock).
+its pressure and slows the collapse; the inviscid row (a diagnostic: no shock capturing, so wrong
+behind the shock) shows how much of the gap to the 1D profiles that heating is.
 
 The energies are summed from the snapshots (every 0.1; the potential is 1/2 Σ m φ of the tree), so
 a peak between outputs is missed by up to the output interval.

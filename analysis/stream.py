@@ -7,9 +7,9 @@ entropy is constant, and how far it fans the orbits out, at two resolutions.
 Per method and resolution, at the pericentre passage of the stream's centre and at the end (back
 out at r = 10 q0): the mass-weighted mean and the largest relative entropy gain against each
 particle's own at the start (exact: 0), the rms spread of the specific orbital energy (in G M /
-q0; exactly 0 for ballistic orbits, and pressure alone moves it little in a Mach-100 stream, as
-the no-viscosity row shows) and of the pericentre distances (the stream's width in orbit space;
-0.0289 q0 at the start); wall time on one core.  --docs writes docs/validation/stream.md.
+q0; 0 for ballistic orbits, 3e-4 from pressure alone in the no-viscosity row) and of the
+pericentre distances (the stream's width in orbit space; 0.0288 q0 at the start, widened by the
+free edges' expansion in every run, the inviscid one included); wall time on one core.  --docs writes docs/validation/stream.md.
 """
 import argparse
 import pathlib
@@ -50,7 +50,7 @@ n_across parabolas across.  The exact flow is adiabatic (coaxial confocal parabo
 any entropy gain is numerical.  After Nixon, Coughlin et al. (2026), who find that viscosity
 switches and Riemann solvers heat such a stream and fan its debris out.  Columns: the mean and
 largest relative entropy gain, the rms spread of orbital energy (G M / q0) and of pericentres (q0;
-0.0289 at the start) at the centre's pericentre passage ("peri") and at the end; wall time, one
+0.0288 at the start) at the centre's pericentre passage ("peri") and at the end; wall time, one
 core, one run after another.  "end" is the last measurement of a run that stopped early (its
 outcome says when and why).  The stability bench runs the same case (`treesph stability stream`).
 

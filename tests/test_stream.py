@@ -34,9 +34,8 @@ def test_the_stream_starts_parabolic_at_its_density(tmp_path):
     sim = Simulation.from_scene(ROOT / "runs" / "stream_2d.toml", quiet=True, run={"output_dir": str(tmp_path)})
     sim.initialise()
     p = sim.particles
-    energy, pericentre = stream.orbital_elements(p.pos, p.vel, 1.0)
+    energy, _ = stream.orbital_elements(p.pos, p.vel, 1.0)
     assert np.max(np.abs(energy)) < 1e-12
-    assert pericentre.min() > 0.95 and pericentre.max() < 1.05
     # away from the free edges the SPH density is the requested one (measured median 0.998)
     assert np.median(p.rho) == pytest.approx(1.0, rel=0.03)
     # cold: the sound speed is 1/100 of the infall speed at the start

@@ -105,7 +105,7 @@ class EvrardReference:
         return kinetic, thermal, potential
 
     def profiles(self):
-        """Per shell: mass-weighted radius, density, velocity (mean of its boundaries), pressure,
+        """Per shell: mid-shell radius, density, velocity (mean of its boundaries), pressure,
         entropy P / rho^gamma."""
         r_mid = 0.5 * (self.edges[1:] + self.edges[:-1])
         v_mid = 0.5 * (self.v + np.concatenate([[0.0], self.v[:-1]]))

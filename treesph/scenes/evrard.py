@@ -3,7 +3,7 @@ and shocking: the standard 3D test of SPH with self-gravity (Evrard 1988; Hernqu
 Steinmetz & Mueller 1993; Springel 2005 sec. 6.2).
 
 Mass M, radius R, density rho = M / (2 pi R^2 r) (so m(<r) = M (r / R)^2), at rest, specific
-internal energy u = thermal_energy G M / R (0.05: thermal energy 5% of the binding energy
+internal energy u = thermal_energy G M / R (0.05: thermal energy 7.5% of the binding energy
 |W| = 2 G M^2 / 3R), gamma = 5/3 (hydro.gamma).  Equal-mass particles: the innermost points of a
 tiled SPH glass (default), or the cubic lattice or uniform random points inside the unit sphere,
 stretch-mapped onto the profile (r = R sqrt(enclosed fraction)).  The free-fall time of the

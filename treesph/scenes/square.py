@@ -9,8 +9,8 @@ jumps there ("pressure blip"), a surface-tension-like force rounds the square's 
 turns into a circle within t ~ 1; conductivity (or pressure-based SPH) keeps it.
 
 Equal-mass particles: the lattice of spacing 1/n outside and of spacing 1/(n sqrt(contrast))
-inside (n sqrt(contrast) / 2 points along the square's side, so the contrast's square root must
-make that a whole number: 4 for contrast 4 at any even n).  `squareness` measures the shape (1:
+inside (n sqrt(contrast) / 2 points along the square's side, which must be a whole number; n a
+multiple of 4, so contrast 4 works at any such n).  `squareness` measures the shape (1:
 the square, 0: a disc).
 """
 import numpy as np

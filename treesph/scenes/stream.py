@@ -6,11 +6,12 @@ mass M), pericentre distances q in q0 (1 -/+ width / 2) across the stream, and s
 time of pericentre passage; a 2D run in the orbital plane.  Coaxial confocal parabolas never cross
 (r = 2q / (1 + cos nu) scales with q at every true anomaly), so the ballistic flow is smooth and
 shock-free: the stream narrows towards pericentre and widens after it, while along its length it
-is stretched as it falls in and compressed as it climbs out, so div v changes sign there.  With
-the stream cold (`mach` = bulk speed / sound speed at the start), pressure barely bends the
-orbits and the exact flow is adiabatic: every particle keeps its entropy and its orbit (specific
-energy 0, pericentre q).  Any entropy an artificial viscosity adds is numerical, and any spread in
-orbital energy it causes fans the debris out (`stream_measures`).
+is stretched as it falls in and compressed as it climbs out, so div v changes sign there.  The exact
+flow is adiabatic: every particle keeps its entropy, so any entropy an artificial viscosity adds
+is numerical.  The stream is cold (`mach` = bulk speed / sound speed at the start) but not
+pressureless: its free edges expand at the sound speed, which spreads the pericentres (0.029 to
+0.046 q0 over the run without viscosity) and the orbital energies a little (3e-4 G M / q0), so
+the orbit spreads a viscosity causes are read against the inviscid run's (`stream_measures`).
 
 Parabola (Barker's equation, G M = mu, p = 2 q): D = tan(nu / 2), t - t_peri = sqrt(2 q^3 / mu)
 (D + D^3 / 3), r = q (1 + D^2), v_r = sqrt(mu / p) sin nu, v_t = sqrt(mu / p) (1 + cos nu).
@@ -115,7 +116,8 @@ def build(scene):
     ic = scene["initial_conditions"]
     mu = scene["gravity"]["G"] * scene["external"]["mass"]
     q, t0, dt, along = _layout(ic, mu)
-    # a staggered lattice in (pericentre, time): alternate parabolas shifted by half a step
+    # a lattice in (pericentre, time), alternate parabolas shifted by half a time step (the shear
+    # of the infall turns that into a small offset in space: the rows are nearly aligned)
     k = np.arange(along) - 0.5 * (along - 1)
     times = t0 + (k[None, :] + 0.5 * (np.arange(len(q))[:, None] % 2)) * dt
     pericentres = np.broadcast_to(q[:, None], times.shape)

@@ -7,8 +7,9 @@ flow is adiabatic, yet it is stretched along its length as it falls and compress
 out, and narrowed across it towards pericentre: div v changes sign there, which is what a
 viscosity switch reads as a shock.  Measured: each particle's entropy A = P / rho^gamma against
 its own at the start (mass-weighted mean of A / A0 - 1; exact 0) at the centre's pericentre
-passage and at the end, the rms spread of specific orbital energy (exact 0: every orbit
-parabolic) and of the pericentres (the stream's width in orbit space).  Methods: no viscosity
+passage and at the end, the rms spread of specific orbital energy and of the pericentres (the
+stream's width in orbit space), read against the inviscid run's (pressure at the free edges
+spreads them a little: 3e-4 G M / q0 and 0.029 -> 0.046 q0).  Methods: no viscosity
 (the scheme's own entropy error, the baseline), constant alpha = 1, Morris & Monaghan, Cullen &
 Dehnen, and ASPH with Owen's suppressed viscosity (pairs closing at the rate the linear velocity
 gradient predicts get none).  The verdict reads the viscosity's share, the mean gain minus the
@@ -98,7 +99,7 @@ def run(fast=False, out=None):
                      **{f"{k}_passage": v for k, v in r["passage"].items()}, **r["end"]})
     by = {row["name"]: row for row in rows}
     # reproduced: constant alpha heats the adiabatic stream; the inviscid scheme keeps its entropy
-    verdict = by["alpha=1"]["verdict"] == "heats" and abs(baseline) < THRESHOLD
+    verdict = by["alpha=1"]["verdict"].startswith("heats") and abs(baseline) < THRESHOLD
     result = {"rows": rows, "verdict": verdict, "n_across": n_across, "histories": {
         m: r["history"] for m, r in results.items()}, "passage_time": results["no viscosity"]["passage_time"]}
     if out is not None:
