@@ -14,6 +14,7 @@ peaks at t = 1.07 in the 1D reference) and the energies change little after t ~ 
 """
 import numpy as np
 
+from treesph.exact.evrard import evrard_density
 from treesph.schema import Field, SceneError
 from treesph.scenes import glass
 from treesph.scenes.lattice import gas
@@ -66,13 +67,6 @@ def prepare(scene, comm):
         _glass_path(scene, True, comm)
 
 
-def density(r, mass=1.0, radius=1.0):
-    """The initial profile, M / (2 pi R^2 r) inside R."""
-    from treesph.exact.evrard import evrard_density
-
-    return evrard_density(r, mass, radius)
-
-
 def build(scene):
     ic = scene["initial_conditions"]
     mass, radius, G = ic["mass"], ic["radius"], scene["gravity"]["G"]
@@ -82,7 +76,7 @@ def build(scene):
                          lambda fraction: radius * np.sqrt(fraction))
     n = len(pos)
     u = ic["thermal_energy"] * G * mass / radius
-    particles = gas(pos, mass / n, density(r, mass, radius), u, 3, scene["hydro"]["eta"])
+    particles = gas(pos, mass / n, evrard_density(r, mass, radius), u, 3, scene["hydro"]["eta"])
     # the free-fall time of the edge (pi / 2) sqrt(R^3 / 2 G M)
     info = {"free_fall_time": 0.5 * np.pi * np.sqrt(radius ** 3 / (2.0 * G * mass)),
             "binding_energy": 2.0 * G * mass ** 2 / (3.0 * radius)}

@@ -68,24 +68,25 @@ def prepare(scene, comm):
         glass.glass_file(scene["hydro"], glass_side(scene), ic["glass_cache"], comm, dim=scene["scene"]["dimension"])
 
 
-def _points(scene, start, stop, lo=None, hi=None):
-    """Rows [start, stop) of the arrangement, or (lo, hi given) its points inside that box."""
+def _arrangement(scene):
+    """(rows(start, stop), region(lo, hi)): rows [start, stop) of the lattice or the tiled glass,
+    and its points inside the box [lo, hi] (the glass read from its file once)."""
     ic = scene["initial_conditions"]
     dim = scene["scene"]["dimension"]
     n, L = ic["n_per_axis"], ic["box_length"]
+    dx = L / n
     if ic["arrangement"] == "lattice":
-        if lo is None:
-            return cubic_rows([n] * dim, [L / n] * dim, [0.0] * dim, start, stop)
-        dx = L / n
-        first = np.maximum(np.floor(np.asarray(lo) / dx - 0.5).astype(int), 0)
-        last = np.minimum(np.ceil(np.asarray(hi) / dx - 0.5).astype(int) + 1, n)
-        return cubic(list(last - first), [dx] * dim, list(first * dx))
+        def region(lo, hi):
+            first = np.maximum(np.floor(np.asarray(lo) / dx - 0.5).astype(int), 0)
+            last = np.minimum(np.ceil(np.asarray(hi) / dx - 0.5).astype(int) + 1, n)
+            return cubic(list(last - first), [dx] * dim, list(first * dx))
+
+        return (lambda start, stop: cubic_rows([n] * dim, [dx] * dim, [0.0] * dim, start, stop)), region
     side = glass_side(scene)
     unit = glass.load_glass(glass.glass_file(scene["hydro"], side, ic["glass_cache"], claim=False, dim=dim), dim)
     tiles, edge = [n // side] * dim, L * side / n
-    if lo is None:
-        return glass.tiled_rows(unit, tiles, edge, [0.0] * dim, start, stop)
-    return glass.tiled_region(unit, tiles, edge, [0.0] * dim, lo, hi)
+    return (lambda start, stop: glass.tiled_rows(unit, tiles, edge, [0.0] * dim, start, stop),
+            lambda lo, hi: glass.tiled_region(unit, tiles, edge, [0.0] * dim, lo, hi))
 
 
 def _m4(q):
@@ -116,14 +117,15 @@ def build(scene, share=(0, 1)):
     n, L = ic["n_per_axis"], ic["box_length"]
     dx = L / n
     start, stop = lattice_share(n ** dim, *share)
-    pos = _points(scene, start, stop)
+    rows, region = _arrangement(scene)
+    pos = rows(start, stop)
     mass = ic["density"] * dx ** dim
     u_ambient = ic["ambient_pressure"] / ((gamma - 1.0) * ic["density"])
     centre = np.full(dim, 0.5 * L)
     h0 = scene["hydro"]["eta"] * dx * ic["injection_smoothing"]
     # the weights' sum from the points inside the kernel's support only (a small block, the same
     # on every rank), so the energy is exact whatever the rank count
-    block = _points(scene, 0, 0, centre - 2.0 * h0, centre + 2.0 * h0)
+    block = region(centre - 2.0 * h0, centre + 2.0 * h0)
     block_weight = injection_weights(block, centre, h0)
     weight = injection_weights(pos, centre, h0)
     u = u_ambient + ic["energy"] * weight / (mass * block_weight.sum())

@@ -83,7 +83,8 @@ def start_time(ic, mu):
 
 
 def _layout(ic, mu):
-    """Rows of the stream: the pericentre of each parabola, and the times along it."""
+    """Rows of the stream: the pericentre of each parabola, the start time and step along it,
+    the count along it, and the spacing across it."""
     q0 = ic["pericentre"]
     across = ic["n_across"]
     q = q0 * (1.0 + ic["width"] * ((np.arange(across) + 0.5) / across - 0.5))
@@ -93,7 +94,7 @@ def _layout(ic, mu):
     dt = spacing / float(np.linalg.norm(vel))       # the same spacing along the stream
     span = ic["length"] * abs(t0)
     along = max(2, int(round(span / dt)))
-    return q, t0, dt, along
+    return q, t0, dt, along, spacing
 
 
 def across_spacing(ic, mu):
@@ -115,7 +116,7 @@ def particle_count(scene):
 def build(scene):
     ic = scene["initial_conditions"]
     mu = scene["gravity"]["G"] * scene["external"]["mass"]
-    q, t0, dt, along = _layout(ic, mu)
+    q, t0, dt, along, spacing = _layout(ic, mu)
     # a lattice in (pericentre, time), alternate parabolas shifted by half a time step (the shear
     # of the infall turns that into a small offset in space: the rows are nearly aligned)
     k = np.arange(along) - 0.5 * (along - 1)
@@ -123,7 +124,6 @@ def build(scene):
     pericentres = np.broadcast_to(q[:, None], times.shape)
     pos, vel = parabolic_state(times.ravel(), pericentres.ravel(), mu)
     n = len(pos)
-    spacing = across_spacing(ic, mu)
     mass = ic["density"] * spacing ** 2             # one lattice cell at the mean density
     gamma = scene["hydro"]["gamma"]
     sound = float(np.linalg.norm(vel, axis=1).mean()) / ic["mach"]
@@ -134,7 +134,7 @@ def build(scene):
     p.rho[:] = ic["density"]
     p.u[:] = sound ** 2 / (gamma * (gamma - 1.0))
     p.h[:] = scene["hydro"]["eta"] * spacing
-    info = {"pericentre_passage": -t0, "mu": mu, "stream_pericentres": pericentres.ravel().copy()}
+    info = {"pericentre_passage": -t0, "mu": mu}
     return p, np.full(2, np.inf), info
 
 
