@@ -148,13 +148,17 @@ def orbital_elements(pos, vel, mu):
     return energy, h * h / mu / (1.0 + e)
 
 
+def entropy(u, rho, gamma):
+    """The entropic function A = P / rho^gamma = (gamma - 1) u rho^(1 - gamma) of an ideal gas."""
+    return (gamma - 1.0) * u * rho ** (1.0 - gamma)
+
+
 def stream_measures(pos, vel, mass, u, rho, entropy0, mu, q0, gamma):
     """What the numerical dissipation did: the mass-weighted mean and the largest relative entropy
     gain (P / rho^gamma against each particle's own at the start; exact 0), and the rms spread of
     the specific orbital energy in mu / q0 (exact 0: every orbit is parabolic), the fan that
     spreads the debris."""
-    entropy = (gamma - 1.0) * u * rho ** (1.0 - gamma)
-    gain = entropy / entropy0 - 1.0
+    gain = entropy(u, rho, gamma) / entropy0 - 1.0
     energy, _ = orbital_elements(pos, vel, mu)
     return {"entropy_gain": float(np.sum(mass * gain) / mass.sum()), "entropy_gain_max": float(gain.max()),
             "energy_spread": float(np.sqrt(np.sum(mass * energy ** 2) / mass.sum()) / (mu / q0))}

@@ -20,7 +20,7 @@ import numpy as np
 from treesph.config import load_scene
 from treesph.errors import RunError
 from treesph.scenes import shipped
-from treesph.scenes.stream import orbital_elements, start_time, stream_measures
+from treesph.scenes.stream import entropy, orbital_elements, start_time, stream_measures
 from treesph.simulation import Simulation
 from treesph.stability.common import pyplot, save, scratch
 
@@ -55,7 +55,7 @@ def stream_run(method, n_across=12, samples=34):
     q0 = ic["pericentre"]
     p = sim.particles
     entropy0 = np.empty(p.n)
-    entropy0[p.ids] = (gamma - 1.0) * p.u * p.rho ** (1.0 - gamma)
+    entropy0[p.ids] = entropy(p.u, p.rho, gamma)
 
     def measure():
         p = sim.particles
