@@ -41,5 +41,6 @@ nav:
       - Stability bench: validation/stability.md
       - MPI scaling: validation/scaling.md
       - Bad input and faults: validation/faults.md
+      - Pictures of the gas: validation/render.md
   - Testing: testing.md
   - References: references.md

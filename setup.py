@@ -28,6 +28,7 @@ MODULES = [
     "treesph.hydro.asph",
     "treesph.integrate.timesteps",
     "treesph.integrate.drift",
+    "treesph.render.pixels",
 ]
 
 compile_args = ["-O3", "-fno-math-errno", "-fno-trapping-math", "-fno-signed-zeros", "-fassociative-math"]

@@ -17,6 +17,13 @@ def rng():
 
 
 @pytest.fixture(scope="session")
+def star_cache(tmp_path_factory):
+    """One cache of relaxed stars for the test run (a 500-particle star takes ~45 s to relax): the
+    encounter and the reader tests ask for the same star."""
+    return str(tmp_path_factory.mktemp("stars"))
+
+
+@pytest.fixture(scope="session")
 def glass_cache(tmp_path_factory):
     """One cache of SPH glasses for the whole test run: a 16^3 glass takes ~30 s to make, and the
     glass, Evrard and Sedov tests share them as runs share out/glass."""

@@ -270,10 +270,10 @@ def test_cosmological_snapshot_header_and_readers(pancake_2d):
     a = h["Time"]
     # GADGET's velocity convention: sqrt(a) dx/dt = p / a^1.5
     assert np.allclose(gas["Velocities"], gas["TreesphMomentum"] / a ** 1.5, rtol=1e-12)
-    pytest.importorskip("yt")
-    from treesph.io import load_yt
-
-    ds = load_yt(pancake_2d.path)    # Omega_Lambda = 0: plain yt.load would take it for z = 0
+    yt = pytest.importorskip("yt")
+    # plain yt.load: treesph's frontend reads the units and ComovingIntegrationOn (yt's GADGET reader
+    # alone would take an Omega_Lambda = 0 run for z = 0, in kpc)
+    ds = yt.load(str(pancake_2d.path))
     assert ds.cosmological_simulation and ds.current_redshift == pytest.approx(Z_09, rel=1e-10)
     assert float(ds.domain_width[1].to("Mpccm/h")) == pytest.approx(5000.0, rel=1e-8)   # yt's pc: 1.7e-10 off
     order = np.argsort(np.asarray(ds.r["PartType0", "ParticleIDs"]))
@@ -281,9 +281,19 @@ def test_cosmological_snapshot_header_and_readers(pancake_2d):
     by_id = np.argsort(gas["ParticleIDs"])
     assert np.allclose(v_yt, gas["TreesphMomentum"][by_id, 1] / a, rtol=1e-6, atol=1e-9 * np.abs(v_yt).max())
     pynbody = pytest.importorskip("pynbody")
-    sim = pynbody.load(str(pancake_2d.path))
-    assert sim.properties["a"] == pytest.approx(0.9 * A_CAUSTIC) and sim.properties["h"] == 0.5
-    assert sim.properties["omegaM0"] == 1.0
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")      # units inferred from the file: no warning
+        sim = pynbody.load(str(pancake_2d.path))
+        assert sim.properties["a"] == pytest.approx(0.9 * A_CAUSTIC) and sim.properties["h"] == 0.5
+        assert sim.properties["omegaM0"] == 1.0
+        # comoving Mpc/h (the code length unit) and the gas temperature in K, as yt reads them
+        order = np.argsort(np.asarray(sim.gas["iord"]))
+        assert np.allclose(sim.gas["pos"].in_units("Mpc a h**-1")[order], gas["Coordinates"][by_id],
+                           rtol=1e-6, atol=1e-9)
+        t_yt = ds.r["PartType0", "temperature"].to("K").v[np.argsort(np.asarray(ds.r["PartType0", "ParticleIDs"]))]
+        assert np.allclose(sim.gas["temp"].in_units("K")[order], t_yt, rtol=1e-10)
 
 
 @pytest.mark.parametrize("edit,message", [

@@ -51,10 +51,11 @@ def parallel(scene, out, sets=(), restart=None):
     ("sedov_3d.toml", ["initial_conditions.n_per_axis=24", "run.output_interval=0.05"], 1),
     ("sedov_gravity_3d.toml", ["initial_conditions.n_per_axis=16", "run.output_interval=0.05"], 1),
     # ASPH's ellipsoids (halo radius by the longest axis), its shape fields and the suppressed viscosity
-    ("sod_3d.toml", ["initial_conditions.n_left=48", "physics.hydro=asph", "viscosity.suppressed=true"], 4),
+    # (32 per unit: the comparison is to round-off, whatever the resolution)
+    ("sod_3d.toml", ["initial_conditions.n_left=32", "physics.hydro=asph", "viscosity.suppressed=true"], 4),
     # the switches: the conductivity's density-pass fields (u, alpha in; lap u, max alpha out) and
     # alpha_u in the force halo; Cullen-Dehnen's step-length derivative with individual steps
-    ("sod_3d.toml", ["initial_conditions.n_left=48", 'viscosity.switch="cullen_dehnen"', "viscosity.alpha_min=0.0",
+    ("sod_3d.toml", ["initial_conditions.n_left=32", 'viscosity.switch="cullen_dehnen"', "viscosity.alpha_min=0.0",
                      'conductivity.switch="price2008"'], 4),
 ])
 def test_two_ranks_match_one(tmp_path, scene, sets, last):
@@ -193,6 +194,7 @@ def test_cold_star_cache_is_filled_once_by_rank_zero(tmp_path):
         assert diff[name] < 1e-10, (name, diff[name])
 
 
+@pytest.mark.slow     # CI time: 85 s; the serial twin in test_tde and the MPI checkpoint test in test_faults stay
 def test_kepler_split_checkpoint_resumes_bit_for_bit_on_two_ranks(tmp_path):
     """A checkpoint between outputs of a Kepler-split run on individual steps carries each rank's
     open impulse of the momentum bookkeeping: the 2-rank restart equals the straight 2-rank run."""

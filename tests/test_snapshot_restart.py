@@ -104,6 +104,7 @@ def test_restart_is_bit_for_bit(tmp_path, hydro):
     assert (tmp_path / "b" / "snapshot_0004.hdf5").exists()
 
 
+@pytest.mark.slow     # CI time: 34 s; the smaller bit-for-bit restart tests stay
 def test_restarts_in_a_row_are_bit_for_bit_at_32_cubed(tmp_path):
     # the shipped 3D Sedov blast (32^3, individual steps, the tree refit between rebuilds): a restart
     # from the first output and a second restart from the third end exactly as the straight run

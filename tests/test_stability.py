@@ -8,6 +8,7 @@ import pytest
 from treesph.stability import pairing
 
 
+@pytest.mark.slow     # CI time: 64 s; the glass tests check Wendland's closest pairs
 def test_pairing_m4_pairs_wendland_does_not():
     # Dehnen & Aly (2012): at ~300 neighbours the M4 B-spline pairs, Wendland C2 does not.
     # 12^3 noisy lattice, t = 6: measured paired fractions 0.51 (M4) and 0 (C2); 60-neighbour M4 ~0
@@ -226,6 +227,7 @@ def test_kelvin_helmholtz_initial_state(tmp_path):
     assert mode_amplitude(p.pos, p.vel, p.mass, p.rho) == pytest.approx(0.01, rel=0.02)
 
 
+@pytest.mark.slow     # CI time: 180 s; the KH rows of analysis/switches.py measure it
 def test_kelvin_helmholtz_mode_grows_and_conductivity_mixes():
     """McNally's test at 64 particles per row to t = 1.5: the seeded mode grows at no less than
     what treesph reaches (measured 0.97 without and 1.22 with conductivity, against the layer's

@@ -109,6 +109,7 @@ def test_shifting_relaxation_moves_particles_from_rest(tmp_path):
     assert sim.relaxation.shift_ratio(sim) < 0.2 * first
 
 
+@pytest.mark.slow     # CI time: 58 s; analysis/star_stability.py measures the drift
 def test_relaxed_star_left_alone_is_stable(tmp_path):
     """The issue's check: a relaxed star (as shipped: the stretch-mapped glass, fixed-entropy damping
     for 3 t_dyn) left alone for 10 t_dyn keeps its central density to 2% and its energy to 1e-3.

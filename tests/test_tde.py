@@ -14,8 +14,8 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    return str(tmp_path_factory.mktemp("stars"))
+def cache(star_cache):
+    return star_cache
 
 
 def encounter(tmp_path, cache, beta, start, end, interval, *sets):

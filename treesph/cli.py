@@ -192,6 +192,65 @@ def _info(args):
     return 0
 
 
+def _render(args):
+    import pathlib
+
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        print("treesph: error: treesph render and movie draw with matplotlib: pip install 'treesph[render]' "
+              "(or -e '.[render]')", file=sys.stderr)
+        return 2
+    from treesph.io.snapshot import Snapshot, series
+    from treesph.render.figure import draw
+    from treesph.render.image import extent_of, make_image
+
+    if args.command == "render":
+        paths = [pathlib.Path(args.snapshot)]
+    else:
+        paths = series(args.directory)
+        if not paths:
+            print(f"treesph: error: {args.directory!r} holds no snapshots (snapshot_NNNN.hdf5)", file=sys.stderr)
+            return 2
+    view = f"{args.quantity}_{'slice_' if args.slice is not None else ''}{args.projection}"
+    limits, region, frames = (None, None), args.region, []
+    for number, path in enumerate(paths):
+        try:
+            snap = Snapshot(path)
+            image = make_image(snap, args.quantity, args.projection, slice_at=args.slice, region=region,
+                               pixels_x=args.pixels)
+        except (OSError, KeyError, ValueError) as exc:
+            print(f"treesph: error: {path}: {exc}", file=sys.stderr)
+            return 2
+        if args.command == "render":
+            out = (pathlib.Path(args.out) if args.out else
+                   path.parent / "render" / f"{path.name.split('.')[0]}_{view}.png")
+            out.parent.mkdir(parents=True, exist_ok=True)
+        else:
+            folder = pathlib.Path(args.out) if args.out else pathlib.Path(args.directory) / "render"
+            folder.mkdir(parents=True, exist_ok=True)
+            out = folder / f"{view}_{number:04d}.png"
+            # one region (every frame's gas) and one colour scale (the first frame's) for the whole
+            # movie, unless a region was given
+            if region is None:
+                region = extent_of([Snapshot(p) for p in paths], args.projection)
+                image = make_image(snap, args.quantity, args.projection, slice_at=args.slice, region=region,
+                                   pixels_x=args.pixels)
+        limits = draw(image, out, vmin=limits[0], vmax=limits[1])
+        frames.append(out)
+        inside = "" if image.mass_inside != image.mass_inside else \
+            f"; {image.mass_inside / float(snap.raw['Masses'].sum()):.6f} of the gas mass inside"
+        print(f"{out}: {image.what} of {path.name}{inside}")
+    if args.command == "movie":
+        from PIL import Image as PILImage
+
+        pictures = [PILImage.open(frame) for frame in frames]
+        gif = frames[0].parent / f"{view}.gif"
+        pictures[0].save(gif, save_all=True, append_images=pictures[1:], duration=250, loop=0)
+        print(f"{gif}: {len(frames)} frames")
+    return 0
+
+
 def _list(args):
     from treesph.config import SceneError, load_scene
     from treesph.scenes.shipped import directories, scenes
@@ -243,6 +302,9 @@ EXAMPLES = """examples:
   treesph run --restart out/sedov/snapshot_0003.hdf5 --set run.end_time=0.1
   mpiexec -n 2 treesph run sedov_3d --quiet --log out/sedov.jsonl
   treesph info out/sedov/snapshot_0005.hdf5
+  treesph render out/tde/snapshot_0010.hdf5        column density along z: out/tde/render/*.png
+  treesph render out/sedov/snapshot_0005.hdf5 --slice 0.5 --projection x --quantity temperature
+  treesph movie out/tde --region -40 10 -20 30     every snapshot, one colour scale, to out/tde/render/
   treesph schema hydro                             the keys of [hydro]: types, defaults, allowed values
 
 every key: treesph schema, or docs/parameters/index.md"""
@@ -277,6 +339,26 @@ def main(argv=None):
     bench.add_argument("--fast", action="store_true", help="the small versions CI runs")
     bench.add_argument("--out", default="analysis/out", help="where the charts and JSON go")
     sub.add_parser("list", help="the shipped scenes (run one with treesph run NAME)")
+    render = sub.add_parser("render", help="a picture of a snapshot's gas (SPH projection or slice, PNG)",
+                            epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    render.add_argument("snapshot")
+    render.add_argument("--out", help="the PNG (default: render/SNAPSHOT_QUANTITY_AXIS.png beside the snapshot)")
+    movie = sub.add_parser("movie", help="render every snapshot of a run (PNG frames and an animated GIF)",
+                           epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    movie.add_argument("directory", help="a run's output directory")
+    movie.add_argument("--out", help="where the frames and movie.gif go (default: DIRECTORY/render)")
+    for command in (render, movie):
+        command.add_argument("--quantity", default="density", choices=("density", "temperature", "velocity"),
+                             help="density (column density in a projection), or the mass-weighted temperature "
+                                  "or speed")
+        command.add_argument("--projection", default="z", choices=("x", "y", "z"),
+                             help="the line of sight (a slice: the axis normal to the plane)")
+        command.add_argument("--slice", type=float, metavar="COORDINATE",
+                             help="a slice through the plane at this coordinate (code units) instead of a projection")
+        command.add_argument("--region", type=float, nargs=4, metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
+                             help="the image's extent in code units of its axes (default: the periodic box, "
+                                  "or every particle's kernel)")
+        command.add_argument("--pixels", type=int, default=1024, help="pixels across (default 1024)")
     schema = sub.add_parser("schema", help="the scene keys: types, defaults, allowed values, meaning")
     schema.add_argument("section", nargs="?", help="a section (hydro, run, ...), initial_conditions, or "
                         "initial_conditions.NAME (default: every section)")
@@ -295,4 +377,6 @@ def main(argv=None):
         return _run(args)
     if args.command == "stability":
         return _stability(args)
+    if args.command in ("render", "movie"):
+        return _render(args)
     return _info(args)

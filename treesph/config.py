@@ -73,6 +73,11 @@ SCHEMA = {
         "eos": Field("str", "ideal", allowed=["ideal", "isothermal", "polytropic", "stiffened", "linear"],
                      doc="equation of state; the keys below set its constants"),
         "gamma": Field("float", 5.0 / 3.0, above=1.0, doc="adiabatic index (ideal, polytropic, stiffened)"),
+        "mean_molecular_weight": Field("float", 0.62, above=0.0,
+                                       doc="mu of an ideal gas, in proton masses: the temperature written to "
+                                           "snapshots, T = mu m_p P / (k_B rho), and a cosmological run's initial "
+                                           "temperature; 0.62 is fully ionised gas with X = 0.70, Y = 0.28 "
+                                           "(pure neutral hydrogen: 1)"),
         "sound_speed": Field("float", 1.0, above=0.0, doc="isothermal EOS"),
         "polytropic_constant": Field("float", 1.0, above=0.0, doc="polytropic EOS: P = K rho^gamma"),
         "p_inf": Field("float", 0.0, minimum=0.0, doc="stiffened gas: P = (gamma-1) rho u - gamma p_inf"),

@@ -247,7 +247,7 @@ class SnapshotOutput:
             write_snapshot(path, whole, time=stepper.time, scene=self.scene, units=self.scene["units"],
                            periods=state.periods, state=header, datasets=datasets,
                            support=sim.hydro.support if sim.hydro is not None else None,
-                           cosmology=cosmology_header(stepper, self.scene), groups=groups, part=part,
+                           cosmology=cosmology_header(stepper), groups=groups, part=part,
                            rename=rename)
         except (OSError, RuntimeError) as exc:
             tmp = path.with_name("." + path.name + ".tmp")
@@ -259,7 +259,7 @@ class SnapshotOutput:
         return None
 
 
-def cosmology_header(stepper, scene):
+def cosmology_header(stepper):
     """What a comoving run's snapshot records of the background (None in Newtonian runs)."""
     timeline = stepper.timeline
     if not timeline.cosmological:
@@ -267,5 +267,4 @@ def cosmology_header(stepper, scene):
     background = timeline.background
     a = float(timeline.a(stepper.time))
     return {"a": a, "omega0": background.Om0, "omega_lambda": background.Ode0, "hubble_param": background.h,
-            "age_gyr": float(background.age(1.0 / a - 1.0).to("Gyr").value), "gamma": scene["hydro"]["gamma"],
-            "mu": scene["initial_conditions"].get("mu", 1.0), "units": timeline.units}
+            "age_gyr": float(background.age(1.0 / a - 1.0).to("Gyr").value)}

@@ -37,6 +37,9 @@ import pathlib
 import h5py
 import numpy as np
 
+from treesph.io.units import attributes as dataset_units
+from treesph.io.units import code_unit
+
 SECONDS_PER_GYR = 3.15576e16
 
 #: the format's vocabulary: dataset name -> ParticleSet field, for every type.  Which of them a
@@ -115,6 +118,58 @@ def smoothing_tensor(metric, support_radius, dim):
     return np.einsum("nij,nj,nkj->nik", vec, axes, vec)
 
 
+#: equations of state of an ideal gas, whose temperature is mu m_p P / (k_B rho)
+IDEAL_GAS_EOS = ("ideal", "isothermal", "polytropic")
+
+
+def physical_units(scene):
+    """Whether the scene's code units are physical ones (solar, geometric, cosmological, or custom
+    units that differ from the cgs default); only then is a gas temperature worth writing."""
+    units = scene.get("units", {})
+    if units.get("system", "custom") != "custom" or scene.get("cosmology", {}).get("enabled", False):
+        return True
+    return any(float(units.get(key, 1.0)) != 1.0 for key in ("length_in_cm", "mass_in_g", "velocity_in_cm_per_s"))
+
+
+def gas_temperature(scene, particles, rows):
+    """Kelvin of the gas rows, T = mu m_p P / (k_B rho) (the ideal-gas law with the scene's
+    hydro.mean_molecular_weight), or None when the scene has no physical units or its equation of
+    state is not an ideal gas's."""
+    hydro = scene.get("hydro", {})
+    if (not physical_units(scene) or hydro.get("eos", "ideal") not in IDEAL_GAS_EOS
+            or not {"u", "pressure", "rho"} <= set(particles.names)):
+        return None
+    from astropy import constants
+
+    if hydro.get("eos", "ideal") == "ideal":
+        specific = (float(hydro["gamma"]) - 1.0) * particles.u[rows]      # P / rho = (gamma - 1) u
+    else:
+        rho = particles.rho[rows]
+        specific = np.divide(particles.pressure[rows], rho, out=np.zeros_like(rho), where=rho > 0)
+    velocity = float(scene["units"]["velocity_in_cm_per_s"])
+    return (float(hydro["mean_molecular_weight"]) * constants.m_p.cgs.value * specific * velocity ** 2
+            / constants.k_B.cgs.value)
+
+
+def bounding_box(particles, support, groups):
+    """(2, 3) lower and upper corners holding every particle of this file (the gas with its
+    kernel's support) and the one-row groups: what yt needs to image a run without a periodic box."""
+    pos = particles.pos
+    if pos.shape[0] == 0:
+        lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    else:
+        reach = np.zeros(pos.shape[0])
+        if support is not None and "h" in particles.names:
+            reach = np.where(particles.ptype == 0, support * particles.h, 0.0)
+        lo = (pos - reach[:, None]).min(axis=0)
+        hi = (pos + reach[:, None]).max(axis=0)
+    for record in groups.values():
+        if "Coordinates" in record:
+            point = np.asarray(record["Coordinates"], dtype=np.float64).reshape(3)
+            lo, hi = np.minimum(lo, point), np.maximum(hi, point)
+    return np.array([lo, hi])
+
+
 def write_snapshot(path, particles, *, time, scene, units, periods, state, datasets=None, support=None,
                    cosmology=None, groups=None, part=None, rename=True):
     """Write `particles` (a ParticleSet) to `path` atomically.
@@ -131,9 +186,11 @@ def write_snapshot(path, particles, *, time, scene, units, periods, state, datas
     with anisotropic kernels), None without hydrodynamics; periods: (d,) box lengths, inf on
     open axes; state: integrator attributes (written to the Header as treesph_*) that a
     restart needs; cosmology: None, or a dict with a, omega0, omega_lambda, hubble_param,
-    age_gyr, gamma, mu, units for a comoving run (GADGET's conventions: Time = a, comoving
-    coordinates, velocities sqrt(a) dx/dt = p / a^(3/2) for canonical momenta p; treesph keeps
-    p itself in TreesphMomentum for restarts; gas Temperature in kelvin); groups: {particle
+    age_gyr for a comoving run (GADGET's conventions: Time = a, comoving coordinates,
+    velocities sqrt(a) dx/dt = p / a^(3/2) for canonical momenta p; treesph keeps p itself in
+    TreesphMomentum for restarts).  Gas of a scene with physical units also gets Temperature in
+    kelvin (`gas_temperature`), and every dataset its unit attributes (treesph/io/units.py).
+    groups: {particle
     type: record} one-row groups of particles that are not in the set, e.g. the black hole of
     an external potential as PartType5 (Coordinates, Velocities, Masses, BH_Mass,
     AccretedMass, AccretedParticles, ParticleIDs).
@@ -150,6 +207,14 @@ def write_snapshot(path, particles, *, time, scene, units, periods, state, datas
         datasets = {0: every, 1: every}
     groups = groups or {}
     types = [(kind, order[ptype == kind], datasets.get(kind, ())) for kind in (0, 1)]
+    comoving = cosmology is not None
+
+    def write(name, values):
+        # every dataset says what it measures and in which unit (treesph/io/units.py)
+        created = group.create_dataset(name, data=values)
+        for key, value in dataset_units(name, dim, units, comoving).items():
+            created.attrs[key] = value
+
     with h5py.File(tmp, "w") as f:
         header = f.create_group("Header")
         counts = np.zeros(6, dtype=np.int64)
@@ -184,6 +249,7 @@ def write_snapshot(path, particles, *, time, scene, units, periods, state, datas
         box = np.zeros(3)
         box[:dim] = np.where(np.isfinite(periods), periods, 0.0)
         header.attrs["BoxLengths"] = box
+        header.attrs["treesph_bounding_box"] = bounding_box(particles, support, groups)
         for key, value in state.items():
             header.attrs[f"treesph_{key}"] = value
         for kind, rows, names in types:
@@ -198,22 +264,21 @@ def write_snapshot(path, particles, *, time, scene, units, periods, state, datas
                 if field in ("shape", "velocity_gradient"):
                     values = values.reshape(-1, 3, 3)
                 if dataset == "Velocities" and cosmology is not None:
-                    group.create_dataset("TreesphMomentum", data=values)
+                    write("TreesphMomentum", values)
                     values = values / float(cosmology["a"]) ** 1.5
-                group.create_dataset(dataset, data=values)
+                write(dataset, values)
             if kind == 0 and support is not None:
-                group.create_dataset("SmoothingLength", data=support * particles.h[rows])
+                write("SmoothingLength", support * particles.h[rows])
                 if "shape" in particles.names:
-                    group.create_dataset("SmoothingTensor", data=smoothing_tensor(
-                        particles.shape[rows], support * particles.h[rows], dim))
-                if cosmology is not None:
-                    group.create_dataset("Temperature", data=cosmology["units"].temperature(
-                        particles.u[rows], cosmology["gamma"], cosmology["mu"]))
+                    write("SmoothingTensor", smoothing_tensor(particles.shape[rows], support * particles.h[rows], dim))
+                temperature = gas_temperature(scene, particles, rows)
+                if temperature is not None:
+                    write("Temperature", temperature)
         for kind, record in groups.items():
             group = f.create_group(f"PartType{kind}")
             for name, value in record.items():
                 value = np.asarray(value)
-                group.create_dataset(name, data=value.reshape((1,) + value.shape))
+                write(name, value.reshape((1,) + value.shape))
         params = f.create_group("Parameters")
         for key, value in _flatten(scene).items():
             params.attrs[key] = _attr(value)
@@ -268,11 +333,12 @@ def _durable_replace(tmp, path):
 
 class Snapshot:
     """A snapshot read back (one file or every part of a multi-file set): `.header`, `.scene`,
-    `.units` (the run's code units as astropy Quantities), `.time`, the gas fields, dark matter
-    (`raw_dark_matter`), the black hole (`black_hole`), and `particles()` as a ParticleSet.
+    `.units` (the run's code units as astropy Quantities in cgs), `.time`, the gas fields, dark
+    matter (`raw_dark_matter`), the black hole (`black_hole`), and `particles()` as a ParticleSet.
 
-    ``snap.gas["Density"]`` etc. are astropy Quantities (code values times the code unit,
-    so in cgs); ``snap.raw`` holds the plain numpy arrays in code units.
+    ``snap.gas["Density"]`` etc. are astropy Quantities in the run's code units: the numbers are
+    the stored ones, the unit is the code unit as a scaled cgs unit (``.to("g/cm3")``,
+    ``.to(u.R_sun)`` convert); ``snap.raw`` holds the plain numpy arrays.
     """
 
     def __init__(self, path):
@@ -330,18 +396,14 @@ class Snapshot:
         V = self.unit_values["UnitVelocity_in_cm_per_s"] * u.cm / u.s
         T = (L / V).to(u.s)
         self.units = {"length": L, "mass": M, "velocity": V, "time": T}
-        d = self.dim
-        field_units = {
-            "Coordinates": L, "Velocities": V, "Masses": M, "InternalEnergy": V ** 2,
-            "Density": M / L ** d, "Pressure": M * V ** 2 / L ** d, "SmoothingLength": L,
-            "SmoothingLengthH": L, "SmoothingTensor": L, "Acceleration": V / T, "InternalEnergyRate": V ** 2 / T,
-            "SoundSpeed": V, "VelocityDivergence": 1 / T, "VelocityCurl": 1 / T, "SignalVelocity": V,
-            "TreesphVelocityDivergencePrevious": 1 / T,
-            "Potential": V ** 2,
-        }
-        #: each dataset's code unit (astropy Quantity, cgs) where it has one
-        self.field_units = dict(field_units, BH_Mass=M, AccretedMass=M, AccretedEnergy=M * V ** 2,
-                                AccretedAngularMomentum=M * L * V)
+        #: each dataset's code unit (an astropy unit: the code unit as a scaled cgs unit, e.g.
+        #: "6.957e+10 cm" in solar units), from the same table the writer uses (treesph/io/units.py)
+        self.field_units = {}
+        unit_values = {"length_in_cm": L.value, "mass_in_g": M.value, "velocity_in_cm_per_s": V.value}
+        for name in set(self.datasets[0]) | set(self.datasets[1]) | set(self.black_hole):
+            unit = code_unit(name, self.dim, unit_values)
+            if unit is not None:
+                self.field_units[name] = unit
         self.time = self.header["Time"] * T
 
     def _read_rows(self, kind, start, stop):
@@ -375,7 +437,7 @@ class Snapshot:
 
     @property
     def gas(self):
-        """Gas datasets as astropy Quantities (code values times the code unit: cgs)."""
+        """Gas datasets as astropy Quantities in the run's code units (see the class)."""
         return {name: values * self.field_units[name] if name in self.field_units else values
                 for name, values in self.raw.items()}
 
@@ -498,63 +560,9 @@ def load(path):
 
 
 def load_yt(path):
-    """Open a treesph snapshot with yt, passing the run's units (yt ignores units stored in files).
-
-    yt decides that a GADGET file is cosmological from OmegaLambda != 0, so it
-    would read an Einstein-de Sitter run (Owen et al.'s pancakes) as a static
-    one at z = 0; treesph's files say ComovingIntegrationOn = 1, and this
-    loader honours it (comoving lengths, sqrt(a) in the velocities, the
-    redshift and the cosmology from the header)."""
+    """Open a treesph snapshot with yt: the same as ``yt.load`` (which finds treesph's frontend,
+    `treesph.io.yt_frontend`, and the run's units), except that the base name of a multi-file set
+    (``snapshot_0003.hdf5`` for ``snapshot_0003.0.hdf5``, ...) is accepted too."""
     import yt
 
-    path = snapshot_parts(path)[0]      # a multi-file set: yt opens part 0 and reads every part
-    with h5py.File(path, "r") as f:
-        params = f["Parameters"].attrs
-        comoving = bool(params.get("ComovingIntegrationOn", 0))
-        if comoving:
-            # GADGET's convention: comoving length / h, mass / h, and velocities with sqrt(a)
-            # (yt adds the cm, h and sqrt(a) factors to these cgs numbers for a cosmological file)
-            unit_base = {"UnitLength_in_cm": float(params["UnitLength_in_cm"]),
-                         "UnitMass_in_g": float(params["UnitMass_in_g"]),
-                         "UnitVelocity_in_cm_per_s": float(params["UnitVelocity_in_cm_per_s"])}
-        else:
-            unit_base = {"length": (float(params["UnitLength_in_cm"]), "cm"),
-                         "mass": (float(params["UnitMass_in_g"]), "g"),
-                         "velocity": (float(params["UnitVelocity_in_cm_per_s"]), "cm/s")}
-        no_lambda = comoving and float(f["Header"].attrs["OmegaLambda"]) == 0.0
-    if no_lambda:
-        return _comoving_yt_dataset()(str(path), unit_base=unit_base)
-    return yt.load(str(path), unit_base=unit_base)
-
-
-_YT_CLASS = None
-
-
-def _comoving_yt_dataset():
-    """yt's GADGET HDF5 dataset, cosmological whatever OmegaLambda says (made once, never
-    offered to yt.load's format detection)."""
-    global _YT_CLASS
-    if _YT_CLASS is None:
-        import yt.frontends.gadget.api  # noqa: F401  (registers the frontend's readers)
-        from yt.frontends.gadget.data_structures import GadgetHDF5Dataset
-        from yt.utilities.cosmology import Cosmology
-
-        class ComovingGadgetHDF5Dataset(GadgetHDF5Dataset):
-            @classmethod
-            def _is_valid(cls, *args, **kwargs):
-                return False
-
-            def _parse_parameter_file(self):
-                super()._parse_parameter_file()
-                hvals = self.parameters
-                self.cosmological_simulation = 1
-                self.current_redshift = float(hvals["Redshift"])
-                self.omega_lambda = float(hvals["OmegaLambda"])
-                self.omega_matter = float(hvals["Omega0"])
-                self.hubble_constant = float(hvals["HubbleParam"])
-                cosmology = Cosmology(hubble_constant=self.hubble_constant, omega_matter=self.omega_matter,
-                                      omega_lambda=self.omega_lambda)
-                self.current_time = cosmology.t_from_z(self.current_redshift)
-
-        _YT_CLASS = ComovingGadgetHDF5Dataset
-    return _YT_CLASS
+    return yt.load(str(snapshot_parts(path)[0]))

@@ -35,7 +35,6 @@ PARAMETERS = {
     "temperature": Field("float", 100.0, above=0.0, doc="gas temperature (K) at z_start, mean density"),
     "dark_matter_lattice": Field("str", "interleaved", allowed=["interleaved", "same"],
                                  doc="dark matter half a spacing off the gas lattice, or on it"),
-    "mu": Field("float", 1.0, above=0.0, doc="mean molecular weight (pure hydrogen: 1)"),
 }
 
 
@@ -133,7 +132,8 @@ def build(scene):
         block.rho[:] = fraction * rho_bar * overdensity
         block.h[:] = scene["hydro"]["eta"] * (block.mass / block.rho) ** (1.0 / dim)
         if ptype == GAS:
-            block.u[:] = units.internal_energy(ic["temperature"] * overdensity ** (2.0 / 3.0), gamma, ic["mu"])
+            block.u[:] = units.internal_energy(ic["temperature"] * overdensity ** (2.0 / 3.0), gamma,
+                                           scene["hydro"]["mean_molecular_weight"])
         blocks.append(block)
     particles = ParticleSet.from_fields({name: np.concatenate([getattr(b, name) for b in blocks])
                                          for name in blocks[0].fields()}, dim)

@@ -1,0 +1,121 @@
+"""yt, pynbody and treesph.load read a snapshot's physical units from the file itself, with no
+helper: the star of the encounter scene (solar units) and a comoving pancake (Mpc/h).
+
+References are independent of the reading path: the Lane-Emden polytrope (treesph.exact) and
+astropy's constants for the temperature; the stored code values times the code units from the
+scene for masses and lengths."""
+import pathlib
+import warnings
+
+import h5py
+import numpy as np
+import pytest
+from astropy import constants, units as u
+
+from treesph.exact.lane_emden import Polytrope
+from treesph.io import load
+from treesph.simulation import Simulation
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def star_snapshot(tmp_path_factory, star_cache):
+    """t = 0 of the README's main job (runs/tde.toml) at 500 particles (the encounter tests' star)."""
+    out = tmp_path_factory.mktemp("tde_units")
+    sim = Simulation.from_scene(ROOT / "runs" / "tde.toml", quiet=True,
+                                sets=["initial_conditions.n_particles=500", "initial_conditions.relax_time=4.0",
+                                      f"initial_conditions.star_cache={star_cache}", "run.end_time=0.1",
+                                      "run.output_interval=0.1"],
+                                run={"output_dir": str(out / "run")})
+    sim.run()
+    return out / "run" / "snapshot_0000.hdf5", sim.scene
+
+
+def polytrope_temperature(scene, rho_code):
+    """T = mu m_p K rho^(gamma - 1) / k_B for the scene's polytrope: K from Lane-Emden, everything
+    in cgs through astropy (not through the snapshot's attributes)."""
+    ic, hydro = scene["initial_conditions"], scene["hydro"]
+    star = Polytrope(ic["polytropic_index"], ic["star_mass"], ic["star_radius"])
+    gamma = hydro["gamma"]
+    K = star.pressure(0.0) / star.density(0.0) ** gamma
+    velocity = (np.sqrt(constants.G * u.M_sun / u.R_sun)).to(u.cm / u.s).value   # solar code velocity
+    return hydro["mean_molecular_weight"] * constants.m_p.cgs.value * K * rho_code ** (gamma - 1.0) * velocity ** 2 \
+        / constants.k_B.cgs.value, star, K, velocity
+
+
+def central_temperature(scene):
+    _, star, K, velocity = polytrope_temperature(scene, 1.0)
+    return (scene["hydro"]["mean_molecular_weight"] * constants.m_p.cgs.value * star.pressure(0.0) / star.density(0.0)
+            * velocity ** 2 / constants.k_B.cgs.value)
+
+
+def test_plain_yt_load_gives_solar_units_and_the_polytropes_temperature(star_snapshot):
+    import yt
+
+    yt.set_log_level(40)
+    path, scene = star_snapshot
+    raw = load(path).raw
+    ds = yt.load(str(path))                     # no unit_base, no helper
+    assert type(ds).__name__ == "TreesphDataset"
+    ad = ds.all_data()
+    # yt's solar mass is 3e-6 above astropy's (IAU 2015 nominal GM_sun / G), which defines the units
+    assert float(ad["PartType0", "Masses"].sum().to("Msun")) == pytest.approx(1.0, rel=1e-5)
+    assert float(ad["PartType5", "Masses"][0].to("Msun")) == pytest.approx(1e6, rel=1e-5)
+    assert float(ad["PartType0", "Masses"].sum().to("g")) == pytest.approx(u.M_sun.to(u.g), rel=1e-12)
+    ids = np.asarray(ad["PartType0", "ParticleIDs"])
+    assert np.array_equal(ids, raw["ParticleIDs"])
+    # in cm: yt's Rsun is the older 6.955e10 cm, astropy's (the scene's) the IAU nominal 6.957e10 cm
+    assert np.allclose(ad["PartType0", "Coordinates"].to("cm").value, raw["Coordinates"] * u.R_sun.to(u.cm),
+                       rtol=1e-12, atol=1e-12)
+    temperature = ad["gas", "temperature"].to("K").value
+    expected = polytrope_temperature(scene, raw["Density"])[0]
+    # every particle at the polytrope's entropy: the unit chain u -> T to round-off
+    assert np.allclose(temperature, expected, rtol=1e-9)
+    # the centre of the SPH star is the polytrope's to the resolution's smoothing (measured: -7% at
+    # 500 particles, -6% at 2000 in the main job; 7.7e6 K exact for mu = 0.62), not 37 K
+    assert temperature.max() == pytest.approx(central_temperature(scene), rel=0.12)
+    assert float(ad["PartType0", "SmoothingLength"].to("cm").max()) == pytest.approx(
+        raw["SmoothingLength"].max() * u.R_sun.to(u.cm), rel=1e-12)
+
+
+def test_pynbody_reads_units_and_temperature_without_warnings(star_snapshot):
+    import pynbody
+
+    path, scene = star_snapshot
+    raw = load(path).raw
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")          # any warning (units not inferred, ...) fails
+        snap = pynbody.load(str(path))
+        gas = snap.gas
+        assert float(gas["mass"].sum().in_units("g")) == pytest.approx(u.M_sun.to(u.g), rel=1e-12)
+        assert np.allclose(gas["pos"].in_units("6.957e10 cm"), raw["Coordinates"], rtol=1e-6)
+        assert np.allclose(gas["temp"].in_units("K"), polytrope_temperature(scene, raw["Density"])[0], rtol=1e-9)
+        rho_cgs = raw["Density"] * (u.M_sun / u.R_sun ** 3).to(u.g / u.cm ** 3)
+        assert np.allclose(gas["rho"].in_units("g cm**-3"), rho_cgs, rtol=1e-6)
+        assert float(snap.properties["time"].in_units("s")) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_treesph_load_returns_the_runs_units(star_snapshot):
+    path, _ = star_snapshot
+    snap = load(path)
+    positions = snap.gas["Coordinates"]
+    assert np.array_equal(positions.value, snap.raw["Coordinates"])          # the stored numbers ...
+    assert np.allclose(positions.to(u.R_sun).value, snap.raw["Coordinates"], rtol=1e-12)   # ... in R_sun
+    assert float(snap.gas["Masses"].sum().to(u.M_sun).value) == pytest.approx(1.0, rel=1e-12)
+    assert snap.gas["Temperature"].unit == u.K
+    assert snap.gas["ParticleIDs"].dtype.kind in "iu"                      # numbers stay plain arrays
+    assert float((snap.black_hole["BH_Mass"] * snap.field_units["BH_Mass"]).to(u.M_sun).value[0]) == pytest.approx(1e6)
+    with h5py.File(path) as f:
+        density = f["PartType0/Density"].attrs
+        assert density["VarDescription"].decode().endswith("U_L^-3 U_M [cm^-3 g]")
+        assert density["CGSConversionFactor"] == pytest.approx((u.M_sun / u.R_sun ** 3).to(u.g / u.cm ** 3), rel=1e-12)
+
+
+def test_a_scene_without_physical_units_writes_no_temperature(tmp_path):
+    sim = Simulation.from_scene(ROOT / "runs" / "sod_1d.toml", quiet=True, initial_conditions={"n_left": 50},
+                                run={"output_dir": str(tmp_path), "end_time": 0.01, "output_interval": 0.01})
+    sim.run()
+    with h5py.File(tmp_path / "snapshot_0001.hdf5") as f:
+        assert "Temperature" not in f["PartType0"]
+        assert f["PartType0/InternalEnergy"].attrs["CGSConversionFactor"] == 1.0

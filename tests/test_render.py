@@ -1,0 +1,164 @@
+"""Pictures of the gas (treesph.render): the pixel integration against brute force and scipy, mass
+conservation, periodic images, yt's ProjectionPlot of the same snapshot, and the CLI."""
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from treesph.hydro.sph import evaluate_kernel, support_factor
+from treesph.io import load
+from treesph.render import pixels
+from treesph.render.image import make_image
+from treesph.render.tables import cumulative_table, radial_table
+from treesph.simulation import Simulation
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def test_every_particle_deposits_its_mass_whatever_its_size(rng):
+    """Kernels from 1/50 of a pixel to 40 pixels across, all inside the image: the pixel shares
+    telescope to the whole mass (round-off), none falls between pixel centres."""
+    n, pixel, nx = 2000, 0.01, 200
+    x = rng.uniform(0.5, 1.5, n)
+    y = rng.uniform(0.5, 1.5, n)
+    support = 10.0 ** rng.uniform(np.log10(pixel / 100.0), np.log10(20.0 * pixel), n)
+    mass = rng.uniform(0.5, 1.5, n)
+    for kernel, dim in (("m4", 3), ("wendland_c2", 3), ("m6", 2)):
+        image = np.zeros((nx, nx))
+        pixels.deposit(x, y, support, mass, cumulative_table(kernel, dim), radial_table(kernel, dim), 0.0, 0.0, pixel, image)
+        assert image.sum() * pixel ** 2 == pytest.approx(mass.sum(), rel=1e-12)
+
+
+def test_a_kernel_cut_by_the_image_edge_keeps_its_share():
+    """A particle centred on the image's corner puts exactly a quarter of its mass inside (the
+    kernel's symmetry), to the table's round-off."""
+    image = np.zeros((40, 40))
+    pixels.deposit(np.array([0.0]), np.array([0.0]), np.array([0.3]), np.array([2.0]),
+                   cumulative_table("m4", 3), radial_table("m4", 3), 0.0, 0.0, 0.01, image)
+    assert image.sum() * 1e-4 == pytest.approx(0.5, rel=1e-9)
+
+
+@pytest.mark.parametrize("kernel", ["m4", "wendland_c2", "m6"])
+@pytest.mark.parametrize("exact_below", [16.0, 1000.0])
+def test_a_resolved_kernel_is_its_line_of_sight_integral(kernel, exact_below):
+    """A kernel 100 pixels in radius: each pixel equals the 3D kernel integrated along the line of
+    sight through its centre by scipy's quad, whether sampled at the pixel centres (the way such a
+    kernel is drawn) or integrated over the pixels from the cumulative table (the way small ones
+    are, forced here: the table's interpolation error peaks at such sizes)."""
+    from scipy.integrate import quad
+
+    R, h = support_factor(kernel), 0.5
+    H, pixel = R * h, 0.01
+    nx = int(round(2 * H / pixel)) + 2
+    image = np.zeros((nx, nx))
+    pixels.deposit(np.array([0.0]), np.array([0.0]), np.array([H]), np.array([1.0]),
+                   cumulative_table(kernel, 3), radial_table(kernel, 3), -nx * pixel / 2, -nx * pixel / 2, pixel, image,
+                   exact_below=exact_below)
+    centres = -nx * pixel / 2 + (np.arange(nx) + 0.5) * pixel
+    samples = np.linspace(0, nx - 1, 12).astype(int)
+    for i in samples:
+        for j in samples:
+            r = np.hypot(centres[i], centres[j])
+            if r >= H:
+                continue
+            column = 2.0 * quad(lambda z: evaluate_kernel(kernel, 3, np.array([np.hypot(r, z) / h]), h)[0][0],
+                                0.0, np.sqrt(H * H - r * r), epsabs=1e-13)[0]
+            # measured: 1e-4 of the peak sampled, 4e-4 from the table (its c^2 / 8p error at p = 0.01)
+            assert image[i, j] == pytest.approx(column, abs=(2e-4 if exact_below < 100 else 1e-3) * image.max())
+
+
+def test_a_2d_particle_is_its_kernel():
+    R, h, pixel = support_factor("wendland_c2"), 0.4, 0.01
+    H = R * h
+    nx = int(round(2 * H / pixel)) + 2
+    image = np.zeros((nx, nx))
+    pixels.deposit(np.array([0.0]), np.array([0.0]), np.array([H]), np.array([3.0]),
+                   cumulative_table("wendland_c2", 2), radial_table("wendland_c2", 2), -nx * pixel / 2, -nx * pixel / 2,
+                   pixel, image)
+    centres = -nx * pixel / 2 + (np.arange(nx) + 0.5) * pixel
+    r = np.hypot(centres[:, None], centres[None, :])
+    expected = 3.0 * evaluate_kernel("wendland_c2", 2, (r / h).ravel(), h)[0].reshape(r.shape)
+    assert np.abs(image - expected).max() < 3e-4 * expected.max()
+
+
+def test_a_slice_is_the_sph_sum_at_the_pixel_centres(rng):
+    n = 300
+    pos = rng.uniform(0.0, 1.0, (n, 3))
+    h = rng.uniform(0.05, 0.15, n)
+    mass = rng.uniform(0.5, 1.5, n)
+    nx, pixel, z0 = 32, 1.0 / 32, 0.47
+    image = np.zeros((nx, nx))
+    pixels.sample_slice(pos[:, 0].copy(), pos[:, 1].copy(), pos[:, 2].copy(), h, mass, "m4", z0, 0.0, 0.0,
+                        pixel, image)
+    centres = (np.arange(nx) + 0.5) * pixel
+    gx, gy = np.meshgrid(centres, centres)       # image[row = y, column = x]
+    points = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, z0)])
+    r = np.linalg.norm(points[:, None, :] - pos[None, :, :], axis=2)
+    w = evaluate_kernel("m4", 3, (r / h[None, :]).ravel())[0].reshape(r.shape) / h[None, :] ** 3
+    assert np.allclose(image.ravel(), (w * mass[None, :]).sum(axis=1), rtol=1e-12, atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def sedov(tmp_path_factory):
+    out = tmp_path_factory.mktemp("render_sedov")
+    Simulation.from_scene(ROOT / "runs" / "sedov_3d.toml", quiet=True, initial_conditions={"n_per_axis": 12},
+                          run={"output_dir": str(out), "end_time": 0.02, "output_interval": 0.01}).run()
+    return out
+
+
+def test_a_periodic_box_is_drawn_with_all_its_mass(sedov):
+    snap = load(sedov / "snapshot_0002.hdf5")
+    image = make_image(snap, "density", "z", pixels_x=96)
+    assert image.extent == pytest.approx((0.0, 1.0, 0.0, 1.0))
+    # the kernels reaching across the box's faces come back through the opposite ones
+    assert image.mass_inside == pytest.approx(snap.raw["Masses"].sum(), rel=1e-12)
+    # the blast at the centre has swept its gas into a shell: the centre's column is below the mean
+    assert image.values[48, 48] < 0.9 * image.values.mean()
+
+
+def test_the_projection_agrees_with_yts(sedov):
+    """yt's ProjectionPlot of the same snapshot (plain yt.load: treesph's frontend gives it the
+    units and the kernel); yt samples each pixel's centre, treesph integrates over the pixel."""
+    import yt
+
+    yt.set_log_level(40)
+    path = sedov / "snapshot_0002.hdf5"
+    snap = load(path)
+    mine = make_image(snap, "density", "z", pixels_x=128)
+    ds = yt.load(str(path))
+    plot = yt.ProjectionPlot(ds, "z", ("gas", "density"), buff_size=(128, 128))
+    theirs = np.asarray(plot.frb["gas", "density"].to("g/cm**2"))
+    ours = mine.values * (1.0 * mine.unit).to("g / cm2").value
+    assert ours.sum() / 128 ** 2 == pytest.approx(snap.raw["Masses"].sum(), rel=1e-12)
+    # measured here: yt's total 1e-5 off the particles'; pixels: median 3e-4, 99th percentile 4e-3
+    assert theirs.sum() / 128 ** 2 == pytest.approx(snap.raw["Masses"].sum(), rel=1e-4)
+    difference = np.abs(theirs / ours - 1.0)
+    assert np.median(difference) < 2e-3 and np.percentile(difference, 99) < 2e-2, np.percentile(difference, [50, 99])
+
+
+def test_render_and_movie_from_the_command_line(sedov, tmp_path):
+    from PIL import Image as PILImage
+
+    run = [sys.executable, "-m", "treesph"]
+    out = tmp_path / "blast.png"
+    done = subprocess.run(run + ["render", str(sedov / "snapshot_0002.hdf5"), "--out", str(out), "--pixels", "64",
+                                 "--quantity", "velocity", "--slice", "0.5", "--projection", "x"],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert PILImage.open(out).size[0] > 100
+    done = subprocess.run(run + ["movie", str(sedov), "--out", str(tmp_path / "movie"), "--pixels", "32"],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert PILImage.open(tmp_path / "movie" / "density_z.gif").n_frames == 3
+    bad = subprocess.run(run + ["render", str(sedov / "snapshot_0002.hdf5"), "--region", "1", "0", "0", "1"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "needs xmin < xmax" in bad.stderr
+
+
+def test_a_1d_run_has_no_image(tmp_path):
+    Simulation.from_scene(ROOT / "runs" / "sod_1d.toml", quiet=True, initial_conditions={"n_left": 50},
+                          run={"output_dir": str(tmp_path), "end_time": 0.01, "output_interval": 0.01}).run()
+    with pytest.raises(ValueError, match="a 1D run has no image"):
+        make_image(load(tmp_path / "snapshot_0001.hdf5"))
