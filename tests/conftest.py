@@ -18,8 +18,9 @@ def rng():
 
 @pytest.fixture(scope="session")
 def star_cache(tmp_path_factory):
-    """One cache of relaxed stars for the test run (a 500-particle star takes ~45 s to relax): the
-    encounter and the reader tests ask for the same star."""
+    """One cache of relaxed stars per test process (a 500-particle star takes ~45 s to relax): the
+    encounter and the reader tests ask for the same star (under pytest-xdist each worker has its
+    own)."""
     return str(tmp_path_factory.mktemp("stars"))
 
 

@@ -1,6 +1,7 @@
 """Comoving integration and Zeldovich pancakes against the exact solutions."""
 import pathlib
 
+import h5py
 import numpy as np
 import pytest
 
@@ -280,6 +281,14 @@ def test_cosmological_snapshot_header_and_readers(pancake_2d):
     v_yt = ds.r["PartType0", "particle_velocity_y"].to("km/s").v[order]
     by_id = np.argsort(gas["ParticleIDs"])
     assert np.allclose(v_yt, gas["TreesphMomentum"][by_id, 1] / a, rtol=1e-6, atol=1e-9 * np.abs(v_yt).max())
+    # GADGET's comoving conventions on the datasets (2D: (M/h) / (L/h)^2 = a^-2 h^1 physical), and
+    # no unit claimed for a comoving code value
+    with h5py.File(pancake_2d.path) as f:
+        density, coordinates = f["PartType0/Density"].attrs, f["PartType0/Coordinates"].attrs
+        assert (density["aexp-scale-exponent"], density["h-scale-exponent"]) == (-2.0, 1.0)
+        assert (coordinates["aexp-scale-exponent"], coordinates["h-scale-exponent"]) == (1.0, -1.0)
+        assert "VarDescription" not in f["PartType0/Acceleration"].attrs
+    assert "Density" not in pancake_2d.field_units and pancake_2d.field_units["Temperature"] == "K"
     pynbody = pytest.importorskip("pynbody")
     import warnings
 

@@ -66,7 +66,9 @@ def test_an_impossible_output_directory_stops_before_the_initial_conditions(tmp_
         Simulation.from_scene(RUNS / "tde.toml", quiet=True, run={"output_dir": str(target)},
                               sets=["initial_conditions.n_particles=300",
                                     f"initial_conditions.star_cache={tmp_path / 'stars'}"])
-    assert time.perf_counter() - t0 < 10.0
+    # (the relaxation would take about a minute; the suite runs on every core, so the bound is loose:
+    # the star cache that was never made is the strict check)
+    assert time.perf_counter() - t0 < 30.0
     assert not (tmp_path / "stars").exists()
 
 

@@ -31,13 +31,34 @@ def test_every_particle_deposits_its_mass_whatever_its_size(rng):
         assert image.sum() * pixel ** 2 == pytest.approx(mass.sum(), rel=1e-12)
 
 
-def test_a_kernel_cut_by_the_image_edge_keeps_its_share():
+@pytest.mark.parametrize("support", [0.03, 0.3])
+def test_a_kernel_cut_by_the_image_edge_keeps_its_share(support):
     """A particle centred on the image's corner puts exactly a quarter of its mass inside (the
-    kernel's symmetry), to the table's round-off."""
+    kernel's symmetry): 3 pixels in radius (integrated from the table) and 30 (sampled and
+    normalised over its footprint), to round-off."""
     image = np.zeros((40, 40))
-    pixels.deposit(np.array([0.0]), np.array([0.0]), np.array([0.3]), np.array([2.0]),
+    pixels.deposit(np.array([0.0]), np.array([0.0]), np.array([support]), np.array([2.0]),
                    cumulative_table("m4", 3), radial_table("m4", 3), 0.0, 0.0, 0.01, image)
     assert image.sum() * 1e-4 == pytest.approx(0.5, rel=1e-9)
+
+
+def test_a_kernel_far_larger_than_the_image_is_its_column():
+    """A zoom into one kernel 2000 pixels in radius: only the inside pixels are evaluated, each the
+    line-of-sight integral through its centre (scipy's quad)."""
+    from scipy.integrate import quad
+
+    h, pixel = 10.0, 0.01         # M4: support 20 = 2000 pixels
+    image = np.zeros((8, 8))
+    pixels.deposit(np.array([0.0]), np.array([0.0]), np.array([2.0 * h]), np.array([1.0]),
+                   cumulative_table("m4", 3), radial_table("m4", 3), -0.04, -0.04, pixel, image)
+    centres = -0.04 + (np.arange(8) + 0.5) * pixel
+    for i in range(8):
+        for j in range(8):
+            r = np.hypot(centres[i], centres[j])
+            column = 2.0 * quad(lambda z: evaluate_kernel("m4", 3, np.array([np.hypot(r, z) / h]), h)[0][0], 0.0,
+                                np.sqrt(4.0 * h * h - r * r), points=[np.sqrt(max(h * h - r * r, 0.0))],
+                                epsabs=1e-16)[0]
+            assert image[i, j] == pytest.approx(column, rel=1e-6)
 
 
 @pytest.mark.parametrize("kernel", ["m4", "wendland_c2", "m6"])

@@ -401,7 +401,7 @@ class Snapshot:
         self.field_units = {}
         unit_values = {"length_in_cm": L.value, "mass_in_g": M.value, "velocity_in_cm_per_s": V.value}
         for name in set(self.datasets[0]) | set(self.datasets[1]) | set(self.black_hole):
-            unit = code_unit(name, self.dim, unit_values)
+            unit = code_unit(name, self.dim, unit_values, comoving=self.cosmological)
             if unit is not None:
                 self.field_units[name] = unit
         self.time = self.header["Time"] * T
@@ -560,9 +560,10 @@ def load(path):
 
 
 def load_yt(path):
-    """Open a treesph snapshot with yt: the same as ``yt.load`` (which finds treesph's frontend,
-    `treesph.io.yt_frontend`, and the run's units), except that the base name of a multi-file set
-    (``snapshot_0003.hdf5`` for ``snapshot_0003.0.hdf5``, ...) is accepted too."""
-    import yt
+    """Open a treesph snapshot with yt: what ``yt.load`` gives (treesph's frontend,
+    `treesph.io.yt_frontend`, with the run's units), made directly, so that it works without the
+    entry point too, and from the base name of a multi-file set (``snapshot_0003.hdf5`` for
+    ``snapshot_0003.0.hdf5``, ...)."""
+    from treesph.io.yt_frontend import TreesphDataset
 
-    return yt.load(str(snapshot_parts(path)[0]))
+    return TreesphDataset(str(snapshot_parts(path)[0]))

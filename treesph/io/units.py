@@ -59,8 +59,9 @@ DIMENSIONS = {
 }
 
 #: comoving runs: dataset -> (a, h) exponents that turn the stored value into a physical one
-#: (GADGET's h-scaled comoving units); datasets not named here are written as code values of the
-#: comoving integration, with exponents 0 and a description saying so
+#: (GADGET's h-scaled comoving units; densities and pressures, (M/h) / (L/h)^d in d dimensions
+#: times a physical u, a function of d); datasets not named here are code values of the comoving
+#: integration and get no unit attributes (a reader would take them for physical values)
 COMOVING_FACTORS = {
     "Coordinates": (1.0, -1.0),
     "SmoothingLength": (1.0, -1.0),
@@ -68,10 +69,17 @@ COMOVING_FACTORS = {
     "SmoothingTensor": (1.0, -1.0),
     "Masses": (0.0, -1.0),
     "Velocities": (0.5, 0.0),
-    "Density": (-3.0, 2.0),
+    "Density": lambda d: (-float(d), d - 1.0),
+    "Pressure": lambda d: (-float(d), d - 1.0),
     "InternalEnergy": (0.0, 0.0),
     "Temperature": (0.0, 0.0),
 }
+
+
+def comoving_factors(name, dim):
+    """(a, h) exponents of dataset `name` in a comoving run, or None for a comoving code value."""
+    entry = COMOVING_FACTORS.get(name)
+    return entry(dim) if callable(entry) else entry
 
 _WHAT = {
     "Coordinates": "positions (N x 3; axes beyond the scene's dimension are zero)",
@@ -108,10 +116,13 @@ def attributes(name, dim, units, comoving=False):
         if exponents is None:
             return {}
         factor, words = _describe(exponents, units)
-    a_exp, h_exp = COMOVING_FACTORS.get(name, (0.0, 0.0)) if comoving else (0.0, 0.0)
+    a_exp, h_exp = 0.0, 0.0
+    if comoving and exponents:
+        factors = comoving_factors(name, dim)
+        if factors is None:
+            return {}
+        a_exp, h_exp = factors
     what = _WHAT.get(name, name)
-    if comoving and name not in COMOVING_FACTORS:
-        what += " (code units of the comoving integration: see docs/schemes/cosmology.md)"
     out = {
         "VarDescription": np.bytes_(f"{what}: {words}".encode()),
         "CGSConversionFactor": float(factor),
@@ -147,13 +158,17 @@ def _describe(exponents, units):
     return factor, " ".join(words) + f" [{' '.join(cgs)}]"
 
 
-def code_unit(name, dim, units):
+def code_unit(name, dim, units, comoving=False):
     """Dataset `name`'s code unit as an astropy unit (a scaled cgs unit; K for Temperature), or
-    None for a plain number (IDs, bins, counts) or a dataset the table does not know."""
+    None for a plain number (IDs, bins, counts), a dataset the table does not know, or, in a
+    comoving run, a value that is not physical (astropy has no a or h: lengths, masses, densities
+    stay plain h-scaled comoving numbers there; the internal energy and temperature are physical)."""
     import astropy.units as u
 
     if name == "Temperature":
         return u.K
+    if comoving and comoving_factors(name, dim) != (0.0, 0.0):
+        return None
     exponents = dimensions(name, dim)
     if not exponents:
         return None

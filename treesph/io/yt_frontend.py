@@ -50,16 +50,25 @@ YT_KERNELS = {"m4": "cubic", "m6": "quintic", "wendland_c2": "wendland2", "wendl
 
 
 def file_bounding_box(filename):
-    """A run without a periodic box (BoxSize 0): the box holding every part's particles and
-    kernels (Header/treesph_bounding_box of each part), widened by 1e-3 so that none sits on its
-    faces; None for a periodic box (yt takes BoxSize) or a file without the attribute."""
+    """yt's domain, (3, 2): [0, L] on each periodic axis (Header/BoxLengths: a box need not be a
+    cube, which BoxSize, one number, cannot say), and on open axes the extent of every part's
+    particles and kernels (Header/treesph_bounding_box), widened by 1e-3 so that none sits on a
+    face; None for a periodic cube (yt's BoxSize domain, periodic) or a file without those
+    attributes."""
     import numpy as np
 
     from treesph.io.snapshot import snapshot_parts
 
     header, _ = _read(filename)
-    if float(np.max(header["BoxSize"])) > 0.0 or "treesph_bounding_box" not in header:
+    if "treesph_bounding_box" not in header or "BoxLengths" not in header:
         return None
+    periods = np.asarray(header["BoxLengths"], dtype=np.float64)
+    if np.all(periods > 0) and np.allclose(periods, periods[0], rtol=1e-12):
+        return None             # a periodic cube: yt's own BoxSize domain, periodic
+    if np.all(periods > 0):
+        # a periodic box that is not a cube: its true lengths (yt then treats the domain as open:
+        # kernels crossing a face are not wrapped in its projections)
+        return np.column_stack([np.zeros(3), periods])
     boxes = []
     for part in snapshot_parts(filename):
         with h5py.File(part, "r") as f:
@@ -72,7 +81,8 @@ def file_bounding_box(filename):
     # yt wants a 3D box; the unused axes of a 1D or 2D run (zero) get a unit width
     flat = hi - lo <= 0
     lo, hi = np.where(flat, lo - 0.5, lo - pad), np.where(flat, hi + 0.5, hi + pad)
-    return np.column_stack([lo, hi])
+    periodic = periods > 0
+    return np.column_stack([np.where(periodic, 0.0, lo), np.where(periodic, periods, hi)])
 
 
 class TreesphDataset(GadgetHDF5Dataset):

@@ -26,7 +26,7 @@ AXES = {"x": 0, "y": 1, "z": 2}
 @dataclasses.dataclass
 class Image:
     """values (ny, nx); extent (left, right, bottom, top) in code lengths; unit (astropy) of the
-    values; length_unit (astropy) of the code length; axis_names of the image's horizontal and
+    values (None for comoving code values); length_unit (astropy) of the code length; axis_names of the image's horizontal and
     vertical axes; what: a few words on the quantity."""
     values: np.ndarray
     extent: tuple
@@ -86,6 +86,8 @@ def make_image(snapshot, quantity="density", projection="z", slice_at=None, regi
     dim = snapshot.dim
     if dim == 1:
         raise ValueError("a 1D run has no image: plot its profiles (e.g. analysis/sod.py)")
+    if dim == 2 and slice_at is not None:
+        raise ValueError("a 2D run is its own plane: drop --slice (its image is the SPH density)")
     if snapshot.n == 0:
         raise ValueError(f"{snapshot.path} has no gas to draw")
     raw = snapshot.raw
@@ -96,6 +98,12 @@ def make_image(snapshot, quantity="density", projection="z", slice_at=None, regi
     h_axis, v_axis, los = plane_axes(projection, dim)
     pos = raw["Coordinates"]
     support = np.ascontiguousarray(raw["SmoothingLength"], dtype=np.float64)
+    bad = ~(np.isfinite(support) & (support > 0) & np.isfinite(raw["Coordinates"]).all(axis=1))
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"{snapshot.path}: particle {int(raw['ParticleIDs'][k])} has SmoothingLength "
+                         f"{support[k]!r} at {raw['Coordinates'][k].tolist()} ({int(bad.sum())} such): a kernel "
+                         "needs a finite position and a positive support")
     mass = np.ascontiguousarray(raw["Masses"], dtype=np.float64)
     if quantity == "density":
         values = None
@@ -111,6 +119,9 @@ def make_image(snapshot, quantity="density", projection="z", slice_at=None, regi
     left, right, bottom, top = _region(plane, support, region, periods[[h_axis, v_axis]] if periods.size else None)
     pixel = (right - left) / int(pixels_x)
     ny = max(1, int(round((top - bottom) / pixel)))
+    if ny > 16384:
+        raise ValueError(f"the region {left:g} {right:g} {bottom:g} {top:g} is {ny} pixels tall at {pixels_x} "
+                         "across (at most 16384): choose a --region nearer square, or fewer --pixels")
     top = bottom + ny * pixel
     # periodic axes: the images of the particles whose kernels reach into the region from a
     # neighbouring box are drawn too, so that a box's image holds all its mass
@@ -160,7 +171,12 @@ def make_image(snapshot, quantity="density", projection="z", slice_at=None, regi
         what = "mass-weighted speed" if projected and dim == 3 else "speed"
     inside = float(column.sum() * pixel * pixel) if projected else float("nan")
     names = "xyz"
-    return Image(values=image, extent=(left, right, bottom, top), unit=u.Unit(unit), length_unit=u.Unit(L),
+    if snapshot.cosmological and quantity != "temperature":
+        # h-scaled comoving masses over comoving areas, sqrt(a) dx/dt: no astropy unit says that
+        unit = None
+        what += " (comoving code units, h-scaled)" if quantity == "density" else " (code units, sqrt(a) dx/dt)"
+    return Image(values=image, extent=(left, right, bottom, top), unit=None if unit is None else u.Unit(unit),
+                 length_unit=u.Unit(L),
                  axis_names=(names[h_axis], names[v_axis]), what=what, quantity=quantity, projection=projection,
                  slice_at=None if projected else float(slice_at), time=snapshot.time,
                  expansion_factor=float(snapshot.header["Time"]) if snapshot.cosmological else None, scene=scene,

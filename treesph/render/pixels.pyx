@@ -152,6 +152,18 @@ def deposit(const double[::1] x, const double[::1] y, const double[::1] support,
                         for a in range(wa - 1):
                             image[ib0 + b, ia0 + a] += w * (corners[(b + 1) * wa + a + 1] - corners[(b + 1) * wa + a]
                                                             - corners[b * wa + a + 1] + corners[b * wa + a])
+                elif (fa1 - ja0 + 1) * (fb1 - jb0 + 1) > 4 * (ia1 - ia0 + 1) * (ib1 - ib0 + 1) + 4096:
+                    # a kernel far larger than its part inside the image (a zoom): the midpoint sum
+                    # of so resolved a kernel is its integral, (H / pixel)^2 in units of the
+                    # profile's, to far below 1e-6; sample the inside pixels only
+                    scale = w * pixel * pixel * inv_H * inv_H
+                    for b in range(ib0, ib1 + 1):
+                        dy = (bottom + (b + 0.5) * pixel - y[p]) * inv_H
+                        if dy * dy >= 1.0:
+                            continue
+                        for a in range(ia0, ia1 + 1):
+                            dx = (left + (a + 0.5) * pixel - x[p]) * inv_H
+                            image[b, a] += scale * radial(profile_data, profile_m, dx * dx + dy * dy)
                 else:
                     # the kernel at the centres of its whole footprint (outside pixels too: the
                     # normalisation needs them), then the inside ones added, normalised
