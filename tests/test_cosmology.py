@@ -321,3 +321,18 @@ def test_cosmological_snapshot_header_and_readers(pancake_2d):
 def test_bad_cosmological_scenes(edit, message):
     with pytest.raises(SceneError, match=message):
         load_scene(RUNS / "pancake_1d.toml", overrides=edit)
+
+
+def test_a_comoving_snapshot_is_drawn_in_its_own_units(pancake_2d, tmp_path):
+    """treesph render of the pancake: the periodic box's whole mass, and no physical unit claimed
+    for h-scaled comoving code values (the colour bar says so)."""
+    pytest.importorskip("matplotlib")
+    from treesph.render.figure import draw
+    from treesph.render.image import make_image
+
+    image = make_image(pancake_2d, "density", pixels_x=64)
+    assert image.unit is None and "comoving code units" in image.what
+    assert image.mass_inside == pytest.approx(pancake_2d.raw["Masses"].sum(), rel=1e-12)
+    draw(image, tmp_path / "pancake.png")
+    assert (tmp_path / "pancake.png").stat().st_size > 1000
+    assert make_image(pancake_2d, "temperature", pixels_x=16).unit == "K"

@@ -61,11 +61,13 @@ def draw(image, out, title=None, vmin=None, vmax=None, log=None, dpi=150):
     else:
         length_unit, scale, length_label = None, 1.0, "code units"
     values = np.array(image.values, dtype=np.float64)
-    if is_physical:
+    if is_physical and image.unit is not None:
         target = next((u.Unit(name) for name in VALUE_UNITS if image.unit.is_equivalent(u.Unit(name))),
                       image.unit.decompose(u.cgs.bases))
         values = values * (1.0 * image.unit).to(target).value
         value_label = f"{image.what} [{target.to_string()}]"
+    elif image.unit is None:
+        value_label = image.what          # it says which code units already
     else:
         value_label = f"{image.what} [code units]"
     finite = values[np.isfinite(values) & (values > 0)]
@@ -80,8 +82,8 @@ def draw(image, out, title=None, vmin=None, vmax=None, log=None, dpi=150):
     if log:
         values = np.where(values > 0, values, np.nan)      # empty pixels: background, not spikes
     fig, ax = plt.subplots(figsize=(6.4, 5.4 * max(0.4, min(2.0, (top - bottom) / (right - left)))))
-    cmap = plt.get_cmap("inferno" if image.quantity == "density" else "viridis").copy()
-    cmap.set_bad(cmap(0.0) if image.quantity == "density" else "0.85")    # no gas: the floor, or grey
+    cmap = plt.get_cmap("inferno" if image.quantity == "density" else "viridis")
+    cmap = cmap.with_extremes(bad=cmap(0.0) if image.quantity == "density" else "0.85")   # no gas: floor, or grey
     shown = ax.imshow(values, origin="lower", extent=(left * scale, right * scale, bottom * scale, top * scale),
                       norm=norm, cmap=cmap, interpolation="nearest")
     ax.set_xlabel(f"{image.axis_names[0]} [{length_label}]")
