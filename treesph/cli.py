@@ -214,6 +214,13 @@ def _render(args):
             return 2
     view = f"{args.quantity}_{'slice_' if args.slice is not None else ''}{args.projection}"
     limits, region, frames = (None, None), args.region, []
+    if args.command == "movie" and region is None:
+        # one region for the whole movie (every frame's gas) and one colour scale (the first frame's)
+        try:
+            region = extent_of([Snapshot(p) for p in paths], args.projection)
+        except (OSError, KeyError, ValueError) as exc:
+            print(f"treesph: error: {args.directory}: {exc}", file=sys.stderr)
+            return 2
     for number, path in enumerate(paths):
         try:
             snap = Snapshot(path)
@@ -230,12 +237,6 @@ def _render(args):
             folder = pathlib.Path(args.out) if args.out else pathlib.Path(args.directory) / "render"
             folder.mkdir(parents=True, exist_ok=True)
             out = folder / f"{view}_{number:04d}.png"
-            # one region (every frame's gas) and one colour scale (the first frame's) for the whole
-            # movie, unless a region was given
-            if region is None:
-                region = extent_of([Snapshot(p) for p in paths], args.projection)
-                image = make_image(snap, args.quantity, args.projection, slice_at=args.slice, region=region,
-                                   pixels_x=args.pixels)
         limits = draw(image, out, vmin=limits[0], vmax=limits[1])
         frames.append(out)
         inside = "" if image.mass_inside != image.mass_inside else \

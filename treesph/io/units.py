@@ -76,10 +76,15 @@ COMOVING_FACTORS = {
 }
 
 
+def _lookup(table, name, dim):
+    """A table's entry for `name` (a function of the dimension called with it), or None."""
+    entry = table.get(name)
+    return entry(dim) if callable(entry) else entry
+
+
 def comoving_factors(name, dim):
     """(a, h) exponents of dataset `name` in a comoving run, or None for a comoving code value."""
-    entry = COMOVING_FACTORS.get(name)
-    return entry(dim) if callable(entry) else entry
+    return _lookup(COMOVING_FACTORS, name, dim)
 
 _WHAT = {
     "Coordinates": "positions (N x 3; axes beyond the scene's dimension are zero)",
@@ -100,10 +105,7 @@ _WHAT = {
 def dimensions(name, dim):
     """(length, mass, time) exponents of dataset `name` in a `dim`-dimensional run, or None when
     the dataset is not in the table."""
-    entry = DIMENSIONS.get(name)
-    if callable(entry):
-        return entry(dim)
-    return entry
+    return _lookup(DIMENSIONS, name, dim)
 
 
 def attributes(name, dim, units, comoving=False):
@@ -143,19 +145,14 @@ def _describe(exponents, units):
     time = length / velocity
     factor = length ** exponents[0] * mass ** exponents[1] * time ** exponents[2]
     # pynbody's words: U_L, U_M and U_V (a time is U_L U_V^-1; its U_T is not set from GADGET files)
-    words = []
-    for symbol, power in zip(("U_L", "U_M", "U_V"), (exponents[0] + exponents[2], exponents[1], -exponents[2])):
-        if power == 1:
-            words.append(symbol)
-        elif power != 0:
-            words.append(f"{symbol}^{power:d}")
-    cgs = []
-    for symbol, power in zip(("cm", "g", "s"), exponents):
-        if power == 1:
-            cgs.append(symbol)
-        elif power != 0:
-            cgs.append(f"{symbol}^{power:d}")
-    return factor, " ".join(words) + f" [{' '.join(cgs)}]"
+    words = _product(("U_L", "U_M", "U_V"), (exponents[0] + exponents[2], exponents[1], -exponents[2]))
+    return factor, f"{words} [{_product(('cm', 'g', 's'), exponents)}]"
+
+
+def _product(symbols, powers):
+    """'U_L^-3 U_M' from symbols and integer powers (power 1 bare, power 0 left out)."""
+    return " ".join(symbol if power == 1 else f"{symbol}^{power:d}" for symbol, power in zip(symbols, powers)
+                    if power != 0)
 
 
 def code_unit(name, dim, units, comoving=False):

@@ -27,9 +27,9 @@ def _read(filename):
     return header, params
 
 
-def file_unit_base(filename):
-    """The yt unit_base of a treesph snapshot: its code units, in yt's GADGET vocabulary."""
-    _, params = _read(filename)
+def file_unit_base(params):
+    """The yt unit_base of a treesph snapshot (its Parameters attributes): its code units, in yt's
+    GADGET vocabulary."""
     length = float(params["UnitLength_in_cm"])
     mass = float(params["UnitMass_in_g"])
     velocity = float(params["UnitVelocity_in_cm_per_s"])
@@ -49,17 +49,16 @@ YT_KERNELS = {"m4": "cubic", "m6": "quintic", "wendland_c2": "wendland2", "wendl
               "wendland_c6": "wendland6", "m4_tailored": "cubic"}
 
 
-def file_bounding_box(filename):
+def file_bounding_box(filename, header):
     """yt's domain, (3, 2): [0, L] on each periodic axis (Header/BoxLengths: a box need not be a
     cube, which BoxSize, one number, cannot say), and on open axes the extent of every part's
     particles and kernels (Header/treesph_bounding_box), widened by 1e-3 so that none sits on a
     face; None for a periodic cube (yt's BoxSize domain, periodic) or a file without those
-    attributes."""
+    attributes.  header: the Header attributes of `filename` (part 0)."""
     import numpy as np
 
     from treesph.io.snapshot import snapshot_parts
 
-    header, _ = _read(filename)
     if "treesph_bounding_box" not in header or "BoxLengths" not in header:
         return None
     periods = np.asarray(header["BoxLengths"], dtype=np.float64)
@@ -90,12 +89,13 @@ class TreesphDataset(GadgetHDF5Dataset):
 
     def __init__(self, filename, dataset_type="gadget_hdf5", unit_base=None, bounding_box=None, kernel_name=None,
                  **kwargs):
+        header, params = _read(filename)
         if unit_base is None:
-            unit_base = file_unit_base(filename)
+            unit_base = file_unit_base(params)
         if bounding_box is None:
-            bounding_box = file_bounding_box(filename)
+            bounding_box = file_bounding_box(filename, header)
         if kernel_name is None:
-            kernel = _read(filename)[1].get("hydro.kernel", b"m4")
+            kernel = params.get("hydro.kernel", b"m4")
             kernel_name = YT_KERNELS.get(kernel.decode() if isinstance(kernel, bytes) else str(kernel), "cubic")
         super().__init__(filename, dataset_type, unit_base=unit_base, bounding_box=bounding_box,
                          kernel_name=kernel_name, **kwargs)

@@ -4,19 +4,14 @@ import math
 
 import numpy as np
 
+from treesph.io.snapshot import physical_units
+
 #: display units tried for lengths (the one giving the image's width between 0.5 and 2000)
 LENGTH_UNITS = ("cm", "km", "Rsun", "au", "pc", "kpc", "Mpc")
 #: display units tried for times
 TIME_UNITS = ("s", "min", "h", "d", "yr", "kyr", "Myr", "Gyr")
 #: display units of the quantities (the first one a value's unit converts to)
 VALUE_UNITS = ("g / cm2", "g / cm3", "K", "km / s")
-
-
-def physical(scene):
-    """Whether the scene's code units are physical (else the image is in code units)."""
-    from treesph.io.snapshot import physical_units
-
-    return physical_units(scene)
 
 
 def _choose(quantity, candidates, low=0.5, high=2000.0):
@@ -47,7 +42,7 @@ def draw(image, out, title=None, vmin=None, vmax=None, log=None, dpi=150):
     from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
     scene = image.scene
-    is_physical = physical(scene)
+    is_physical = physical_units(scene)
     left, right, bottom, top = image.extent
     if is_physical:
         if comoving(scene):
@@ -120,7 +115,7 @@ def default_title(image):
             words.append(f"{key} = {ic[key]:g}" if isinstance(ic[key], float) else f"{key} = {ic[key]}")
     if comoving(scene):
         when = f"a = {image.expansion_factor:.4g} (z = {1.0 / image.expansion_factor - 1.0:.3g})"
-    elif physical(scene):
+    elif physical_units(scene):
         t = image.time.to(u.s)
         unit = _choose(t if t.value > 0 else 1.0 * u.s, TIME_UNITS)
         when = f"t = {t.to(unit).value:.4g} {unit.to_string()}"

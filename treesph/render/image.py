@@ -114,9 +114,9 @@ def make_image(snapshot, quantity="density", projection="z", slice_at=None, regi
         values = raw["Temperature"]
     else:
         values = np.linalg.norm(raw["Velocities"], axis=1)
-    periods = np.asarray(scene_periods(snapshot), dtype=np.float64)
+    periods = scene_periods(snapshot)[[h_axis, v_axis]]
     plane = np.column_stack([pos[:, h_axis], pos[:, v_axis]])
-    left, right, bottom, top = _region(plane, support, region, periods[[h_axis, v_axis]] if periods.size else None)
+    left, right, bottom, top = _region(plane, support, region, periods)
     pixel = (right - left) / int(pixels_x)
     ny = max(1, int(round((top - bottom) / pixel)))
     if ny > 16384:
@@ -125,9 +125,7 @@ def make_image(snapshot, quantity="density", projection="z", slice_at=None, regi
     top = bottom + ny * pixel
     # periodic axes: the images of the particles whose kernels reach into the region from a
     # neighbouring box are drawn too, so that a box's image holds all its mass
-    rows = periodic_images(plane, support, (left, right, bottom, top), periods[[h_axis, v_axis]])
-    shift = rows[1]
-    rows = rows[0]
+    rows, shift = periodic_images(plane, support, (left, right, bottom, top), periods)
     x = np.ascontiguousarray(plane[rows, 0] + shift[:, 0])
     y = np.ascontiguousarray(plane[rows, 1] + shift[:, 1])
     support = np.ascontiguousarray(support[rows])
@@ -137,11 +135,11 @@ def make_image(snapshot, quantity="density", projection="z", slice_at=None, regi
         values = values[rows]
 
     def deposit(weight):
+        image = np.zeros((ny, int(pixels_x)))
         if slice_at is None or dim == 2:
-            image = project(x, y, support, np.ascontiguousarray(weight, dtype=np.float64), kernel, dim, left,
-                            bottom, pixel, int(pixels_x), ny)
+            pixels.deposit(x, y, support, np.ascontiguousarray(weight, dtype=np.float64),
+                           cumulative_table(kernel, dim), radial_table(kernel, dim), left, bottom, pixel, image)
         else:
-            image = np.zeros((ny, int(pixels_x)))
             h = support / support_factor(kernel)
             pixels.sample_slice(x, y, np.ascontiguousarray(pos[:, los]), np.ascontiguousarray(h),
                                 np.ascontiguousarray(weight, dtype=np.float64), kernel, float(slice_at), left,
@@ -181,14 +179,6 @@ def make_image(snapshot, quantity="density", projection="z", slice_at=None, regi
                  slice_at=None if projected else float(slice_at), time=snapshot.time,
                  expansion_factor=float(snapshot.header["Time"]) if snapshot.cosmological else None, scene=scene,
                  mass_inside=inside)
-
-
-def project(x, y, support, weight, kernel, dim, left, bottom, pixel, nx, ny):
-    """sum_j weight_j (share of each pixel) / pixel area on an (ny, nx) grid (`pixels.deposit`)."""
-    image = np.zeros((ny, nx))
-    pixels.deposit(x, y, support, weight, cumulative_table(kernel, dim), radial_table(kernel, dim), left, bottom,
-                   pixel, image)
-    return image
 
 
 def periodic_images(plane, support, region, periods):

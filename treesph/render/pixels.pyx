@@ -21,8 +21,6 @@ from libc.stdlib cimport free, malloc, realloc
 from treesph.hydro.kernels cimport kernel_f, kernel_norm, kernel_support
 
 
-# the helpers take raw pointers: a memoryview passed to a function costs an atomic reference
-# count per call, more than the lookup itself
 cdef inline double clamp_unit(double v) noexcept nogil:
     if v < -1.0:
         return -1.0
@@ -31,6 +29,30 @@ cdef inline double clamp_unit(double v) noexcept nogil:
     return v
 
 
+cdef inline double table_coordinate(double v, Py_ssize_t m, Py_ssize_t* k) noexcept nogil:
+    """The cell k of an (m + 1)-node table over [-1, 1] holding v (clamped), and v's fraction in it."""
+    cdef double t = (clamp_unit(v) + 1.0) * 0.5 * m
+    k[0] = <Py_ssize_t>t
+    if k[0] >= m:
+        k[0] = m - 1
+    return t - k[0]
+
+
+cdef inline int grow(double** buffer, Py_ssize_t* capacity, Py_ssize_t need) noexcept nogil:
+    """Make buffer hold `need` doubles (doubling it); -1 when memory runs out (the old one kept)."""
+    cdef double* grown
+    if need <= capacity[0]:
+        return 0
+    grown = <double*>realloc(buffer[0], 2 * need * sizeof(double))
+    if grown == NULL:
+        return -1
+    buffer[0] = grown
+    capacity[0] = 2 * need
+    return 0
+
+
+# the helpers take raw pointers: a memoryview passed to a function costs an atomic reference
+# count per call, more than the lookup itself
 cdef inline double radial(const double* profile, Py_ssize_t m, double s2) noexcept nogil:
     """F at s^2 (support radii squared), linear in the (m + 1)-entry table of F(s^2); 0 outside."""
     cdef double f
@@ -69,13 +91,12 @@ def deposit(const double[::1] x, const double[::1] y, const double[::1] support,
     cdef double* corners = <double*>malloc(cap * sizeof(double))
     cdef double* xs = NULL
     cdef double* ys = NULL
-    cdef double* grown
     cdef Py_ssize_t index_cap = 1024, k
     cdef Py_ssize_t* index = <Py_ssize_t*>malloc(index_cap * sizeof(Py_ssize_t))
     cdef Py_ssize_t* grown_index
     cdef const double* row0
     cdef const double* row1
-    cdef double t, gx, gy, reach
+    cdef double gx, gy, reach
     cdef Py_ssize_t a0, a1
     if corners == NULL or index == NULL:
         free(corners)
@@ -106,13 +127,9 @@ def deposit(const double[::1] x, const double[::1] y, const double[::1] support,
                 if H < exact_below * pixel:
                     wa = ia1 - ia0 + 2
                     wb = ib1 - ib0 + 2
-                    if wa * wb + wa + wb > cap:
-                        cap = 2 * (wa * wb + wa + wb)
-                        grown = <double*>realloc(corners, cap * sizeof(double))
-                        if grown == NULL:
-                            with gil:
-                                raise MemoryError("deposit: no memory for the corner buffer")
-                        corners = grown
+                    if grow(&corners, &cap, wa * wb + wa + wb) != 0:
+                        with gil:
+                            raise MemoryError("deposit: no memory for the corner buffer")
                     if wa + wb > index_cap:
                         index_cap = 2 * (wa + wb)
                         grown_index = <Py_ssize_t*>realloc(index, index_cap * sizeof(Py_ssize_t))
@@ -126,19 +143,10 @@ def deposit(const double[::1] x, const double[::1] y, const double[::1] support,
                     xs = corners + wa * wb
                     ys = xs + wa
                     for a in range(wa):
-                        t = (clamp_unit((left + (ia0 + a) * pixel - x[p]) * inv_H) + 1.0) * 0.5 * table_m
-                        k = <Py_ssize_t>t
-                        if k >= table_m:
-                            k = table_m - 1
-                        index[a] = k
-                        xs[a] = t - k
+                        xs[a] = table_coordinate((left + (ia0 + a) * pixel - x[p]) * inv_H, table_m, &index[a])
                     for b in range(wb):
-                        t = (clamp_unit((bottom + (ib0 + b) * pixel - y[p]) * inv_H) + 1.0) * 0.5 * table_m
-                        k = <Py_ssize_t>t
-                        if k >= table_m:
-                            k = table_m - 1
-                        index[wa + b] = k
-                        ys[b] = t - k
+                        ys[b] = table_coordinate((bottom + (ib0 + b) * pixel - y[p]) * inv_H, table_m,
+                                                 &index[wa + b])
                     for b in range(wb):
                         row0 = table_data + index[wa + b] * (table_m + 1)
                         row1 = row0 + table_m + 1
@@ -169,13 +177,9 @@ def deposit(const double[::1] x, const double[::1] y, const double[::1] support,
                     # normalisation needs them), then the inside ones added, normalised
                     wa = fa1 - ja0 + 1
                     wb = fb1 - jb0 + 1
-                    if wa * wb > cap:
-                        cap = 2 * wa * wb
-                        grown = <double*>realloc(corners, cap * sizeof(double))
-                        if grown == NULL:
-                            with gil:
-                                raise MemoryError("deposit: no memory for the footprint buffer")
-                        corners = grown
+                    if grow(&corners, &cap, wa * wb) != 0:
+                        with gil:
+                            raise MemoryError("deposit: no memory for the footprint buffer")
                     total = 0.0
                     for b in range(wb):
                         dy = (bottom + (jb0 + b + 0.5) * pixel - y[p]) * inv_H
