@@ -3,6 +3,9 @@ temperature across the pancake, against the analytic (pre-caustic) solution.
 
     python analysis/pancake.py out/pancake_1d/snapshot_0007.hdf5 [more snapshots] [--out pancake.png]
 
+The chart goes next to the (first) run, OUTDIR/analysis/<snapshot>_pancake.png, unless --out says
+elsewhere; its title gives a / a_c, the redshift, the caustic's redshift, N and gamma.
+
 Several snapshots (e.g. a high-resolution 1D run and the 2D run at the same a)
 are overlaid, so their profiles across the pancake can be compared.  For 2D
 and 3D runs the coordinate is the one along the (first) wave vector and
@@ -93,9 +96,20 @@ def main():
                 ax.set_xlim(-zoom, zoom)
         axes[0].legend(fontsize=7)
         axes[1].legend(fontsize=7)
-    fig.suptitle(f"Zeldovich pancake at a / a_c = {res['a_over_ac']:.3f}")
+    scene = snap.scene
+    ic = scene["initial_conditions"]
+    z = 1.0 / float(snap.header["Time"]) - 1.0 if scene.get("cosmology", {}).get("enabled") else float("nan")
+    waves = ic.get("waves") or []
+    caustic = f", caustic at z = {waves[0]['z_caustic']:g}" if waves and "z_caustic" in waves[0] else ""
+    fig.suptitle(f"Zeldovich pancake at a / a_c = {res['a_over_ac']:.3f} (z = {z:.4g}{caustic}); "
+                 f"{tag}, γ = {scene['hydro']['gamma']:.4g}, wavelength {res['wavelength']:g} Mpc/h")
     fig.tight_layout()
-    out = args.out or str(pathlib.Path(args.snapshots[0]).with_suffix(".png"))
+    if args.out:
+        out = pathlib.Path(args.out)
+    else:                     # next to the run, so two runs' charts do not overwrite each other
+        first = pathlib.Path(args.snapshots[0])
+        out = first.parent / "analysis" / f"{first.name.split('.')[0]}_pancake.png"
+    out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
     print(f"chart: {out}")
 

@@ -185,8 +185,10 @@ def main():
         write_page("render", "Pictures of the gas", """
 `treesph render SNAPSHOT` draws an SPH column-density projection (or, with `--slice`, a slice) of a
 snapshot's gas; `treesph movie DIR` every snapshot of a run.  Each particle's kernel is integrated
-over every pixel it covers (from a table of the kernel's cumulative integral), so the image holds
-the particles' mass to round-off whatever the particles' size against the pixels; see
+over every pixel it covers (from a table of the kernel's cumulative integral) when it is under 16
+pixels in radius, and sampled at the pixel centres and scaled by its analytic integral when it is
+larger: the image holds the particles' mass to round-off in the first case, to under 1e-6 in the
+second (3e-8 from 20 pixels in radius); see
 [Snapshots](../snapshots.md#pictures).
 """, sections=sections)
 

@@ -1,6 +1,6 @@
 """What a tidal-disruption run produced, from its snapshots alone.
 
-    python analysis/tde.py OUTDIR [--out analysis/out]           # one run (e.g. treesph run runs/tde.toml)
+    python analysis/tde.py OUTDIR [--out DIR]      # one run (e.g. treesph run runs/tde.toml); DIR = OUTDIR/analysis
     python analysis/tde.py --scan [--betas 0.6 0.8 1 1.5 2 3] [--polytropes 1.5 3] [--n 1000]
     python analysis/tde.py --resolution 500 1000 2000 4000
 
@@ -19,7 +19,8 @@ disruption (no core: the self-bound remnant's peak density below
 tde.CORE_DENSITY_FRACTION = 2% of the star's initial central density), against Guillochon & Ramirez-Ruiz
 (2013): 0.9 and 1.85; both structures evolve with gamma = 5/3 gas, as theirs.
 With --resolution: Delta M / M and the dM/deps width at beta = 1 against N and
-wall time (tde_resolution.json, .png).  Writes tde.json and tde.png (or tde_scan.*);
+wall time (tde_resolution.json, .png).  Writes tde.json and tde.png (or tde_scan.*), in days,
+R_sun, erg, g/cm^3 and M_sun/yr (with the Eddington rate) when the scene has physical units;
 --docs also writes the result to docs/validation/tde.md (the section of the mode run).
 """
 import argparse
@@ -163,7 +164,9 @@ def one_run(outdir, out):
               "energy_spread": spread, "frozen_in_spread": dE, "spread_over_frozen_in": spread / dE,
               "fallback_slope": slope, "rebound_returned": int(ok.sum()), "rebound_bound": int(len(idx)),
               "rebound_vs_kepler_median": agreement, "wall_rebound_s": wall_reb,
-              "energy_error": errors[-1]}
+              "energy_error": errors[-1],
+              "scene": {"beta": ic["beta"], "n": ic["polytropic_index"], "gamma": scene["hydro"]["gamma"],
+                        "hole": M_bh, "star_mass": ic["star_mass"], "star_radius": ic["star_radius"]}}
     result["bins"] = bins
     result["max_energy_error"] = max(abs(e) for e in errors)
     result["steps"] = int(last.header["treesph_step"])
@@ -175,51 +178,176 @@ def one_run(outdir, out):
           f"the hole {result['bound_to_hole']:.3f}; dM/deps width (std) {spread:.3g} = {spread / dE:.2f} Delta E; "
           f"fallback slope {slope:.2f} (-5/3); REBOUND returns of {ok.sum()}/{len(idx)} bound particles agree with "
           f"Kepler to {agreement:.2e} (median) in {wall_reb:.1f} s", flush=True)
+    units = ChartUnits(scene)
+    peak = int(np.argmax(mdot_kep))
+    result.update(fallback_peak_time=float(t_kep[peak]), fallback_peak_rate=float(mdot_kep[peak]),
+                  fallback_peak_days=units.days(t_kep[peak]), fallback_peak_msun_per_yr=units.msun_per_yr(mdot_kep[peak]),
+                  eddington_msun_per_yr=units.eddington_rate(M_bh))
+    if units.physical:
+        print(f"fallback peak {result['fallback_peak_msun_per_yr']:.3g} M_sun/yr at {result['fallback_peak_days']:.3g} d "
+              f"after pericentre: {result['fallback_peak_msun_per_yr'] / result['eddington_msun_per_yr']:.3g} times the "
+              f"Eddington rate ({result['eddington_msun_per_yr']:.3g} M_sun/yr, radiative efficiency {EFFICIENCY})")
     os.makedirs(out, exist_ok=True)
     with open(os.path.join(out, "tde.json"), "w") as f:
         json.dump(result, f, indent=1, default=float)
+    png = os.path.join(out, "tde.png")
+    chart(result, states, units, eps / dE, m, (t_kep, mdot_kep), (returned[ok], m[idx][ok]), png)
+    print(f"chart: {png}")
+    return result
+
+
+#: the radiative efficiency of the Eddington accretion rate marked on the fallback chart
+EFFICIENCY = 0.1
+
+
+class ChartUnits:
+    """The scene's code units as the units a chart is read in: days (hours for a short run), R_sun,
+    erg, g/cm^3 and M_sun/yr when the scene has physical units, code units otherwise."""
+
+    def __init__(self, scene):
+        from astropy import units as u
+
+        from treesph.io.snapshot import physical_units
+
+        self.physical = physical_units(scene)
+        values = scene.get("units", {})
+        length = float(values.get("length_in_cm", 1.0)) * u.cm
+        mass = float(values.get("mass_in_g", 1.0)) * u.g
+        velocity = float(values.get("velocity_in_cm_per_s", 1.0)) * u.cm / u.s
+        self._time = (length / velocity).to(u.day).value
+        self._length = length.to(u.R_sun).value
+        self._energy = (mass * velocity ** 2).to(u.erg).value
+        self._density = (mass / length ** 3).to(u.g / u.cm ** 3).value
+        self._rate = (mass / (length / velocity)).to(u.M_sun / u.yr).value
+        self._mass = mass.to(u.M_sun).value
+
+    def days(self, t):
+        return np.asarray(t) * self._time if self.physical else np.asarray(t)
+
+    def msun_per_yr(self, mdot):
+        return np.asarray(mdot) * self._rate if self.physical else np.asarray(mdot)
+
+    def eddington_rate(self, hole_mass):
+        """L_Edd / (efficiency c^2) of a hole of `hole_mass` code masses, in M_sun/yr (nan in code units):
+        L_Edd = 4 pi G M m_p c / sigma_T, electron scattering of ionised hydrogen."""
+        if not self.physical:
+            return float("nan")
+        from astropy import constants as const
+        from astropy import units as u
+
+        M = hole_mass * self._mass * u.M_sun
+        luminosity = 4.0 * np.pi * const.G * M * const.m_p * const.c / const.sigma_T
+        return float((luminosity / (EFFICIENCY * const.c ** 2)).to(u.M_sun / u.yr).value)
+
+    def time_axis(self, t_end):
+        """(scale from code time, label) for the time axis of a run ending at `t_end`."""
+        if not self.physical:
+            return 1.0, "time [code units]"
+        if t_end * self._time < 2.0:
+            return self._time * 24.0, "time [h]"
+        return self._time, "time [d]"
+
+    def label(self, quantity):
+        physical = {"energy": "[erg]", "density": "[g cm$^{-3}$]", "length": "[R$_\\odot$]",
+                    "rate": "[M$_\\odot$ yr$^{-1}$]", "days": "[d]"}
+        return physical[quantity] if self.physical else "[code units]"
+
+    def scale(self, quantity):
+        if not self.physical:
+            return 1.0
+        return {"energy": self._energy, "density": self._density, "length": self._length, "rate": self._rate,
+                "days": self._time, "mass": self._mass}[quantity]
+
+
+def chart(result, states, units, energy_over_spread, mass, kepler, returns, png):
+    """The run's six panels in the scene's physical units: the star's energies, central density and
+    principal axes against time, the mass kept and lost, the debris energies and the fallback rate
+    with t^-5/3 and the Eddington rate; pericentre marked on every time axis."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(2, 2, figsize=(11, 8))
-    t = [s["t"] for s in states]
+    t = np.array([s["t"] for s in states])
+    t_scale, t_label = units.time_axis(t[-1])
+    tt, peri = t * t_scale, result["pericentre_time"] * t_scale
+    fig, ax = plt.subplots(2, 3, figsize=(15, 8.5))
+
+    def pericentre(a):
+        a.axvline(peri, color="k", ls=":", lw=0.8)
+        a.text(peri, 0.98, " pericentre", transform=a.get_xaxis_transform(), fontsize=7, va="top")
+        a.set_xlabel(t_label)
+        a.grid(alpha=0.3)
+
+    energy = units.scale("energy")
     for key in ("kinetic", "gravitational", "thermal", "total"):
-        ax[0, 0].plot(t, [s[key] for s in states], label=key)
-    ax[0, 0].axvline(t_peri, color="k", ls=":", lw=0.8)
-    ax[0, 0].set_title("star's energies (its centre-of-mass frame)", fontsize=9)
+        ax[0, 0].plot(tt, np.array([s[key] for s in states]) * energy, label=key)
+    ax[0, 0].axhline(0.0, color="0.5", lw=0.6)
+    ax[0, 0].set_ylabel(f"energy {units.label('energy')}")
+    ax[0, 0].set_title("the star's energies in its centre-of-mass frame\n(disrupted when the total turns positive)",
+                       fontsize=9)
     ax[0, 0].legend(fontsize=8)
-    ax[0, 1].semilogy(t, [s["central_density"] for s in states], label="central density")
+    ax[0, 1].semilogy(tt, np.array([s["central_density"] for s in states]) * units.scale("density"))
+    ax[0, 1].set_ylabel(f"central density {units.label('density')}")
+    ax[0, 1].set_title("central density (mean of the densest 1%)", fontsize=9)
+    axes = np.array([s["axes"] for s in states]) * units.scale("length")
     for k in range(3):
-        ax[0, 1].semilogy(t, [s["axes"][k] for s in states], label=f"inertia axis {k + 1}")
-    ax[0, 1].axvline(t_peri, color="k", ls=":", lw=0.8)
-    ax[0, 1].legend(fontsize=8)
-    ax[0, 1].set_title("central density and principal axes", fontsize=9)
-    for a in (ax[0, 0], ax[0, 1]):
-        a.set_xlabel("time")
-    ax[1, 0].hist(eps / dE, bins=60, weights=m, histtype="step")
-    ax[1, 0].axvline(-1, color="k", ls=":")
-    ax[1, 0].axvline(1, color="k", ls=":")
-    ax[1, 0].set_xlabel("specific orbital energy / (G M_bh R_* / r_t^2)")
-    ax[1, 0].set_ylabel("dM")
-    ax[1, 0].set_title("debris energies at the last snapshot", fontsize=9)
-    ax[1, 1].loglog(t_kep, mdot_kep, label="Kepler from dM/deps")
-    if ok.any():
-        edges = np.geomspace(np.nanmin(returned[ok] - t_peri), np.nanmax(returned[ok] - t_peri), 41)
-        counts, _ = np.histogram(returned[ok] - t_peri, bins=edges, weights=m[idx][ok])
-        ax[1, 1].loglog(np.sqrt(edges[1:] * edges[:-1]), counts / np.diff(edges), "o", ms=3, label="REBOUND returns")
-    tt = t_kep[late] if late.any() else t_kep
-    ax[1, 1].loglog(tt, mdot_kep[late][0] * (tt / tt[0]) ** (-5 / 3) if late.any() else tt * np.nan, "k--",
-                    label="t^-5/3")
-    ax[1, 1].set_xlabel("time since pericentre")
-    ax[1, 1].set_ylabel("Mdot")
-    ax[1, 1].legend(fontsize=8)
+        ax[0, 2].semilogy(tt, axes[:, k], label=f"axis {k + 1}")
+    ax[0, 2].set_ylabel(f"principal axis (rms) {units.label('length')}")
+    ax[0, 2].set_title("principal axes of the self-bound part's inertia", fontsize=9)
+    ax[0, 2].legend(fontsize=8)
+    ax[1, 0].plot(tt, [1.0 - s["remnant_fraction"] for s in states], label="ΔM/M (not self-bound)")
+    ax[1, 0].plot(tt, [s["bound_to_hole"] for s in states], label="bound to the hole")
+    ax[1, 0].set_ylim(0.0, 1.0)
+    ax[1, 0].set_ylabel("fraction of the star's mass")
+    ax[1, 0].set_title("mass lost by the star and mass bound to the hole", fontsize=9)
+    ax[1, 0].legend(fontsize=8)
+    for a in (ax[0, 0], ax[0, 1], ax[0, 2], ax[1, 0]):
+        pericentre(a)
+    # dM/d(eps / Delta E): a density of the mass in the star's units, summing to the debris' mass
+    counts, edges = np.histogram(energy_over_spread, bins=60, weights=mass)
+    ax[1, 1].stairs(counts / np.diff(edges) * units.scale("mass"), edges)
+    for x in (-1.0, 1.0):
+        ax[1, 1].axvline(x, color="k", ls=":", lw=0.8)
+    ax[1, 1].set_xlabel("specific orbital energy ε / ΔE,  ΔE = G M$_{bh}$ R$_*$ / r$_t^2$ (frozen-in spread)")
+    ax[1, 1].set_ylabel("dM / d(ε/ΔE) " + ("[M$_\\odot$]" if units.physical else "[code units]"))
+    ax[1, 1].set_title("debris energies at the last snapshot (dotted: ±ΔE)", fontsize=9)
+    ax[1, 1].grid(alpha=0.3)
+    # the fallback rate, days after pericentre; empty bins are left out, not drawn to the axis' bottom
+    t_kep, mdot_kep = kepler
+    days, rate = units.days(t_kep), units.msun_per_yr(mdot_kep)
+    filled = rate > 0
+    ax[1, 2].loglog(days[filled], rate[filled], label="Kepler's third law from dM/dε")
+    back, back_mass = returns
+    if back.size:
+        since = back - result["pericentre_time"]
+        edges = np.geomspace(since.min(), since.max(), 41)
+        counts, _ = np.histogram(since, bins=edges, weights=back_mass)
+        centres = units.days(np.sqrt(edges[1:] * edges[:-1]))
+        returned_rate = units.msun_per_yr(counts / np.diff(edges))
+        ax[1, 2].loglog(centres[counts > 0], returned_rate[counts > 0], "o", ms=3,
+                        label="REBOUND returns to pericentre")
+    late = filled & (t_kep > 3.0 * t_kep[np.argmax(mdot_kep)])
+    if late.any():
+        first = np.flatnonzero(late)[0]
+        ax[1, 2].loglog(days[late], rate[first] * (days[late] / days[first]) ** (-5.0 / 3.0), "k--", lw=0.8,
+                        label="t$^{-5/3}$")
+    if units.physical:
+        ax[1, 2].axhline(result["eddington_msun_per_yr"], color="C3", ls="-.", lw=0.8,
+                         label=f"Eddington rate (η = {EFFICIENCY})")
+    ax[1, 2].set_xlabel("time since pericentre " + ("[d]" if units.physical else "[code units]"))
+    ax[1, 2].set_ylabel(f"fallback rate {units.label('rate')}")
+    ax[1, 2].set_title("fallback rate of the bound debris", fontsize=9)
+    ax[1, 2].legend(fontsize=8)
+    ax[1, 2].grid(alpha=0.3, which="both")
+    ic = result["scene"]
+    fig.suptitle(f"tidal disruption: β = {ic['beta']:g}, polytrope n = {ic['n']:g}, γ = {ic['gamma']:.4g}, "
+                 f"{result['particles']} particles; M$_{{bh}}$ = {ic['hole']:.3g}, M$_*$ = {ic['star_mass']:g}, "
+                 f"R$_*$ = {ic['star_radius']:g}" + (" (M$_\\odot$, R$_\\odot$)" if units.physical else " (code units)")
+                 + f"  —  {result['run']}", fontsize=10)
     fig.tight_layout()
-    png = os.path.join(out, "tde.png")
     fig.savefig(png, dpi=110)
-    print(f"chart: {png}")
-    return result
+    plt.close(fig)
 
 
 #: what a finished run in `out` must share with the requested one to be reused
@@ -382,9 +510,13 @@ def main():
     parser.add_argument("--resolution", type=int, nargs="*", help="particle numbers of a beta = 1 resolution study")
     parser.add_argument("--cost", action="store_true",
                         help="updates of the encounter (t = 0..5) against the star left alone (--n, default 2000)")
-    parser.add_argument("--out", default=str(ROOT / "analysis" / "out"))
+    parser.add_argument("--out", help="where the json and the chart go (default: OUTDIR/analysis for one run, so "
+                        "runs do not overwrite each other's charts; analysis/out for --scan, --resolution, --cost)")
     parser.add_argument("--docs", action="store_true", help="write the result to docs/validation/tde.md")
     args = parser.parse_args()
+    if args.out is None:
+        args.out = str(pathlib.Path(args.outdir) / "analysis") if args.outdir and not (
+            args.cost or args.resolution or args.scan) else str(ROOT / "analysis" / "out")
     if args.cost:
         n = 2000 if args.n == 1000 else args.n
         rows = cost(n, 5.0, args.out)

@@ -119,3 +119,35 @@ def test_a_scene_without_physical_units_writes_no_temperature(tmp_path):
     with h5py.File(tmp_path / "snapshot_0001.hdf5") as f:
         assert "Temperature" not in f["PartType0"]
         assert f["PartType0/InternalEnergy"].attrs["CGSConversionFactor"] == 1.0
+
+
+def test_the_tde_analysis_charts_in_physical_units_next_to_the_run(tmp_path, star_cache):
+    """`python analysis/tde.py OUTDIR` on the main job (500 particles, past pericentre) writes its
+    json and chart into OUTDIR/analysis (two runs' charts no longer overwrite each other), with the
+    fallback peak in days and M_sun/yr and the Eddington rate: checked against the solar time unit
+    sqrt(R_sun^3 / (G M_sun)) from astropy and against L_Edd = 1.26e38 erg/s per M_sun (the
+    textbook figure, Frank, King & Raine) with efficiency 0.1."""
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / "tde"
+    Simulation.from_scene(ROOT / "runs" / "tde.toml", quiet=True,
+                          sets=["initial_conditions.n_particles=500", "initial_conditions.relax_time=4.0",
+                                f"initial_conditions.star_cache={star_cache}", "run.end_time=5.0",
+                                "run.output_interval=1.0"],
+                          run={"output_dir": str(out)}).run()
+    subprocess.run([sys.executable, str(ROOT / "analysis" / "tde.py"), str(out)], check=True, capture_output=True,
+                   cwd=tmp_path)
+    assert (out / "analysis" / "tde.png").stat().st_size > 10_000
+    result = json.loads((out / "analysis" / "tde.json").read_text())
+    time_unit = np.sqrt(constants.R_sun ** 3 / (constants.G * constants.M_sun)).to(u.day).value
+    assert result["fallback_peak_days"] == pytest.approx(result["fallback_peak_time"] * time_unit, rel=1e-9)
+    rate_unit = (constants.M_sun / (time_unit * u.day)).to(u.M_sun / u.yr).value
+    assert result["fallback_peak_msun_per_yr"] == pytest.approx(result["fallback_peak_rate"] * rate_unit, rel=1e-9)
+    eddington = (1.26e38 * u.erg / u.s * 1e6 / (0.1 * constants.c ** 2)).to(u.M_sun / u.yr).value
+    assert result["eddington_msun_per_yr"] == pytest.approx(eddington, rel=0.01)
+    # a 1 M_sun star torn apart by a 10^6 M_sun hole feeds it far above Eddington at the peak
+    # (about 1 M_sun/yr, tens of days after pericentre: Rees 1988)
+    assert 10 < result["fallback_peak_msun_per_yr"] / result["eddington_msun_per_yr"] < 1000
+    assert 10 < result["fallback_peak_days"] < 200

@@ -18,12 +18,13 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 def test_every_particle_deposits_its_mass_whatever_its_size(rng):
-    """Kernels from 1/50 of a pixel to 40 pixels across, all inside the image: the pixel shares
-    telescope to the whole mass (round-off), none falls between pixel centres."""
+    """Kernels from 1/50 of a pixel to 32 pixels across (integrated from the cumulative table), all
+    inside the image: the pixel shares telescope to the whole mass (round-off), none falls between
+    pixel centres."""
     n, pixel, nx = 2000, 0.01, 200
     x = rng.uniform(0.5, 1.5, n)
     y = rng.uniform(0.5, 1.5, n)
-    support = 10.0 ** rng.uniform(np.log10(pixel / 100.0), np.log10(20.0 * pixel), n)
+    support = 10.0 ** rng.uniform(np.log10(pixel / 100.0), np.log10(15.9 * pixel), n)
     mass = rng.uniform(0.5, 1.5, n)
     for kernel, dim in (("m4", 3), ("wendland_c2", 3), ("m6", 2)):
         image = np.zeros((nx, nx))
@@ -31,15 +32,37 @@ def test_every_particle_deposits_its_mass_whatever_its_size(rng):
         assert image.sum() * pixel ** 2 == pytest.approx(mass.sum(), rel=1e-12)
 
 
+@pytest.mark.parametrize("kernel, dim", [("m4", 3), ("wendland_c2", 3), ("m6", 2), ("m4", 2)])
+def test_a_sampled_kernel_deposits_its_mass_at_any_sub_pixel_offset(kernel, dim):
+    """Kernels 16 to 40 pixels in radius are sampled at the pixel centres and scaled by their
+    analytic integral: each one's mass, on a 21 x 21 grid of positions within a pixel, is right to
+    1e-6 (the issue's bound).  Measured: worst 6.7e-7 (the 2D M4 at 16 pixels, centred on a pixel
+    corner), 2.6e-7 for the projected M4, under 3e-8 for every kernel from 20 pixels; the midpoint
+    sum's error is F's Fourier transform at the lattice's wavenumbers."""
+    pixel, nx = 1.0, 100
+    worst = {}
+    offsets = np.linspace(0.0, 1.0, 21)
+    for radius in (16.0, 20.0, 40.0):
+        errors = []
+        for ox in offsets:
+            for oy in offsets:
+                image = np.zeros((nx, nx))
+                pixels.deposit(np.array([50.0 + ox]), np.array([50.0 + oy]), np.array([radius]), np.array([1.0]),
+                               cumulative_table(kernel, dim), radial_table(kernel, dim), 0.0, 0.0, pixel, image)
+                errors.append(abs(image.sum() - 1.0))
+        worst[radius] = max(errors)
+    assert worst[16.0] < 1e-6 and worst[20.0] < 3e-7 and worst[40.0] < 1e-7, worst
+
+
 @pytest.mark.parametrize("support", [0.03, 0.3])
 def test_a_kernel_cut_by_the_image_edge_keeps_its_share(support):
     """A particle centred on the image's corner puts exactly a quarter of its mass inside (the
-    kernel's symmetry): 3 pixels in radius (integrated from the table) and 30 (sampled and
-    normalised over its footprint), to round-off."""
+    kernel's symmetry): 3 pixels in radius (integrated from the table, to round-off) and 30
+    (sampled at the pixel centres, to the 1e-8 its analytic normalisation errs by at that size)."""
     image = np.zeros((40, 40))
     pixels.deposit(np.array([0.0]), np.array([0.0]), np.array([support]), np.array([2.0]),
                    cumulative_table("m4", 3), radial_table("m4", 3), 0.0, 0.0, 0.01, image)
-    assert image.sum() * 1e-4 == pytest.approx(0.5, rel=1e-9)
+    assert image.sum() * 1e-4 == pytest.approx(0.5, rel=1e-9 if support < 0.16 else 1e-8)
 
 
 def test_a_kernel_far_larger_than_the_image_is_its_column():
@@ -133,8 +156,10 @@ def test_a_periodic_box_is_drawn_with_all_its_mass(sedov):
     snap = load(sedov / "snapshot_0002.hdf5")
     image = make_image(snap, "density", "z", pixels_x=96)
     assert image.extent == pytest.approx((0.0, 1.0, 0.0, 1.0))
-    # the kernels reaching across the box's faces come back through the opposite ones
-    assert image.mass_inside == pytest.approx(snap.raw["Masses"].sum(), rel=1e-12)
+    # the kernels reaching across the box's faces come back through the opposite ones; these are
+    # about 20 pixels in radius, sampled, on a lattice aligned with the pixels (so their 1e-8-level
+    # normalisation errors add up instead of cancelling): the issue asks for 1e-6
+    assert image.mass_inside == pytest.approx(snap.raw["Masses"].sum(), rel=1e-6)
     # the blast at the centre has swept its gas into a shell: the centre's column is below the mean
     assert image.values[48, 48] < 0.9 * image.values.mean()
 
@@ -152,7 +177,7 @@ def test_the_projection_agrees_with_yts(sedov):
     plot = yt.ProjectionPlot(ds, "z", ("gas", "density"), buff_size=(128, 128))
     theirs = np.asarray(plot.frb["gas", "density"].to("g/cm**2"))
     ours = mine.values * (1.0 * mine.unit).to("g / cm2").value
-    assert ours.sum() / 128 ** 2 == pytest.approx(snap.raw["Masses"].sum(), rel=1e-12)
+    assert ours.sum() / 128 ** 2 == pytest.approx(snap.raw["Masses"].sum(), rel=1e-6)
     # measured here: yt's total 1e-5 off the particles'; pixels: median 3e-4, 99th percentile 4e-3
     assert theirs.sum() / 128 ** 2 == pytest.approx(snap.raw["Masses"].sum(), rel=1e-4)
     difference = np.abs(theirs / ours - 1.0)

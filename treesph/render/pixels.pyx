@@ -7,9 +7,10 @@ taken from a table of the kernel's cumulative integral I(X, Y) = int_{-1}^{X} in
 corners bilinear in the table.  The shares of a particle's pixels telescope to I at the corners
 of its whole footprint, so a particle inside the image deposits its weight exactly, to round-off,
 however small it is against a pixel (no particle falls between pixel centres).  A kernel many
-pixels across is sampled at the pixel centres instead (its share varies little over a pixel) and
-normalised over its footprint, which keeps its mass exact too.  F is the kernel's line-of-sight
-integral for a projection of a 3D run and the 2D kernel itself for a 2D run.
+pixels across (16 or more in radius) is sampled at the pixel centres instead (its share varies
+little over a pixel), scaled by the analytic integral: its mass is then right to under 1e-6
+(3e-8 from 20 pixels in radius).  F is the kernel's line-of-sight integral for a projection of
+a 3D run and the 2D kernel itself for a 2D run.
 
 Slices sample the 3D kernel at the pixel centres (the SPH interpolant there).
 """
@@ -65,6 +66,19 @@ cdef inline double radial(const double* profile, Py_ssize_t m, double s2) noexce
     return (1.0 - f) * profile[i] + f * profile[i + 1]
 
 
+cdef inline bint chord(double x, double dy, double H, double left, double pixel, Py_ssize_t* a0,
+                       Py_ssize_t* a1) noexcept nogil:
+    """The pixel columns a0..a1 (a margin of one each side) whose centres may lie inside the
+    support circle on a row dy (support radii) from the centre; True when the row misses it."""
+    cdef double reach
+    if dy * dy >= 1.0:
+        return True
+    reach = sqrt(1.0 - dy * dy) * H
+    a0[0] = <Py_ssize_t>floor((x - reach - left) / pixel - 0.5)
+    a1[0] = <Py_ssize_t>floor((x + reach - left) / pixel - 0.5) + 1
+    return False
+
+
 def deposit(const double[::1] x, const double[::1] y, const double[::1] support, const double[::1] weight,
             const double[:, ::1] table, const double[::1] profile, double left, double bottom, double pixel,
             double[:, ::1] image, double exact_below=16.0):
@@ -73,13 +87,14 @@ def deposit(const double[::1] x, const double[::1] y, const double[::1] support,
     outside deposit what of them falls inside; support > 0 required.
 
     A kernel under `exact_below` pixels in radius is integrated over each pixel from the cumulative
-    `table`; a larger one is sampled at its pixel centres from the radial `profile` (F(s^2)) and
-    normalised over its whole footprint so that it too deposits its weight exactly: the midpoint
-    rule errs by ~ (pixel / H)^2 F'' / 24 F there, under 1e-3, and costs one cached lookup per
-    pixel instead of four scattered ones."""
+    `table`, exactly; a larger one is sampled at its pixel centres from the radial `profile`
+    (F(s^2)), one cached lookup per pixel instead of four scattered ones, and deposits its weight to
+    under 1e-6 (see below).  The midpoint rule errs per pixel by ~ (pixel / H)^2 F'' / 24 F there,
+    under 1e-3."""
     cdef Py_ssize_t n = x.shape[0], ny = image.shape[0], nx = image.shape[1]
-    cdef Py_ssize_t p, a, b, ia0, ia1, ib0, ib1, wa, wb, ja0, jb0, fa1, fb1
-    cdef double H, inv_H, w, dx, dy, total, scale, value
+    cdef Py_ssize_t p, a, b, ia0, ia1, ib0, ib1, wa, wb, ja0, jb0
+    cdef double H, inv_H, w, dx, dy, scale
+    cdef double* row
     cdef const double* table_data = &table[0, 0]
     cdef Py_ssize_t table_m = table.shape[0] - 1
     cdef const double* profile_data = &profile[0]
@@ -96,7 +111,7 @@ def deposit(const double[::1] x, const double[::1] y, const double[::1] support,
     cdef Py_ssize_t* grown_index
     cdef const double* row0
     cdef const double* row1
-    cdef double gx, gy, reach
+    cdef double gx, gy
     cdef Py_ssize_t a0, a1
     if corners == NULL or index == NULL:
         free(corners)
@@ -115,9 +130,7 @@ def deposit(const double[::1] x, const double[::1] y, const double[::1] support,
                 ib1 = <Py_ssize_t>floor((y[p] + H - bottom) / pixel)
                 if ia1 < 0 or ib1 < 0 or ja0 >= nx or jb0 >= ny:
                     continue
-                # the footprint's last column and row, then the part of it inside the image
-                fa1 = ia1
-                fb1 = ib1
+                # the part of the footprint inside the image
                 ia0 = ja0 if ja0 > 0 else 0
                 ib0 = jb0 if jb0 > 0 else 0
                 if ia1 >= nx:
@@ -160,52 +173,27 @@ def deposit(const double[::1] x, const double[::1] y, const double[::1] support,
                         for a in range(wa - 1):
                             image[ib0 + b, ia0 + a] += w * (corners[(b + 1) * wa + a + 1] - corners[(b + 1) * wa + a]
                                                             - corners[b * wa + a + 1] + corners[b * wa + a])
-                elif (fa1 - ja0 + 1) * (fb1 - jb0 + 1) > 4 * (ia1 - ia0 + 1) * (ib1 - ib0 + 1) + 4096:
-                    # a kernel far larger than its part inside the image (a zoom): the midpoint sum
-                    # of so resolved a kernel is its integral, (H / pixel)^2 in units of the
-                    # profile's, to far below 1e-6; sample the inside pixels only
+                else:
+                    # a kernel many pixels across: sampled at the pixel centres inside its support
+                    # circle, in one pass.  The midpoint sum of F over the pixel lattice equals the
+                    # integral, (H / pixel)^2 in the profile's units, up to F's Fourier transform at
+                    # the lattice's wavenumbers (Poisson summation): measured at most 6.7e-7 of the
+                    # weight at 16 pixels in radius (2D M4; 2.6e-7 projected), under 3e-8 from 20
+                    # (the test scans the sub-pixel offsets), so the scale is analytic: no second
+                    # pass or footprint buffer, whose normalisation cost a third of the time
                     scale = w * pixel * pixel * inv_H * inv_H
                     for b in range(ib0, ib1 + 1):
                         dy = (bottom + (b + 0.5) * pixel - y[p]) * inv_H
-                        if dy * dy >= 1.0:
+                        if chord(x[p], dy, H, left, pixel, &a0, &a1):
                             continue
-                        for a in range(ia0, ia1 + 1):
-                            dx = (left + (a + 0.5) * pixel - x[p]) * inv_H
-                            image[b, a] += scale * radial(profile_data, profile_m, dx * dx + dy * dy)
-                else:
-                    # the kernel at the centres of its whole footprint (outside pixels too: the
-                    # normalisation needs them), then the inside ones added, normalised
-                    wa = fa1 - ja0 + 1
-                    wb = fb1 - jb0 + 1
-                    if grow(&corners, &cap, wa * wb) != 0:
-                        with gil:
-                            raise MemoryError("deposit: no memory for the footprint buffer")
-                    total = 0.0
-                    for b in range(wb):
-                        dy = (bottom + (jb0 + b + 0.5) * pixel - y[p]) * inv_H
-                        for a in range(wa):
-                            corners[b * wa + a] = 0.0
-                        if dy * dy >= 1.0:
-                            continue
-                        # only the pixel centres inside the support circle on this row
-                        reach = sqrt(1.0 - dy * dy) * H
-                        a0 = <Py_ssize_t>floor((x[p] - reach - left) / pixel - 0.5) - ja0
-                        a1 = <Py_ssize_t>floor((x[p] + reach - left) / pixel - 0.5) + 1 - ja0
-                        if a0 < 0:
-                            a0 = 0
-                        if a1 > wa - 1:
-                            a1 = wa - 1
+                        if a0 < ia0:
+                            a0 = ia0
+                        if a1 > ia1:
+                            a1 = ia1
+                        row = &image[b, 0]
                         for a in range(a0, a1 + 1):
-                            dx = (left + (ja0 + a + 0.5) * pixel - x[p]) * inv_H
-                            value = radial(profile_data, profile_m, dx * dx + dy * dy)
-                            corners[b * wa + a] = value
-                            total = total + value
-                    if total <= 0.0:
-                        continue
-                    scale = w / total
-                    for b in range(ib0, ib1 + 1):
-                        for a in range(ia0, ia1 + 1):
-                            image[b, a] += scale * corners[(b - jb0) * wa + a - ja0]
+                            dx = (left + (a + 0.5) * pixel - x[p]) * inv_H
+                            row[a] += scale * radial(profile_data, profile_m, dx * dx + dy * dy)
     finally:
         free(corners)
         free(index)
