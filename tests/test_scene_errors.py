@@ -4,6 +4,7 @@ import subprocess
 import sys
 import textwrap
 
+import numpy as np
 import pytest
 
 from treesph.config import SceneError, load_scene, parse_set
@@ -131,6 +132,40 @@ def test_log_writes_json_lines_a_script_can_follow(tmp_path):
     assert (done["step"], done["updates"]) == (int(printed.group(1)), int(printed.group(2)))
     assert abs(done["time"] - end) < 1e-12 and done["summary"] in res.stdout
     assert "% of end" in res.stdout and "ETA" in res.stdout and "dE/E = (E - E0) / |E0|" in res.stdout
+
+
+def test_progress_shows_physical_time_where_the_scene_has_it():
+    """A solar-units scene's clock reads in code time and in the unit that suits its end time: the
+    main job's time unit is sqrt(R_sun^3 / (G M_sun)) = 1593 s (astropy); a code-unit scene shows
+    code time only."""
+    from types import SimpleNamespace
+
+    from astropy import constants, units as u
+
+    from treesph.diagnostics import Diagnostics
+
+    def clock(scene, end):
+        stepper = SimpleNamespace(time=1.0, end_ticks=end, tick=1.0, timeline=SimpleNamespace(cosmological=False))
+        return Diagnostics(SimpleNamespace(scene=scene, stepper=stepper, components=[])).clock()
+
+    scene = load_scene(ROOT / "runs" / "tde.toml")
+    unit = np.sqrt(constants.R_sun ** 3 / (constants.G * constants.M_sun)).to(u.s).value
+    assert clock(scene, 4) == f"t = 1 = {unit / 60:.4g} min"          # a run to 106 minutes
+    assert clock(scene, 24) == f"t = 1 = {unit / 3600:.4g} h"         # the main job: 10.6 hours
+    assert clock(load_scene(ROOT / "runs" / "sod_1d.toml"), 1) == "t = 1"
+
+
+def test_a_quiet_preparatory_run_still_reports_its_progress(tmp_path, capsys):
+    """A star's relaxation or a glass runs quiet before the main run; with a label it prints one
+    short line per progress interval (how far, how long at most), and nothing else."""
+    sim = Simulation.from_scene(ROOT / "runs" / "sod_1d.toml", quiet=True,
+                                run={"output_dir": str(tmp_path / "out"), "progress_interval": 1e-6})
+    sim.progress_label = "the glass"
+    sim.run()
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines and all(line.startswith("treesph:   the glass: ") and "% of its end time" in line for line in lines)
+    percentages = [float(line.split(": ")[2].split("%")[0]) for line in lines]
+    assert percentages == sorted(percentages) and 0 <= percentages[0] and percentages[-1] <= 100
 
 
 def test_quiet_prints_only_the_summary(tmp_path):

@@ -70,7 +70,31 @@ class Diagnostics:
         if stepper.timeline.cosmological:
             a = float(stepper.timeline.a(tau))
             return f"a = {a:.5g} (z = {1.0 / a - 1.0:.4g})"
-        return f"t = {tau:.5g}"
+        physical = self.physical_time(tau)
+        return f"t = {tau:.5g}" + (f" = {physical}" if physical else "")
+
+    #: the units a physical time is shown in, each up to the first time it is worth the next
+    TIME_UNITS = (("s", 1.0, 120.0), ("min", 60.0, 7200.0), ("h", 3600.0, 2 * 86400.0), ("d", 86400.0, 3.15576e7),
+                  ("yr", 3.15576e7, 3.15576e13), ("Myr", 3.15576e13, 3.15576e16), ("Gyr", 3.15576e16, np.inf))
+
+    def physical_time(self, tau):
+        """Code time `tau` in the unit that suits the run's end time ('1.47 h'), or None when the
+        scene's units are not physical ones (then code time is all there is)."""
+        if not hasattr(self, "_time_unit"):
+            from treesph.io.snapshot import physical_units
+
+            scene = self.sim.scene
+            self._time_unit = None
+            if physical_units(scene):
+                units = scene["units"]
+                seconds = float(units["length_in_cm"]) / float(units["velocity_in_cm_per_s"])
+                end = float(self.sim.stepper.end_ticks * self.sim.stepper.tick) * seconds
+                name, scale, _ = next(u for u in self.TIME_UNITS if end < u[2])
+                self._time_unit = (name, seconds / scale)
+        if self._time_unit is None:
+            return None
+        name, factor = self._time_unit
+        return f"{tau * factor:.4g} {name}"
 
     def errors(self, de, dp):
         # the energy of a comoving run is not conserved (no Layzer-Irvine term is tracked)
@@ -96,7 +120,8 @@ class Diagnostics:
         return f"output {name}: {self.clock()}, step {self.sim.step_number}, {self._steps()}, {self.errors(de, dp)}"
 
     #: printed once at the start: what the progress lines' columns are
-    LEGEND = ("progress lines: simulated time (and % of the end time), step count, dt = [shortest, longest] "
+    LEGEND = ("progress lines: simulated time (code units, and physical where the scene has them; % of the end "
+              "time), step count, dt = [shortest, longest] "
               "time step in use, rates since the start, wall time, ETA from the last interval's rate (the step "
               "varies: a guide, not a promise), dE/E = (E - E0) / |E0|, the total energy (kinetic + thermal + "
               "potential) against t = 0, with velocities predicted to the current time between kicks")
@@ -118,7 +143,17 @@ class Diagnostics:
             record["scale_factor"] = float(stepper.timeline.a(float(stepper.time)))
         else:
             record["energy_error"] = de
+            if self.physical_time(0.0) is not None:
+                units = sim.scene["units"]
+                record["time_seconds"] = record["time"] * float(units["length_in_cm"]) / float(units["velocity_in_cm_per_s"])
         return record
+
+    def brief_progress(self, label, record):
+        """The one-line progress of a quiet preparatory run (a star's relaxation, a glass): how far,
+        how long still (at most: such a run may stop early, once it has settled)."""
+        eta = record["eta_s"]
+        return (f"treesph:   {label}: {100.0 * record['fraction']:.0f}% of its end time, step {record['step']}, "
+                f"wall {_duration(record['wall_s'])}" + ("" if eta is None else f", at most {_duration(eta)} to go"))
 
     def progress(self, record):
         eta = record["eta_s"]

@@ -46,6 +46,9 @@ class Simulation:
         self.comm = communicator(comm)
         self.scene = scene
         self.quiet = quiet
+        #: a quiet run with a label still prints one short progress line per progress interval
+        #: (a star's relaxation before the main run: minutes that would otherwise be silent)
+        self.progress_label = None
         #: a RunLog (treesph run --log FILE), or None
         self.log = None
         if not output_checked:
@@ -321,7 +324,7 @@ class Simulation:
             self.log.write("output", path=str(path), step=self.step_number, time=float(self.stepper.time))
 
     def _progress(self):
-        if self.quiet and self.log is None:
+        if self.quiet and self.log is None and self.progress_label is None:
             return
         # rank 0's clock decides: the diagnostics are collective
         if not self.comm.bcast(self._clock.due(self.scene["run"]["progress_interval"]), root=0):
@@ -335,7 +338,10 @@ class Simulation:
         eta = (self.stepper.end_ticks - ticks) / rate if rate > 0 else None
         self._ticks_at_progress = ticks
         record = self.diagnostics.progress_record(wall, self.state.step_number - self._steps_at_start, eta)
-        self.say(self.diagnostics.progress(record))
+        if self.progress_label is not None and self.comm.rank == 0:
+            print(self.diagnostics.brief_progress(self.progress_label, record), flush=True)
+        else:
+            self.say(self.diagnostics.progress(record))
         if self.log is not None:
             self.log.write("progress", **record)
 

@@ -45,7 +45,8 @@ def cached_run(raw, path, problem, label, what, comm, announce=None):
         return path
     try:
         # a cached star or glass is one file, whatever the ranks that make it
-        raw = dict(raw, run=dict(raw["run"], output_dir=work, files_per_snapshot=1))
+        # (its progress every 15 s: a short line, not the main run's every 5)
+        raw = dict(raw, run=dict(raw["run"], output_dir=work, files_per_snapshot=1, progress_interval=15.0))
         run, message = None, None
         try:                                  # per node (its free memory): every rank learns of a refusal
             run = validate_scene(raw, label)
@@ -55,7 +56,10 @@ def cached_run(raw, path, problem, label, what, comm, announce=None):
         started = time.perf_counter()
         if announce and comm.rank == 0:
             print(f"treesph: {announce}; cached as {path}", flush=True)
-        Simulation.from_config(run, quiet=True, comm=comm).run()
+        sim = Simulation.from_config(run, quiet=True, comm=comm)
+        if announce:
+            sim.progress_label = f"the {what}"
+        sim.run()
         if announce and comm.rank == 0:
             print(f"treesph: the {what} is ready ({time.perf_counter() - started:.0f} s)", flush=True)
         if comm.rank == 0:
