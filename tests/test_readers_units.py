@@ -151,3 +151,88 @@ def test_the_tde_analysis_charts_in_physical_units_next_to_the_run(tmp_path, sta
     # (about 1 M_sun/yr, tens of days after pericentre: Rees 1988)
     assert 10 < result["fallback_peak_msun_per_yr"] / result["eddington_msun_per_yr"] < 1000
     assert 10 < result["fallback_peak_days"] < 200
+
+
+def test_swiftsimio_reads_the_swift_export(star_snapshot, tmp_path):
+    """`treesph export SNAPSHOT --swift` writes SWIFT's layout (a separate file: swiftsimio's /Units
+    group would hide the units from pynbody's GADGET reader); swiftsimio.load reads it with no
+    warning: the star's mass 1 M_sun and the hole's 1e6 M_sun (in grams against astropy's M_sun),
+    positions in R_sun, the temperatures, SWIFT's smoothing length H / gamma_K with Dehnen & Aly's
+    gamma_K (Table 1: 1.936492 for the Wendland C2 kernel in 3D), and swiftsimio's own SPH
+    projection holding the mass."""
+    import subprocess
+    import sys
+
+    sw = pytest.importorskip("swiftsimio")
+    from swiftsimio.visualisation.projection import project_gas
+
+    from treesph.io.swift import kernel_gamma
+
+    path, scene = star_snapshot
+    out = tmp_path / "star.swift.hdf5"
+    res = subprocess.run([sys.executable, "-m", "treesph", "export", str(path), "--swift", "--out", str(out)],
+                         capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    again = subprocess.run([sys.executable, "-m", "treesph", "export", str(path), "--swift", "--out", str(out)],
+                           capture_output=True, text=True)
+    assert again.returncode == 2 and "does not overwrite" in again.stderr
+    raw = load(path).raw
+    # swiftsimio rounds each code unit to 5 significant figures of the nearest unyt unit (its
+    # find_nearest_base_unit: R_sun becomes 109.2 R_earth, 2e-5 long; 1593.0 s becomes 1592.9 s),
+    # and its M_sun is 3e-6 heavier than astropy's (IAU 2015): hence rel = 5e-5 against astropy
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        data = sw.load(str(out))
+        order = np.argsort(np.asarray(data.gas.particle_ids))
+        by_id = np.argsort(raw["ParticleIDs"])
+        assert float(data.gas.masses.sum().to("g")) == pytest.approx(constants.M_sun.cgs.value, rel=5e-5)
+        assert float(data.black_holes.subgrid_masses[0].to("Msun")) == pytest.approx(1e6, rel=1e-12)
+        assert float(data.black_holes.subgrid_masses[0].to("g")) == pytest.approx(1e6 * constants.M_sun.cgs.value,
+                                                                                  rel=5e-5)
+        positions = np.asarray(data.gas.coordinates.to("cm"))[order]
+        assert np.allclose(positions, raw["Coordinates"][by_id] * constants.R_sun.cgs.value, rtol=5e-5)
+        assert np.allclose(np.asarray(data.gas.temperatures.to("K"))[order], raw["Temperature"][by_id], rtol=1e-12)
+        assert kernel_gamma("wendland_c2", 3) == pytest.approx(1.936492, abs=1e-6)
+        assert kernel_gamma("m4", 3) == pytest.approx(1.825742, abs=1e-6)
+        support = np.asarray(data.gas.smoothing_lengths.to("cm"))[order] * kernel_gamma(scene["hydro"]["kernel"], 3)
+        assert np.allclose(support, raw["SmoothingLength"][by_id] * constants.R_sun.cgs.value, rtol=5e-5)
+        assert data.metadata.gas_gamma == pytest.approx(5.0 / 3.0)
+        # swiftsimio's projection (pixel centres, its Wendland C2) of the open run, a region holding it
+        x = data.gas.coordinates
+        reach = 2.0 * data.gas.smoothing_lengths.max() * 2.0
+        lo, hi = x.min(axis=0) - reach, x.max(axis=0) + reach
+        side = max(hi[0] - lo[0], hi[1] - lo[1])
+        image = project_gas(data, resolution=256, project="masses", periodic=False, parallel=False,
+                            region=sw.cosmo_array([lo[0], lo[0] + side, lo[1], lo[1] + side]))
+        assert float((image.sum() * (side / 256) ** 2).to("Msun")) == pytest.approx(1.0, rel=1e-4)
+
+
+def test_swiftsimio_reads_a_comoving_export(tmp_path):
+    """A comoving pancake exported for swiftsimio: the redshift, the cosmology (h, Omega_m), and the
+    positions comoving in h-free Mpc (SWIFT's convention: the stored Mpc/h divided by h), physical
+    after swiftsimio's a^1; the temperature physical."""
+    sw = pytest.importorskip("swiftsimio")
+    from treesph.io.swift import export_swift
+
+    Simulation.from_scene(ROOT / "runs" / "pancake_2d.toml", quiet=True,
+                          initial_conditions={"n_per_axis": 16}, cosmology={"z_end": 30.0, "outputs": 1},
+                          run={"output_dir": str(tmp_path / "run")}).run()
+    snap = load(tmp_path / "run" / "snapshot_0001.hdf5")
+    a, h = snap.header["Time"], snap.header["HubbleParam"]
+    out = export_swift(snap.path)
+    assert out.name == "snapshot_0001.swift.hdf5" and out.parent == tmp_path / "run"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        data = sw.load(str(out))
+        assert data.metadata.z == pytest.approx(1.0 / a - 1.0, rel=1e-12)
+        assert data.metadata.scale_factor == pytest.approx(a, rel=1e-12)
+        assert data.metadata.cosmology.h == pytest.approx(h, rel=1e-5) and data.metadata.cosmology.Om0 == 1.0
+        order = np.argsort(np.asarray(data.gas.particle_ids))
+        by_id = np.argsort(snap.raw["ParticleIDs"])
+        comoving = np.asarray(data.gas.coordinates.to("Mpc"))[order]
+        assert data.gas.coordinates.comoving
+        assert np.allclose(comoving, snap.raw["Coordinates"][by_id] / h, rtol=1e-5)   # 5 figures of Mpc
+        physical = np.asarray(data.gas.coordinates.to_physical().to("Mpc"))[order]
+        assert np.allclose(physical, comoving * a, rtol=1e-12)
+        assert np.allclose(np.asarray(data.gas.temperatures.to("K"))[order], snap.raw["Temperature"][by_id],
+                           rtol=1e-12)

@@ -5,6 +5,8 @@
     treesph info SNAPSHOT
     treesph list                      the shipped scenes; `treesph run NAME` runs one
     treesph schema [SECTION]          the scene keys from the schema
+    treesph render SNAPSHOT | movie DIR   pictures of the gas
+    treesph export SNAPSHOT --swift   a copy in SWIFT's layout, for swiftsimio
 """
 import argparse
 import sys
@@ -283,6 +285,18 @@ def _schema(args):
     return 0
 
 
+def _export(args):
+    from treesph.io.swift import export_swift
+
+    try:
+        path = export_swift(args.snapshot, args.out)
+    except (FileNotFoundError, FileExistsError, ValueError, OSError, KeyError) as exc:
+        print(f"treesph: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{path}: {args.snapshot} in SWIFT's layout (swiftsimio.load reads it)")
+    return 0
+
+
 def _scene_path(name):
     """A scene argument: a file if one exists there, else a shipped scene of that name."""
     import pathlib
@@ -307,6 +321,7 @@ EXAMPLES = """examples:
   treesph render out/sedov/snapshot_0005.hdf5 --slice 0.5 --projection x --quantity temperature
   treesph movie out/tde --region -40 10 -20 30     every snapshot, one colour scale, to out/tde/render/
   treesph schema hydro                             the keys of [hydro]: types, defaults, allowed values
+  treesph export out/tde/snapshot_0010.hdf5 --swift   SWIFT's layout for swiftsimio: snapshot_0010.swift.hdf5
 
 every key: treesph schema, or docs/parameters/index.md"""
 
@@ -360,6 +375,13 @@ def main(argv=None):
                              help="the image's extent in code units of its axes (default: the periodic box, "
                                   "or every particle's kernel)")
         command.add_argument("--pixels", type=int, default=1024, help="pixels across (default 1024)")
+    export = sub.add_parser("export", help="a copy of a snapshot in another code's layout (SWIFT's, for swiftsimio)",
+                            epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    export.add_argument("snapshot", help="a snapshot (or a multi-file set's base name)")
+    export.add_argument("--swift", action="store_true", required=True,
+                        help="SWIFT's layout: /Units, SWIFT's dataset names and unit attributes, h-free values")
+    export.add_argument("--out", help="the file (default: SNAPSHOT's name with .swift.hdf5, beside it; never "
+                        "overwritten)")
     schema = sub.add_parser("schema", help="the scene keys: types, defaults, allowed values, meaning")
     schema.add_argument("section", nargs="?", help="a section (hydro, run, ...), initial_conditions, or "
                         "initial_conditions.NAME (default: every section)")
@@ -380,4 +402,6 @@ def main(argv=None):
         return _stability(args)
     if args.command in ("render", "movie"):
         return _render(args)
+    if args.command == "export":
+        return _export(args)
     return _info(args)
