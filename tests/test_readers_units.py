@@ -236,3 +236,26 @@ def test_swiftsimio_reads_a_comoving_export(tmp_path):
         assert np.allclose(physical, comoving * a, rtol=1e-12)
         assert np.allclose(np.asarray(data.gas.temperatures.to("K"))[order], snap.raw["Temperature"][by_id],
                            rtol=1e-12)
+
+
+def test_yt_keeps_a_periodic_box_that_is_not_a_cube_periodic(tmp_path):
+    """The 3D Sod tube (a periodic 2 x 0.5 x 0.5 box): plain yt.load gives the box's true domain
+    and keeps it periodic, so yt's ProjectionPlot along the tube's long axis wraps the kernels that
+    cross its faces and holds the gas mass (to yt's own 1e-5; measured -8.6% with periodicity
+    off, yt's default for a dataset given a domain)."""
+    yt = pytest.importorskip("yt")
+    yt.set_log_level(40)
+    Simulation.from_scene(ROOT / "runs" / "sod_3d.toml", quiet=True,
+                          initial_conditions={"n_left": 24, "transverse_left": 12},
+                          run={"output_dir": str(tmp_path), "end_time": 0.02, "output_interval": 0.02}).run()
+    path = tmp_path / "snapshot_0001.hdf5"
+    snap = load(path)
+    ds = yt.load(str(path))
+    assert ds.periodicity == (True, True, True)
+    assert np.allclose(ds.domain_right_edge.to("code_length").v, snap.header["BoxLengths"], rtol=1e-12)
+    total = float(snap.gas["Masses"].sum().to("g").value)
+    for axis in ("x", "z"):
+        plot = yt.ProjectionPlot(ds, axis, ("gas", "density"), buff_size=(64, 64))
+        image = np.asarray(plot.frb["gas", "density"].to("g/cm**2"))
+        left, right, bottom, top = (float(b.to("cm")) for b in plot.frb.bounds)
+        assert image.sum() * (right - left) * (top - bottom) / 64 ** 2 == pytest.approx(total, rel=1e-4), axis

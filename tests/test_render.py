@@ -164,6 +164,28 @@ def test_a_periodic_box_is_drawn_with_all_its_mass(sedov):
     assert image.values[48, 48] < 0.9 * image.values.mean()
 
 
+def test_a_slice_through_a_periodic_face_wraps_the_line_of_sight(sedov):
+    """A slice at the box's face z = 0 is the SPH sum at the pixel centres over every particle's
+    nearest periodic image in x, y and z (brute force), and the same plane as z = 1."""
+    snap = load(sedov / "snapshot_0002.hdf5")
+    image = make_image(snap, "density", "z", slice_at=0.0, pixels_x=24)
+    assert np.allclose(image.values, make_image(snap, "density", "z", slice_at=1.0, pixels_x=24).values, rtol=1e-12)
+    raw = snap.raw
+    pos, mass = raw["Coordinates"], raw["Masses"]
+    h = raw["SmoothingLength"] / support_factor(snap.scene["hydro"]["kernel"])
+    centres = (np.arange(24) + 0.5) / 24
+    gx, gy = np.meshgrid(centres, centres)
+    points = np.column_stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)])
+    d = points[:, None, :] - pos[None, :, :]
+    d -= np.round(d)                                  # the unit box's nearest images
+    r = np.linalg.norm(d, axis=2)
+    w = evaluate_kernel(snap.scene["hydro"]["kernel"], 3, (r / h[None, :]).ravel())[0].reshape(r.shape)
+    expected = (w / h[None, :] ** 3 * mass[None, :]).sum(axis=1).reshape(24, 24)
+    assert np.allclose(image.values, expected, rtol=1e-10, atol=1e-12 * expected.max())
+    # without the wrap the face would lose the half of its kernels beyond it
+    assert expected.min() > 0.9 * expected.mean()
+
+
 def test_the_projection_agrees_with_yts(sedov):
     """yt's ProjectionPlot of the same snapshot (plain yt.load: treesph's frontend gives it the
     units and the kernel); yt samples each pixel's centre, treesph integrates over the pixel."""

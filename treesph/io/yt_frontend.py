@@ -17,6 +17,7 @@ A file copied to a machine without treesph is still read by yt's GADGET reader, 
 units; ``unit_base=`` passed to ``yt.load`` overrides the file's units as before.
 """
 import h5py
+import numpy as np
 from yt.frontends.gadget.data_structures import GadgetHDF5Dataset
 
 
@@ -65,8 +66,7 @@ def file_bounding_box(filename, header):
     if np.all(periods > 0) and np.allclose(periods, periods[0], rtol=1e-12):
         return None             # a periodic cube: yt's own BoxSize domain, periodic
     if np.all(periods > 0):
-        # a periodic box that is not a cube: its true lengths (yt then treats the domain as open:
-        # kernels crossing a face are not wrapped in its projections)
+        # a periodic box that is not a cube: its true lengths (periodic: TreesphDataset.periodicity)
         return np.column_stack([np.zeros(3), periods])
     boxes = []
     for part in snapshot_parts(filename):
@@ -90,6 +90,10 @@ class TreesphDataset(GadgetHDF5Dataset):
     def __init__(self, filename, dataset_type="gadget_hdf5", unit_base=None, bounding_box=None, kernel_name=None,
                  **kwargs):
         header, params = _read(filename)
+        # the axes the run is periodic along (Header/BoxLengths > 0): yt's GADGET reader turns
+        # periodicity off whenever a domain is given, which a periodic box that is not a cube needs
+        lengths = np.asarray(header.get("BoxLengths", np.zeros(3)), dtype=np.float64)
+        self._treesph_periodicity = tuple(bool(v) for v in lengths > 0)
         if unit_base is None:
             unit_base = file_unit_base(params)
         if bounding_box is None:
@@ -110,8 +114,19 @@ class TreesphDataset(GadgetHDF5Dataset):
         except (OSError, KeyError):
             return False
 
+    @property
+    def periodicity(self):
+        """The run's own periodicity, axis by axis (yt's reader says open for any given domain)."""
+        if self._force_periodicity:
+            return (True, True, True)
+        return self._treesph_periodicity
+
     def _parse_parameter_file(self):
         super()._parse_parameter_file()
+        if getattr(self, "_domain_override", False):
+            # the domain treesph gives is the box itself on its periodic axes (the property above
+            # says so); yt's notice that a given domain disables periodicity would be wrong
+            self._periodicity = (False, False, False)
         hvals = self.parameters
         if int(hvals.get("ComovingIntegrationOn", 0)) and not self.cosmological_simulation:
             # yt's test is OmegaLambda != 0; an Einstein-de Sitter run (Owen et al.'s pancakes) is

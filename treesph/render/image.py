@@ -134,6 +134,14 @@ def make_image(snapshot, quantity="density", projection="z", slice_at=None, regi
     if values is not None:
         values = values[rows]
 
+    if slice_at is not None and dim == 3:
+        # along a periodic line of sight each particle at its image nearest the plane, so that the
+        # kernels reaching across the box's face are in the slice too
+        depth = np.ascontiguousarray(pos[:, los], dtype=np.float64)
+        period = scene_periods(snapshot)[los]
+        if np.isfinite(period):
+            depth = np.ascontiguousarray(slice_at + np.mod(depth - slice_at + 0.5 * period, period) - 0.5 * period)
+
     def deposit(weight):
         image = np.zeros((ny, int(pixels_x)))
         if slice_at is None or dim == 2:
@@ -141,7 +149,7 @@ def make_image(snapshot, quantity="density", projection="z", slice_at=None, regi
                            cumulative_table(kernel, dim), radial_table(kernel, dim), left, bottom, pixel, image)
         else:
             h = support / support_factor(kernel)
-            pixels.sample_slice(x, y, np.ascontiguousarray(pos[:, los]), np.ascontiguousarray(h),
+            pixels.sample_slice(x, y, depth, np.ascontiguousarray(h),
                                 np.ascontiguousarray(weight, dtype=np.float64), kernel, float(slice_at), left,
                                 bottom, pixel, image)
         return image
