@@ -25,6 +25,11 @@ from treesph.exact.zeldovich import multistream_region, shock_fronts, snapshot_e
 from treesph.io import load
 
 
+def length_label(scene):
+    """The comoving length unit of the scene's coordinates: its cosmology.length_unit over h."""
+    return f"{scene.get('cosmology', {}).get('length_unit', 'Mpc')}/h"
+
+
 def summary(path):
     snap = load(path)
     res = snapshot_errors(snap)
@@ -41,7 +46,7 @@ def summary(path):
                          f"temperature {e['temperature'][away].max():.2e} (relative)")
             if res["a_over_ac"] > 1.0:
                 left, right = shock_fronts(e["s"], e["entropy"])
-                line += f"; shocks at {left} and {right} Mpc/h"
+                line += f"; shocks at {left} and {right} {length_label(snap.scene)}"
         elif res["a_over_ac"] > 1.0 and snap.dim == 1:
             L = snap.scene["initial_conditions"]["box_length"]
             region = multistream_region((e["q"][:, 0] + L / 2) % L - L / 2, e["s"])
@@ -91,7 +96,7 @@ def main():
         axes[1].set_ylabel("gas density / mean")
         axes[2].set_ylabel("gas temperature [K]")
         for ax in axes:
-            ax.set_xlabel("distance from the pancake [Mpc/h]")
+            ax.set_xlabel(f"distance from the pancake [{length_label(snap.scene)}]")
             if row == 1:
                 ax.set_xlim(-zoom, zoom)
         axes[0].legend(fontsize=7)
@@ -102,7 +107,7 @@ def main():
     waves = ic.get("waves") or []
     caustic = f", caustic at z = {waves[0]['z_caustic']:g}" if waves and "z_caustic" in waves[0] else ""
     fig.suptitle(f"Zeldovich pancake at a / a_c = {res['a_over_ac']:.3f} (z = {z:.4g}{caustic}); "
-                 f"{tag}, γ = {scene['hydro']['gamma']:.4g}, wavelength {res['wavelength']:g} Mpc/h")
+                 f"{tag}, γ = {scene['hydro']['gamma']:.4g}, wavelength {res['wavelength']:g} {length_label(scene)}")
     fig.tight_layout()
     if args.out:
         out = pathlib.Path(args.out)

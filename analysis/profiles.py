@@ -85,9 +85,9 @@ def main():
         mask = np.ones(len(coord), dtype=bool)
     norms = table(mine, exact, mask)
     print(f"{args.snapshot}: {scene['scene']['name']}, t = {t:g}, {snap.n} particles, {mask.sum()} compared")
-    print(f"{'quantity':>16} {'L1':>10} {'L2':>10} {'Linf':>10}")
+    print(f"{'quantity':>28} {'L1':>10} {'L2':>10} {'Linf':>10}")
     for key, row in norms.items():
-        print(f"{LABELS[key]:>16} {row['L1']:10.4g} {row['L2']:10.4g} {row['Linf']:10.4g}")
+        print(f"{LABELS[key]:>28} {row['L1']:10.4g} {row['L2']:10.4g} {row['Linf']:10.4g}")
 
     import matplotlib
 

@@ -186,9 +186,9 @@ def main():
 `treesph render SNAPSHOT` draws an SPH column-density projection (or, with `--slice`, a slice) of a
 snapshot's gas; `treesph movie DIR` every snapshot of a run.  Each particle's kernel is integrated
 over every pixel it covers (from a table of the kernel's cumulative integral) when it is under 16
-pixels in radius, and sampled at the pixel centres and scaled by its analytic integral when it is
-larger: the image holds the particles' mass to round-off in the first case, to under 1e-6 in the
-second (3e-8 from 20 pixels in radius); see
+pixels in radius (32 in a 2D run), and sampled at the pixel centres and scaled by its analytic
+integral when it is larger: the image holds the particles' mass to round-off in the first case, to
+under 1e-6 in the second (at most 6.2e-7 per kernel, measured over radii and sub-pixel offsets); see
 [Snapshots](../snapshots.md#pictures).
 """, sections=sections)
 

@@ -180,9 +180,11 @@ def one_run(outdir, out):
           f"Kepler to {agreement:.2e} (median) in {wall_reb:.1f} s", flush=True)
     units = ChartUnits(scene)
     peak = int(np.argmax(mdot_kep))
-    result.update(fallback_peak_time=float(t_kep[peak]), fallback_peak_rate=float(mdot_kep[peak]),
-                  fallback_peak_days=units.days(t_kep[peak]), fallback_peak_msun_per_yr=units.msun_per_yr(mdot_kep[peak]),
-                  eddington_msun_per_yr=units.eddington_rate(M_bh))
+    result.update(fallback_peak_time=float(t_kep[peak]), fallback_peak_rate=float(mdot_kep[peak]))
+    if units.physical:        # (a scene in code units has no days or solar masses to give)
+        result.update(fallback_peak_days=float(units.days(t_kep[peak])),
+                      fallback_peak_msun_per_yr=float(units.msun_per_yr(mdot_kep[peak])),
+                      eddington_msun_per_yr=units.eddington_rate(M_bh))
     if units.physical:
         print(f"fallback peak {result['fallback_peak_msun_per_yr']:.3g} M_sun/yr at {result['fallback_peak_days']:.3g} d "
               f"after pericentre: {result['fallback_peak_msun_per_yr'] / result['eddington_msun_per_yr']:.3g} times the "
@@ -304,7 +306,7 @@ def chart(result, states, units, energy_over_spread, mass, kepler, returns, png)
     ax[1, 0].legend(fontsize=8)
     for a in (ax[0, 0], ax[0, 1], ax[0, 2], ax[1, 0]):
         pericentre(a)
-    # dM/d(eps / Delta E): a density of the mass in the star's units, summing to the debris' mass
+    # dM/d(eps / Delta E) of all the gas (remnant and debris), in solar masses
     counts, edges = np.histogram(energy_over_spread, bins=60, weights=mass)
     ax[1, 1].stairs(counts / np.diff(edges) * units.scale("mass"), edges)
     for x in (-1.0, 1.0):
@@ -319,7 +321,7 @@ def chart(result, states, units, energy_over_spread, mass, kepler, returns, png)
     filled = rate > 0
     ax[1, 2].loglog(days[filled], rate[filled], label="Kepler's third law from dM/dε")
     back, back_mass = returns
-    if back.size:
+    if back.size > 1:
         since = back - result["pericentre_time"]
         edges = np.geomspace(since.min(), since.max(), 41)
         counts, _ = np.histogram(since, bins=edges, weights=back_mass)
@@ -341,10 +343,12 @@ def chart(result, states, units, energy_over_spread, mass, kepler, returns, png)
     ax[1, 2].legend(fontsize=8)
     ax[1, 2].grid(alpha=0.3, which="both")
     ic = result["scene"]
+    mass, length = units.scale("mass"), units.scale("length")
+    sizes = (f"M$_{{bh}}$ = {ic['hole'] * mass:.3g} M$_\\odot$, M$_*$ = {ic['star_mass'] * mass:.3g} M$_\\odot$, "
+             f"R$_*$ = {ic['star_radius'] * length:.3g} R$_\\odot$" if units.physical else
+             f"M$_{{bh}}$ = {ic['hole']:.3g}, M$_*$ = {ic['star_mass']:.3g}, R$_*$ = {ic['star_radius']:.3g} (code units)")
     fig.suptitle(f"tidal disruption: β = {ic['beta']:g}, polytrope n = {ic['n']:g}, γ = {ic['gamma']:.4g}, "
-                 f"{result['particles']} particles; M$_{{bh}}$ = {ic['hole']:.3g}, M$_*$ = {ic['star_mass']:g}, "
-                 f"R$_*$ = {ic['star_radius']:g}" + (" (M$_\\odot$, R$_\\odot$)" if units.physical else " (code units)")
-                 + f"  —  {result['run']}", fontsize=10)
+                 f"{result['particles']} particles; {sizes}  —  {result['run']}", fontsize=10)
     fig.tight_layout()
     fig.savefig(png, dpi=110)
     plt.close(fig)

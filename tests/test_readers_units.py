@@ -236,6 +236,24 @@ def test_swiftsimio_reads_a_comoving_export(tmp_path):
         assert np.allclose(physical, comoving * a, rtol=1e-12)
         assert np.allclose(np.asarray(data.gas.temperatures.to("K"))[order], snap.raw["Temperature"][by_id],
                            rtol=1e-12)
+        # masses (M/h stored: divided by h), 2D densities ((M/h) / (L/h)^2: times h), comoving at
+        # a^-2; velocities sqrt(a) dx/dt stored: physical a dx/dt after swiftsimio's a^0.5
+        mass_unit = snap.units["mass"].to(u.Msun).value
+        assert np.allclose(np.asarray(data.gas.masses.to("Msun"))[order], snap.raw["Masses"][by_id] / h * mass_unit,
+                           rtol=2e-5)
+        density = snap.raw["Density"][by_id] * h * mass_unit        # M_sun per comoving Mpc^2
+        assert np.allclose(np.asarray(data.gas.densities.to("Msun/Mpc**2"))[order], density, rtol=2e-5)
+        assert np.allclose(np.asarray(data.gas.densities.to_physical().to("Msun/Mpc**2"))[order], density / a ** 2,
+                           rtol=2e-5)
+        velocity = np.asarray(data.gas.velocities.to_physical().to("km/s"))[order]
+        assert np.allclose(velocity, snap.raw["Velocities"][by_id] * np.sqrt(a), rtol=2e-5,
+                           atol=1e-9 * np.abs(velocity).max())
+        assert np.allclose(np.asarray(data.metadata.boxsize.to("Mpc"))[:2], snap.header["BoxLengths"][:2] / h,
+                           rtol=1e-5)
+        # the cosmic time of an Einstein-de Sitter universe, 2 / (3 H0) a^1.5
+        hubble = 100.0 * h * u.km / u.s / u.Mpc
+        age = (2.0 / (3.0 * hubble) * a ** 1.5).to(u.Gyr).value
+        assert float(data.metadata.time.to("Gyr")) == pytest.approx(age, rel=1e-4)
 
 
 def test_yt_keeps_a_periodic_box_that_is_not_a_cube_periodic(tmp_path):

@@ -10,7 +10,7 @@ import pytest
 from treesph.hydro.sph import evaluate_kernel, support_factor
 from treesph.io import load
 from treesph.render import pixels
-from treesph.render.image import make_image
+from treesph.render.image import EXACT_BELOW, make_image
 from treesph.render.tables import cumulative_table, radial_table
 from treesph.simulation import Simulation
 
@@ -32,37 +32,82 @@ def test_every_particle_deposits_its_mass_whatever_its_size(rng):
         assert image.sum() * pixel ** 2 == pytest.approx(mass.sum(), rel=1e-12)
 
 
-@pytest.mark.parametrize("kernel, dim", [("m4", 3), ("wendland_c2", 3), ("m6", 2), ("m4", 2)])
-def test_a_sampled_kernel_deposits_its_mass_at_any_sub_pixel_offset(kernel, dim):
-    """Kernels 16 to 40 pixels in radius are sampled at the pixel centres and scaled by their
-    analytic integral: each one's mass, on a 21 x 21 grid of positions within a pixel, is right to
-    1e-6 (the issue's bound).  Measured: worst 6.7e-7 (the 2D M4 at 16 pixels, centred on a pixel
-    corner), 2.6e-7 for the projected M4, under 3e-8 for every kernel from 20 pixels; the midpoint
-    sum's error is F's Fourier transform at the lattice's wavenumbers."""
-    pixel, nx = 1.0, 100
-    worst = {}
-    offsets = np.linspace(0.0, 1.0, 21)
-    for radius in (16.0, 20.0, 40.0):
-        errors = []
+KERNELS = ["m4", "m6", "wendland_c2", "wendland_c4", "wendland_c6", "m4_tailored"]
+
+
+def _worst_mass_error(kernel, dim, radii, offsets=np.linspace(0.0, 0.5, 6)):
+    """The largest |mass - 1| of one unit-mass kernel sampled by deposit, over the radii (pixels)
+    and sub-pixel positions (a quarter pixel suffices: the lattice's symmetry)."""
+    worst = 0.0
+    for radius in radii:
+        nx = 2 * int(radius) + 8
         for ox in offsets:
             for oy in offsets:
                 image = np.zeros((nx, nx))
-                pixels.deposit(np.array([50.0 + ox]), np.array([50.0 + oy]), np.array([radius]), np.array([1.0]),
-                               cumulative_table(kernel, dim), radial_table(kernel, dim), 0.0, 0.0, pixel, image)
-                errors.append(abs(image.sum() - 1.0))
-        worst[radius] = max(errors)
-    assert worst[16.0] < 1e-6 and worst[20.0] < 3e-7 and worst[40.0] < 1e-7, worst
+                pixels.deposit(np.array([nx / 2 + ox]), np.array([nx / 2 + oy]), np.array([radius]), np.array([1.0]),
+                               cumulative_table(kernel, dim), radial_table(kernel, dim), 0.0, 0.0, 1.0, image,
+                               EXACT_BELOW[dim])
+                worst = max(worst, abs(image.sum() - 1.0))
+    return worst
+
+
+@pytest.mark.parametrize("dim", [3, 2])
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_a_sampled_kernel_deposits_its_mass_at_any_radius_and_offset(kernel, dim):
+    """Kernels from the sampling threshold (16 pixels in radius for a projection, 32 in 2D) to 8
+    pixels beyond it in steps of half a pixel, and at 48, are sampled at the pixel centres and scaled
+    by their analytic integral: each one's mass is right to 1e-6 (the issue's bound) at every
+    sub-pixel position.  Measured: at most 6.2e-7 (Wendland C6, the radial table's kinks)."""
+    start = EXACT_BELOW[dim]
+    radii = list(np.arange(start, start + 8.01, 0.5)) + [48.0]
+    assert _worst_mass_error(kernel, dim, radii) < 1e-6
+
+
+def test_a_2d_kernel_needs_the_higher_threshold():
+    """Why 2D kernels are integrated over the pixels up to 32 pixels in radius: sampled at 16-24
+    they would err by up to 3.2e-6 of their mass (the tailored M4; the 2D kernels are not smoothed
+    by a projection), over the issue's 1e-6."""
+    radii = np.arange(16.0, 24.01, 0.5)
+    worst = 0.0
+    for radius in radii:
+        for ox in np.linspace(0.0, 0.5, 6):
+            for oy in np.linspace(0.0, 0.5, 6):
+                image = np.zeros((60, 60))
+                pixels.deposit(np.array([30.0 + ox]), np.array([30.0 + oy]), np.array([radius]), np.array([1.0]),
+                               cumulative_table("m4_tailored", 2), radial_table("m4_tailored", 2), 0.0, 0.0, 1.0,
+                               image, 16.0)
+                worst = max(worst, abs(image.sum() - 1.0))
+    assert worst > 1e-6
+
+
+def test_a_sampled_kernel_is_its_profile_at_every_pixel_centre():
+    """One kernel 20.3 pixels in radius at an arbitrary sub-pixel position: every pixel of the image
+    (the support circle's chords and the pixels around them) is the radial table at that pixel's
+    centre times the analytic scale, brute force in numpy; none missed or counted twice."""
+    radius, x0, y0, nx = 20.3, 30.37, 29.81, 64
+    profile = radial_table("m4", 3)
+    image = np.zeros((nx, nx))
+    pixels.deposit(np.array([x0]), np.array([y0]), np.array([radius]), np.array([2.0]), cumulative_table("m4", 3),
+                   profile, 0.0, 0.0, 1.0, image)
+    centres = np.arange(nx) + 0.5
+    s2 = ((centres[None, :] - x0) ** 2 + (centres[:, None] - y0) ** 2) / radius ** 2
+    m = len(profile) - 1
+    index = np.minimum((s2 * m).astype(int), m - 1)
+    fraction = s2 * m - index
+    expected = np.where(s2 < 1.0, (1.0 - fraction) * profile[index] + fraction * profile[np.minimum(index + 1, m)],
+                        0.0) * 2.0 / radius ** 2
+    assert np.allclose(image, expected, rtol=1e-13, atol=1e-16)
 
 
 @pytest.mark.parametrize("support", [0.03, 0.3])
 def test_a_kernel_cut_by_the_image_edge_keeps_its_share(support):
     """A particle centred on the image's corner puts exactly a quarter of its mass inside (the
     kernel's symmetry): 3 pixels in radius (integrated from the table, to round-off) and 30
-    (sampled at the pixel centres, to the 1e-8 its analytic normalisation errs by at that size)."""
+    (sampled at the pixel centres: to the 1e-6 of its analytic normalisation)."""
     image = np.zeros((40, 40))
     pixels.deposit(np.array([0.0]), np.array([0.0]), np.array([support]), np.array([2.0]),
                    cumulative_table("m4", 3), radial_table("m4", 3), 0.0, 0.0, 0.01, image)
-    assert image.sum() * 1e-4 == pytest.approx(0.5, rel=1e-9 if support < 0.16 else 1e-8)
+    assert image.sum() * 1e-4 == pytest.approx(0.5, rel=1e-9 if support < 0.16 else 1e-6)
 
 
 def test_a_kernel_far_larger_than_the_image_is_its_column():
@@ -157,7 +202,7 @@ def test_a_periodic_box_is_drawn_with_all_its_mass(sedov):
     image = make_image(snap, "density", "z", pixels_x=96)
     assert image.extent == pytest.approx((0.0, 1.0, 0.0, 1.0))
     # the kernels reaching across the box's faces come back through the opposite ones; these are
-    # about 20 pixels in radius, sampled, on a lattice aligned with the pixels (so their 1e-8-level
+    # about 20 pixels in radius, sampled, on a lattice aligned with the pixels (so their 1e-7-level
     # normalisation errors add up instead of cancelling): the issue asks for 1e-6
     assert image.mass_inside == pytest.approx(snap.raw["Masses"].sum(), rel=1e-6)
     # the blast at the centre has swept its gas into a shell: the centre's column is below the mean

@@ -21,6 +21,7 @@ treesph.load read them) and `export_swift` writes a second file in SWIFT's conve
 * Internal bookkeeping (``Treesph*``, the integer clock, time bins) and comoving code values with no
   physical unit are left out.
 """
+import os
 import pathlib
 
 import h5py
@@ -47,7 +48,8 @@ BLACK_HOLE_NAMES = {"Masses": "DynamicalMasses", "BH_Mass": "SubgridMasses", "BH
                     "AccretedMass": "TotalAccretedMasses", "AccretedParticles": "NumberOfSwallows"}
 #: treesph datasets a SWIFT file leaves out: the integer clock, bookkeeping, the smoothing
 #: length in treesph's own convention (SmoothingLengths replaces it)
-LEFT_OUT = {"StepBegin", "StepEnd", "TimeBin", "SmoothingLengthH", "SmoothingMetric", "GradHTerm"}
+#: (and the ASPH tensor, whose convention SWIFT has no counterpart for)
+LEFT_OUT = {"StepBegin", "StepEnd", "TimeBin", "SmoothingLengthH", "SmoothingMetric", "SmoothingTensor", "GradHTerm"}
 
 
 def kernel_gamma(kernel, dim, samples=200001):
@@ -89,8 +91,8 @@ def _swift_attributes(name, dim, code_units, comoving, a, what):
 
 def export_swift(path, out=None):
     """Write snapshot `path` (one file or a multi-file set's base name) in SWIFT's layout to `out`
-    (default: beside it, ``<name>.swift.hdf5``), atomically (a temporary name, then a rename);
-    returns the path written.  Refuses to overwrite an existing file."""
+    (default: beside it, ``<name>.swift.hdf5``), atomically (written under a temporary name, synced,
+    then linked to its own); returns the path written.  Refuses to overwrite an existing file."""
     from treesph.io.snapshot import Snapshot
 
     snap = Snapshot(path)
@@ -145,10 +147,22 @@ def export_swift(path, out=None):
                         dataset.attrs[key] = value
                 if kind == 5 and "BH_Mass" not in fields and "Masses" in fields:
                     group["SubgridMasses"] = group["DynamicalMasses"]
-        staged.replace(out)
-    except BaseException:
+        descriptor = os.open(staged, os.O_RDONLY)
+        try:
+            os.fsync(descriptor)              # on disk before it takes the final name
+        finally:
+            os.close(descriptor)
+        # a hard link refuses an existing name atomically (a rename would replace it)
+        try:
+            os.link(staged, out)
+        except FileExistsError:
+            raise FileExistsError(f"{out} appeared while the export was written: left as it is") from None
+        except OSError:                       # a file system without hard links
+            if out.exists():
+                raise FileExistsError(f"{out} appeared while the export was written: left as it is") from None
+            os.replace(staged, out)
+    finally:
         staged.unlink(missing_ok=True)
-        raise
     return out
 
 
@@ -156,9 +170,13 @@ def _write_header(f, snap, counts, comoving, a, h, time_unit, code_units, gamma_
     scene, header, dim = snap.scene, snap.header, snap.dim
     lengths = np.asarray(header.get("BoxLengths", np.full(3, float(header.get("BoxSize", 0.0)))), dtype=np.float64)
     if not np.any(lengths > 0):
-        # an open run has no box: its bounding box's size (swiftsimio's pictures then need a region)
-        box = np.asarray(header["treesph_bounding_box"], dtype=np.float64)
-        lengths = box[1] - box[0]
+        # an open run has no box: the size of every part's bounding box together (swiftsimio's
+        # pictures then need a region)
+        boxes = []
+        for part in snap.parts:
+            with h5py.File(part, "r") as g:
+                boxes.append(np.asarray(g["Header"].attrs["treesph_bounding_box"], dtype=np.float64))
+        lengths = np.max([b[1] for b in boxes], axis=0) - np.min([b[0] for b in boxes], axis=0)
     lengths = np.where(lengths > 0, lengths, 1.0) * h ** (-1.0 if comoving else 0.0)
     if comoving:
         seconds = float(header["Time_GYR"]) * 3.15576e16

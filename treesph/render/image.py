@@ -19,6 +19,14 @@ from treesph.hydro.sph import support_factor
 from treesph.render import pixels
 from treesph.render.tables import cumulative_table, radial_table
 
+#: kernels at least this many pixels in radius are sampled at the pixel centres and scaled by their
+#: analytic integral (`pixels.deposit`), smaller ones integrated over each pixel from the cumulative
+#: table.  The pixel-centre sum errs by at most 6.2e-7 of a kernel's mass in a 3D run's projection
+#: from 16 pixels (any kernel, any sub-pixel offset; the radial table's kinks set that floor); a 2D
+#: run's kernel, not smoothed by a projection, errs by up to 3.2e-6 at 16-24 pixels and 6.1e-7 from
+#: 32 (tests/test_render.py scans both)
+EXACT_BELOW = {2: 32.0, 3: 16.0}
+
 QUANTITIES = ("density", "temperature", "velocity")
 AXES = {"x": 0, "y": 1, "z": 2}
 
@@ -146,7 +154,8 @@ def make_image(snapshot, quantity="density", projection="z", slice_at=None, regi
         image = np.zeros((ny, int(pixels_x)))
         if slice_at is None or dim == 2:
             pixels.deposit(x, y, support, np.ascontiguousarray(weight, dtype=np.float64),
-                           cumulative_table(kernel, dim), radial_table(kernel, dim), left, bottom, pixel, image)
+                           cumulative_table(kernel, dim), radial_table(kernel, dim), left, bottom, pixel, image,
+                           EXACT_BELOW[dim])
         else:
             h = support / support_factor(kernel)
             pixels.sample_slice(x, y, depth, np.ascontiguousarray(h),

@@ -7,9 +7,9 @@ taken from a table of the kernel's cumulative integral I(X, Y) = int_{-1}^{X} in
 corners bilinear in the table.  The shares of a particle's pixels telescope to I at the corners
 of its whole footprint, so a particle inside the image deposits its weight exactly, to round-off,
 however small it is against a pixel (no particle falls between pixel centres).  A kernel many
-pixels across (16 or more in radius) is sampled at the pixel centres instead (its share varies
-little over a pixel), scaled by the analytic integral: its mass is then right to under 1e-6
-(3e-8 from 20 pixels in radius).  F is the kernel's line-of-sight integral for a projection of
+pixels across (16 or more in radius for a projection, 32 in a 2D run) is sampled at the pixel
+centres instead (its share varies little over a pixel), scaled by the analytic integral: its mass
+is then right to under 1e-6.  F is the kernel's line-of-sight integral for a projection of
 a 3D run and the 2D kernel itself for a 2D run.
 
 Slices sample the 3D kernel at the pixel centres (the SPH interpolant there).
@@ -177,10 +177,11 @@ def deposit(const double[::1] x, const double[::1] y, const double[::1] support,
                     # a kernel many pixels across: sampled at the pixel centres inside its support
                     # circle, in one pass.  The midpoint sum of F over the pixel lattice equals the
                     # integral, (H / pixel)^2 in the profile's units, up to F's Fourier transform at
-                    # the lattice's wavenumbers (Poisson summation): measured at most 6.7e-7 of the
-                    # weight at 16 pixels in radius (2D M4; 2.6e-7 projected), under 3e-8 from 20
-                    # (the test scans the sub-pixel offsets), so the scale is analytic: no second
-                    # pass or footprint buffer, whose normalisation cost a third of the time
+                    # the lattice's wavenumbers (Poisson summation) and the table's kinks: measured
+                    # at most 6.2e-7 of the weight for a projection from 16 pixels in radius, 6.1e-7
+                    # for a 2D kernel from 32 (treesph.render.image.EXACT_BELOW; the test scans radii
+                    # and sub-pixel offsets), so the scale is analytic: no second pass or footprint
+                    # buffer, whose normalisation cost a third of the time
                     scale = w * pixel * pixel * inv_H * inv_H
                     for b in range(ib0, ib1 + 1):
                         dy = (bottom + (b + 0.5) * pixel - y[p]) * inv_H
