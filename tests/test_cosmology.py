@@ -305,6 +305,59 @@ def test_cosmological_snapshot_header_and_readers(pancake_2d):
         assert np.allclose(sim.gas["temp"].in_units("K")[order], t_yt, rtol=1e-10)
 
 
+def test_swiftsimio_reads_a_comoving_export(pancake_2d, tmp_path):
+    """A comoving pancake exported for swiftsimio: the redshift, the cosmology (h, Omega_m), and the
+    positions comoving in h-free Mpc (SWIFT's convention: the stored Mpc/h divided by h), physical
+    after swiftsimio's a^1; the temperature physical."""
+    import shutil
+    import warnings
+
+    from astropy import units as u
+
+    from treesph.io.swift import export_swift
+
+    sw = pytest.importorskip("swiftsimio")
+    copy = tmp_path / "snapshot_0001.hdf5"
+    shutil.copyfile(pancake_2d.path, copy)
+    snap = load(copy)
+    a, h = snap.header["Time"], snap.header["HubbleParam"]
+    out = export_swift(snap.path)
+    assert out.name == "snapshot_0001.swift.hdf5" and out.parent == tmp_path
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        data = sw.load(str(out))
+        assert data.metadata.z == pytest.approx(1.0 / a - 1.0, rel=1e-12)
+        assert data.metadata.scale_factor == pytest.approx(a, rel=1e-12)
+        assert data.metadata.cosmology.h == pytest.approx(h, rel=1e-5) and data.metadata.cosmology.Om0 == 1.0
+        order = np.argsort(np.asarray(data.gas.particle_ids))
+        by_id = np.argsort(snap.raw["ParticleIDs"])
+        comoving = np.asarray(data.gas.coordinates.to("Mpc"))[order]
+        assert data.gas.coordinates.comoving
+        assert np.allclose(comoving, snap.raw["Coordinates"][by_id] / h, rtol=1e-5)   # 5 figures of Mpc
+        physical = np.asarray(data.gas.coordinates.to_physical().to("Mpc"))[order]
+        assert np.allclose(physical, comoving * a, rtol=1e-12)
+        assert np.allclose(np.asarray(data.gas.temperatures.to("K"))[order], snap.raw["Temperature"][by_id],
+                           rtol=1e-12)
+        # masses (M/h stored: divided by h), 2D densities ((M/h) / (L/h)^2: times h), comoving at
+        # a^-2; velocities sqrt(a) dx/dt stored: physical a dx/dt after swiftsimio's a^0.5
+        mass_unit = snap.units["mass"].to(u.Msun).value
+        assert np.allclose(np.asarray(data.gas.masses.to("Msun"))[order], snap.raw["Masses"][by_id] / h * mass_unit,
+                           rtol=2e-5)
+        density = snap.raw["Density"][by_id] * h * mass_unit        # M_sun per comoving Mpc^2
+        assert np.allclose(np.asarray(data.gas.densities.to("Msun/Mpc**2"))[order], density, rtol=2e-5)
+        assert np.allclose(np.asarray(data.gas.densities.to_physical().to("Msun/Mpc**2"))[order], density / a ** 2,
+                           rtol=2e-5)
+        velocity = np.asarray(data.gas.velocities.to_physical().to("km/s"))[order]
+        assert np.allclose(velocity, snap.raw["Velocities"][by_id] * np.sqrt(a), rtol=2e-5,
+                           atol=1e-9 * np.abs(velocity).max())
+        assert np.allclose(np.asarray(data.metadata.boxsize.to("Mpc"))[:2], snap.header["BoxLengths"][:2] / h,
+                           rtol=1e-5)
+        # the cosmic time of an Einstein-de Sitter universe, 2 / (3 H0) a^1.5
+        hubble = 100.0 * h * u.km / u.s / u.Mpc
+        age = (2.0 / (3.0 * hubble) * a ** 1.5).to(u.Gyr).value
+        assert float(data.metadata.time.to("Gyr")) == pytest.approx(age, rel=1e-4)
+
+
 @pytest.mark.parametrize("edit,message", [
     ({"cosmology": {"enabled": False}}, r"needs cosmology.enabled = true"),
     ({"initial_conditions": {"waves": [{"mode": [1, 0], "z_caustic": 1.0}]}}, r"waves\[0\].mode = \[1, 0\]: 1 integers"),
