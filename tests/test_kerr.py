@@ -155,7 +155,7 @@ def test_a_particle_falling_through_the_horizon_is_swallowed_with_its_energy(tmp
 
 @pytest.mark.parametrize("sets, message", [
     (["external.kind=point_mass"], "needs external.kind = 'kerr'"),
-    (["integrator.orbit=kick"], "geodesics in the drift"),
+    (["integrator.orbit=kick"], "Hamiltonian flow in the drift"),
     (["initial_conditions.p=3.5", "initial_conditions.eccentricity=0.8", "external.spin=0"], "no bound orbit"),
     (["external.spin_axis=[0, 0, 0]"], "has no direction"),
 ])

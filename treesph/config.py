@@ -170,10 +170,11 @@ SCHEMA = {
         "G": Field("float", 1.0, above=0.0, doc="gravitational constant in code units (comoving runs: from the units)"),
     },
     "external": {
-        "kind": Field("str", "none", allowed=["none", "point_mass", "paczynski_wiita", "kerr"],
+        "kind": Field("str", "none", allowed=["none", "point_mass", "paczynski_wiita", "tejeda_rosswog", "kerr"],
                       doc="a black hole outside the particle set: Newton's point mass, Paczynski-Wiita's "
-                          "potential (treesph/gravity/external.py), or the Kerr metric, the particles' orbits "
-                          "geodesics in it (treesph/gravity/kerr_hole.py)"),
+                          "potential (treesph/gravity/external.py), Tejeda & Rosswog's (2013) generalised "
+                          "Newtonian Schwarzschild potential (orbits of exactly the Schwarzschild shapes), or "
+                          "the Kerr metric, the particles' orbits geodesics in it (treesph/gravity/kerr_hole.py)"),
         "spin": Field("float", 0.0, minimum=0.0, maximum=0.9999,
                       doc="kerr: dimensionless spin a = J c / (G M^2), 0 = Schwarzschild"),
         "spin_axis": Field("list", [0.0, 0.0, 1.0], items=Field("float"), length=3,
@@ -469,9 +470,10 @@ def _cross_checks(scene):
                              f"{phys['boundary']!r}")
         if scene["cosmology"]["enabled"]:
             raise SceneError(f"external.kind = {ext['kind']!r} is for Newtonian runs; cosmology.enabled = true")
-        if ext["kind"] == "kerr" and scene["integrator"]["orbit"] != "auto":
-            raise SceneError(f"integrator.orbit = {scene['integrator']['orbit']!r} with external.kind = 'kerr': the "
-                             "Kerr hole's orbits are geodesics in the drift; use orbit = 'auto'")
+        if ext["kind"] in ("kerr", "tejeda_rosswog") and scene["integrator"]["orbit"] != "auto":
+            raise SceneError(f"integrator.orbit = {scene['integrator']['orbit']!r} with external.kind = "
+                             f"{ext['kind']!r}: the hole's orbits are its Hamiltonian flow in the drift; use "
+                             "orbit = 'auto'")
         if ext["kind"] == "kerr" and not sum(v * v for v in ext["spin_axis"]) > 0.0:
             raise SceneError(f"external.spin_axis = {ext['spin_axis']} has no direction; give a non-zero vector")
         if ext["kind"] != "kerr" and ext["spin"] != 0.0:

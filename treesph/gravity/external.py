@@ -20,11 +20,16 @@ BLACK_HOLE_ID = -1
 
 
 def make_external(scene):
-    """The hole of `[external]`: Newtonian or Paczynski-Wiita (this module), or Kerr (kerr_hole.py)."""
+    """The hole of `[external]`: Newtonian or Paczynski-Wiita (this module), Kerr or Tejeda-Rosswog
+    (kerr_hole.py: their orbits are in the drift)."""
     if scene["external"]["kind"] == "kerr":
         from treesph.gravity.kerr_hole import KerrHole
 
         return KerrHole(scene)
+    if scene["external"]["kind"] == "tejeda_rosswog":
+        from treesph.gravity.kerr_hole import TejedaRosswogHole
+
+        return TejedaRosswogHole(scene)
     return ExternalPotential(scene)
 
 

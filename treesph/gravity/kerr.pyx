@@ -21,6 +21,18 @@ T = dt/dtau = E + f (E + L).  The flow is integrated by the 3-stage Gauss-Legend
 VI.4), its implicit stages solved by fixed-point iteration to round-off; the substep follows the
 local dynamical time, dt_sub = eta r^(3/2) at each substep's start (so a drift's reversibility is
 that of the integrator's accuracy, not of round-off).
+
+`model = TEJEDA_ROSSWOG` integrates instead Tejeda & Rosswog's (2013, MNRAS 433, 1930, eqs. 3-6)
+generalised Newtonian Hamiltonian for a Schwarzschild hole (G = M = c = 1, r_s = 2, A = 1 - 2/r,
+p the momentum canonical to x, p_r = x.p / r):
+
+    H(x, p) = A [|p|^2 - (2/r) p_r^2] / 2 - 1/r,
+
+    dx/dt = A (p - (2/r) p_r x/r),   dp/dt = -(Q + 1) x/r^3 + A (2 (x.p) p / r^3 - 3 (x.p)^2 x / r^5),
+
+Q = |p|^2 - (2/r) p_r^2.  Its orbits have exactly the shapes of Schwarzschild geodesics of the same
+angular momentum and E^2 - 1 = 2 H (the precession, the innermost stable and marginally bound
+circular orbits at 6 and 4), in Newtonian time; the flow is singular at r = 2.
 """
 import numpy as np
 from libc.math cimport sqrt, ceil, fabs
@@ -32,8 +44,41 @@ cdef inline double spheroidal_radius(double x, double y, double z, double a2) no
     return sqrt(0.5 * b + sqrt(0.25 * b * b + a2 * z * z))
 
 
-cdef inline int flow(const double* s, double a, double* out) noexcept nogil:
+# the flows geodesic_drift integrates (KERR, TEJEDA_ROSSWOG for Python callers)
+cdef enum:
+    KERR_FLOW = 0
+    TEJEDA_ROSSWOG_FLOW = 1
+KERR = KERR_FLOW
+TEJEDA_ROSSWOG = TEJEDA_ROSSWOG_FLOW
+
+
+cdef inline int flow_tejeda_rosswog(const double* s, double* out) noexcept nogil:
+    """dx/dt, dp/dt of Tejeda & Rosswog's Hamiltonian (see the module); non-zero at r <= 2."""
+    cdef double x = s[0], y = s[1], z = s[2], px = s[3], py = s[4], pz = s[5]
+    cdef double r2 = x * x + y * y + z * z
+    cdef double r = sqrt(r2)
+    if r <= 2.0:
+        return -1
+    cdef double A = 1.0 - 2.0 / r
+    cdef double xp = x * px + y * py + z * pz
+    cdef double r3 = r2 * r
+    cdef double Q = px * px + py * py + pz * pz - 2.0 * xp * xp / r3
+    cdef double radial = 2.0 * xp / r3                 # (2/r) p_r / r
+    cdef double pull = (Q + 1.0) / r3 + 3.0 * A * xp * xp / (r3 * r2)
+    cdef double push = 2.0 * A * xp / r3
+    out[0] = A * (px - radial * x)
+    out[1] = A * (py - radial * y)
+    out[2] = A * (pz - radial * z)
+    out[3] = push * px - pull * x
+    out[4] = push * py - pull * y
+    out[5] = push * pz - pull * z
+    return 0
+
+
+cdef inline int flow(const double* s, double a, double* out, int model) noexcept nogil:
     """dx/dt, dp/dt at state s = (x, y, z, px, py, pz); non-zero at r = 0 (the ring)."""
+    if model == TEJEDA_ROSSWOG_FLOW:
+        return flow_tejeda_rosswog(s, out)
     cdef double x = s[0], y = s[1], z = s[2], px = s[3], py = s[4], pz = s[5]
     cdef double a2 = a * a
     cdef double r = spheroidal_radius(x, y, z, a2)
@@ -92,14 +137,14 @@ GB[1] = 4.0 / 9.0
 GB[2] = 5.0 / 18.0
 
 
-cdef int gauss_step(double* s, double a, double h) noexcept nogil:
+cdef int gauss_step(double* s, double a, double h, int model) noexcept nogil:
     """One Gauss-Legendre step of length h in place; -1 if the stages do not converge or hit r = 0."""
     cdef double k[3][6]
     cdef double knew[3][6]
     cdef double stage[6]
     cdef int i, j, c, it
     cdef double change, scale
-    if flow(s, a, k[0]) != 0:
+    if flow(s, a, k[0], model) != 0:
         return -1
     for c in range(6):
         k[1][c] = k[0][c]
@@ -111,7 +156,7 @@ cdef int gauss_step(double* s, double a, double h) noexcept nogil:
         for i in range(3):
             for c in range(6):
                 stage[c] = s[c] + h * (GA[i][0] * k[0][c] + GA[i][1] * k[1][c] + GA[i][2] * k[2][c])
-            if flow(stage, a, knew[i]) != 0:
+            if flow(stage, a, knew[i], model) != 0:
                 return -1
         for i in range(3):
             for c in range(6):
@@ -136,11 +181,12 @@ cdef inline void load_state(double[:, ::1] pos, double[:, ::1] mom, Py_ssize_t i
 
 
 def geodesic_drift(double[:, ::1] pos, double[:, ::1] mom, double spin, dt, double eta=0.02,
-                   double horizon=0.0):
+                   double horizon=0.0, int model=KERR_FLOW):
     """Carry each particle (positions pos (n, 3), covariant momenta mom (n, 3), geometric units)
     along its geodesic for coordinate time dt[i] (in place), in substeps of eta r^1.5 (r at each
-    substep's start; the last one ends the interval exactly).  A particle that crosses r <= horizon stops there (its state is
-    that of the substep inside).  Returns the indices whose stages failed to converge."""
+    substep's start; the last one ends the interval exactly).  A particle that crosses r <= horizon
+    stops there (its state is that of the substep inside).  model: KERR, or TEJEDA_ROSSWOG (spin 0;
+    the radius is then the Euclidean one).  Returns the indices whose stages failed to converge."""
     cdef Py_ssize_t n = pos.shape[0], i
     if mom.shape[0] != n:
         raise ValueError(f"mom has {mom.shape[0]} rows for {n} positions")
@@ -165,7 +211,7 @@ def geodesic_drift(double[:, ::1] pos, double[:, ::1] mom, double spin, dt, doub
                     h = left
                 elif left < 0.0:
                     h = -h
-                if gauss_step(s, spin, h) != 0:
+                if gauss_step(s, spin, h, model) != 0:
                     bad[i] = 1
                     break
                 left -= h                 # exactly 0 after the last substep (h = left)
@@ -180,7 +226,7 @@ def geodesic_drift(double[:, ::1] pos, double[:, ::1] mom, double spin, dt, doub
     return np.flatnonzero(failed)
 
 
-def coordinate_velocity(double[:, ::1] pos, double[:, ::1] mom, double spin):
+def coordinate_velocity(double[:, ::1] pos, double[:, ::1] mom, double spin, int model=KERR_FLOW):
     """dx/dt (n, 3) of states (pos, mom)."""
     cdef Py_ssize_t n = pos.shape[0], i
     out = np.empty((n, 3))
@@ -190,7 +236,7 @@ def coordinate_velocity(double[:, ::1] pos, double[:, ::1] mom, double spin):
     with nogil:
         for i in range(n):
             load_state(pos, mom, i, s)
-            flow(s, spin, d)
+            flow(s, spin, d, model)
             o[i, 0] = d[0]
             o[i, 1] = d[1]
             o[i, 2] = d[2]

@@ -38,6 +38,9 @@ def rotation_to_z(axis):
 
 
 class KerrHole(ExternalPotential):
+    #: the Hamiltonian flow of the drift (treesph.gravity.kerr): the Kerr geodesics
+    flow_model = 0
+
     def __init__(self, scene):
         super().__init__(scene)
         ext = scene["external"]
@@ -96,11 +99,11 @@ class KerrHole(ExternalPotential):
         x, v = self.to_hole(p.pos, p.vel_half)
         mom = self.momentum(x, v)
         failed = geodesic_drift(x, mom, self.spin, np.full(p.n, float(dt) * self.c ** 3 / self.gm),
-                                horizon=self.horizon)
+                                horizon=self.horizon, model=self.flow_model)
         if len(failed):
             raise RunError(f"the Kerr drift failed for {len(failed)} particle(s), first ID {int(p.ids[failed[0]])} "
                            "(on the ring singularity?)")
-        p.pos[:], p.vel_half[:] = self.from_hole(x, coordinate_velocity(x, mom, self.spin))
+        p.pos[:], p.vel_half[:] = self.from_hole(x, coordinate_velocity(x, mom, self.spin, model=self.flow_model))
 
     def potential(self, p, active):
         """Per particle: c^2 (E - 1) - v^2 / 2, so kinetic + potential is the conserved geodesic energy."""
@@ -144,3 +147,51 @@ class KerrHole(ExternalPotential):
         if snapshot.black_hole and "AccretedEnergy" in snapshot.black_hole:
             self.accreted_energy = float(snapshot.black_hole["AccretedEnergy"][0])
             self.accreted_angular_momentum = float(snapshot.black_hole["AccretedAngularMomentum"][0])
+
+
+class TejedaRosswogHole(KerrHole):
+    """`[external] kind = "tejeda_rosswog"`: Tejeda & Rosswog's (2013, MNRAS 433, 1930) generalised
+    Newtonian potential of a Schwarzschild hole, the cheap relativistic option beside
+    Paczynski-Wiita's.  It is a velocity-dependent Newtonian force derived from the Lagrangian
+
+        L = [(r / (r - r_s))^2 rdot^2 + (r / (r - r_s)) r^2 Omega^2] / 2 + G M / r,   r_s = 2 G M / c^2,
+
+    whose orbits have exactly the shapes of Schwarzschild geodesics (the periapsis precession, the
+    innermost stable circular orbit at 3 r_s, the marginally bound one at 2 r_s), in Newtonian time.
+    The drift follows its Hamiltonian flow (`kerr.pyx`, the same symplectic, symmetric Gauss-Legendre
+    integrator as the Kerr geodesics; the kicks change dx/dt, converted to the canonical momentum
+    p_r = v_r / A^2, p_perp = v_perp / A, A = 1 - r_s / r, and back), so the conserved energy is
+    H = A [|p|^2 - (r_s / r) p_r^2] / 2 - G M / r.  Particles inside `accretion_radius` or 3 G M / c^2
+    (inside the photon sphere every massive particle moving inwards plunges) are removed."""
+
+    flow_model = 1
+    #: the capture radius in G M / c^2 (at least; `accretion_radius` may be larger)
+    CAPTURE = 3.0
+
+    def __init__(self, scene):
+        super().__init__(scene)
+        self.horizon = self.CAPTURE
+
+    def momentum(self, x, v):
+        """Canonical momentum per unit mass of coordinate velocity v (in c) at x (in G M / c^2)."""
+        r = np.linalg.norm(x, axis=1)
+        if np.any(r <= 2.0):
+            i = int(np.flatnonzero(r <= 2.0)[0])
+            raise RunError(f"Tejeda-Rosswog hole: particle {i} is at r = {r[i]:.4g} G M / c^2, inside r_s = 2")
+        A = 1.0 - 2.0 / r
+        unit = x / r[:, None]
+        radial = np.einsum("ij,ij->i", v, unit)
+        return (v - radial[:, None] * unit) / A[:, None] + (radial / (A * A))[:, None] * unit
+
+    def specific_energy(self, pos, vel):
+        """The conserved H per unit mass in code units (Newtonian limit v^2 / 2 - G M / r)."""
+        x, v = self.to_hole(pos, vel)
+        p = self.momentum(x, v)
+        r = np.linalg.norm(x, axis=1)
+        radial = np.einsum("ij,ij->i", x, p) / r
+        H = 0.5 * (1.0 - 2.0 / r) * (np.einsum("ij,ij->i", p, p) - 2.0 / r * radial * radial) - 1.0 / r
+        return H * self.c ** 2
+
+    def inside(self, pos3):
+        x = (np.asarray(pos3, dtype=np.float64) - self.position) / self.length
+        return np.linalg.norm(x, axis=1) < max(self.CAPTURE, self.accretion_radius / self.length)

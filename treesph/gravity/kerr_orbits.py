@@ -165,13 +165,33 @@ def periapsis_state(p, e, inclination_deg, a):
     return pos, mom, (E, Lz, Q)
 
 
-def incoming_state(p, e, inclination_deg, a, distance):
+def tejeda_rosswog_periapsis_state(p, e):
+    """Position and canonical momentum (3,) each at periapsis (on +x, moving to +y) of the orbit of
+    Tejeda & Rosswog's (2013) generalised Newtonian Schwarzschild potential with the shape of the
+    Schwarzschild geodesic (p, e): the same angular momentum, L^2 = p^2 / (p - 3 - e^2)
+    (Cutler, Kennefick & Poisson 1994), and energy H = (E^2 - 1) / 2; G = M = c = 1."""
+    if not p > 6.0 + 2.0 * e:
+        raise ValueError(f"no stable orbit: p = {p:.4g} G M / c^2 must exceed 6 + 2 e = {6.0 + 2.0 * e:.4g} "
+                         "(Schwarzschild's separatrix; inside it the orbit plunges)")
+    r = p / (1.0 + e)
+    L = p / np.sqrt(p - 3.0 - e * e)
+    return np.array([r, 0.0, 0.0]), np.array([0.0, L / r, 0.0])
+
+
+def incoming_state(p, e, inclination_deg, a, distance, model=0):
     """The geodesic of `periapsis_state` at `distance` on its way in: the periapsis state carried
     backwards in coordinate time (the flow is time-reversible) until r = distance, the last
-    interval found by bisection.  Returns (pos, mom, time to periapsis)."""
-    from treesph.gravity.kerr import geodesic_drift
+    interval found by bisection.  Returns (pos, mom, time to periapsis).  model: the flow
+    (treesph.gravity.kerr.KERR, or TEJEDA_ROSSWOG: `tejeda_rosswog_periapsis_state`, a = 0)."""
+    from treesph.gravity import kerr
 
-    pos, mom, _ = periapsis_state(p, e, inclination_deg, a)
+    def geodesic_drift(pos, mom, a, dt):
+        return kerr.geodesic_drift(pos, mom, a, dt, model=model)
+
+    if model == kerr.TEJEDA_ROSSWOG:
+        pos, mom = tejeda_rosswog_periapsis_state(p, e)
+    else:
+        pos, mom, _ = periapsis_state(p, e, inclination_deg, a)
     if distance <= p / (1.0 + e):
         raise ValueError(f"start distance {distance:.4g} lies inside the periapsis {p / (1.0 + e):.4g}")
     state = (pos[None].copy(), mom[None].copy())

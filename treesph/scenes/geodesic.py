@@ -1,4 +1,5 @@
-"""One test particle on a bound geodesic of the Kerr hole of `[external]` (kind = "kerr").
+"""One test particle on a bound geodesic of the Kerr hole of `[external]` (kind = "kerr"), or on
+the orbit of the same shape about a Tejeda-Rosswog hole (kind = "tejeda_rosswog", spin 0).
 
 Given by its semi-latus rectum `p` (in G M / c^2), `eccentricity` and `inclination_deg`
 (cos i = L_z / sqrt(L_z^2 + Q): 0 prograde equatorial, 180 retrograde equatorial), it starts at
@@ -22,8 +23,8 @@ PARAMETERS = {
 
 
 def check(scene):
-    if scene["external"]["kind"] != "kerr":
-        raise SceneError(f"initial_conditions = 'geodesic' needs external.kind = 'kerr', got "
+    if scene["external"]["kind"] not in ("kerr", "tejeda_rosswog"):
+        raise SceneError(f"initial_conditions = 'geodesic' needs external.kind = 'kerr' or 'tejeda_rosswog', got "
                          f"{scene['external']['kind']!r}")
     phys = scene["physics"]
     if scene["scene"]["dimension"] != 3 or phys["hydro"] != "none" or phys["gravity"] != "none":
@@ -31,9 +32,12 @@ def check(scene):
                          f"physics.hydro = 'none' and physics.gravity = 'none' (got {scene['scene']['dimension']}, "
                          f"{phys['hydro']!r}, {phys['gravity']!r})")
     ic = scene["initial_conditions"]
-    from treesph.gravity.kerr_orbits import bound_orbit_constants, horizon
+    from treesph.gravity.kerr_orbits import bound_orbit_constants, horizon, tejeda_rosswog_periapsis_state
 
     try:
+        if scene["external"]["kind"] == "tejeda_rosswog":
+            tejeda_rosswog_periapsis_state(ic["p"], ic["eccentricity"])
+            return
         bound_orbit_constants(ic["p"], ic["eccentricity"], ic["inclination_deg"], scene["external"]["spin"])
     except ValueError as exc:
         raise SceneError(f"initial_conditions.p = {ic['p']}, eccentricity = {ic['eccentricity']}, inclination_deg = "
@@ -45,14 +49,23 @@ def check(scene):
 
 
 def build(scene):
+    from treesph.gravity.external import make_external
     from treesph.gravity.kerr import coordinate_velocity
-    from treesph.gravity.kerr_hole import KerrHole
-    from treesph.gravity.kerr_orbits import periapsis_state
+    from treesph.gravity.kerr_orbits import periapsis_state, tejeda_rosswog_periapsis_state
 
     ic = scene["initial_conditions"]
-    hole = KerrHole(scene)
-    x, mom, (E, Lz, Q) = periapsis_state(ic["p"], ic["eccentricity"], ic["inclination_deg"], hole.spin)
-    v = coordinate_velocity(x[None], mom[None], hole.spin)
+    hole = make_external(scene)
+    if scene["external"]["kind"] == "tejeda_rosswog":
+        x, mom = tejeda_rosswog_periapsis_state(ic["p"], ic["eccentricity"])
+        i = np.radians(ic["inclination_deg"])          # the orbit's plane tilted about the periapsis line
+        mom = np.array([0.0, mom[1] * np.cos(i), mom[1] * np.sin(i)])
+        # the energy of the Schwarzschild geodesic of the same shape, E^2 = 1 + 2 H (H at periapsis)
+        r, L = x[0], x[0] * np.hypot(mom[1], mom[2])
+        E = float(np.sqrt(1.0 + 2.0 * (0.5 * (1.0 - 2.0 / r) * L * L / (r * r) - 1.0 / r)))
+        Lz, Q = float(x[0] * mom[1]), float((x[0] * mom[2]) ** 2)
+    else:
+        x, mom, (E, Lz, Q) = periapsis_state(ic["p"], ic["eccentricity"], ic["inclination_deg"], hole.spin)
+    v = coordinate_velocity(x[None], mom[None], hole.spin, model=hole.flow_model)
     pos, vel = hole.from_hole(x[None], v)
     p = ParticleSet(1, 3)
     p.ptype[:] = DARK_MATTER

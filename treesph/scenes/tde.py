@@ -36,13 +36,17 @@ PARAMETERS = {
 }
 
 
+#: the holes whose orbits are a Hamiltonian flow in the drift: the star is placed on that orbit
+RELATIVISTIC = ("kerr", "tejeda_rosswog")
+
+
 def check(scene):
     star.refuse_anisotropic_hydro(scene)
     if scene["scene"]["dimension"] != 3:
         raise SceneError(f"initial_conditions = 'tde' is 3D, got scene.dimension = {scene['scene']['dimension']}")
     if scene["external"]["kind"] == "none":
-        raise SceneError("initial_conditions = 'tde' needs a black hole: set external.kind = 'point_mass' or "
-                         "'paczynski_wiita' and external.mass")
+        raise SceneError("initial_conditions = 'tde' needs a black hole: set external.kind = 'point_mass', "
+                         "'paczynski_wiita', 'tejeda_rosswog' or 'kerr' and external.mass")
     if scene["physics"]["gravity"] != "tree" or scene["physics"]["hydro"] == "none":
         raise SceneError(f"initial_conditions = 'tde' needs physics.gravity = 'tree' and hydro, got "
                          f"{scene['physics']['gravity']!r}, {scene['physics']['hydro']!r}")
@@ -76,15 +80,17 @@ def check(scene):
         if ic["start_distance"] * r_t > apo:
             raise SceneError(f"initial_conditions.start_distance = {ic['start_distance']} r_t lies beyond the "
                              f"orbit's apocentre ({apo / r_t:.3g} r_t)")
-    if ext["kind"] == "kerr":
-        from treesph.gravity.kerr_hole import KerrHole
-        from treesph.gravity.kerr_orbits import horizon
+    if ext["kind"] == "tejeda_rosswog" and ic["inclination_deg"] != 0.0:
+        raise SceneError(f"initial_conditions.inclination_deg = {ic['inclination_deg']} is measured from a spinning "
+                         "hole's equator; the Tejeda-Rosswog hole does not spin: it needs external.kind = 'kerr'")
+    if ext["kind"] in RELATIVISTIC:
+        from treesph.gravity.external import make_external
 
-        hole = KerrHole(scene)
+        hole = make_external(scene)
         r_p_geo = r_p / hole.length
-        if r_p_geo <= horizon(hole.spin):
+        if r_p_geo <= hole.horizon:
             raise SceneError(f"initial_conditions.beta = {ic['beta']}: the pericentre {r_p_geo:.4g} G M / c^2 lies "
-                             f"inside the horizon {horizon(hole.spin):.4g}")
+                             f"inside the hole's capture radius {hole.horizon:.4g} ({ext['kind']})")
         try:
             relativistic_orbit(scene, hole)
         except ValueError as exc:
@@ -97,8 +103,8 @@ def check(scene):
 
 
 def relativistic_orbit(scene, hole):
-    """The star's centre on the Kerr geodesic of pericentre r_t / beta (eccentricity e, inclination
-    to the hole's equator) at start_distance r_t on the way in: (pos, vel, time to pericentre) in
+    """The star's centre on the Kerr geodesic (or the Tejeda-Rosswog orbit) of pericentre r_t / beta
+    (eccentricity e, inclination to the hole's equator) at start_distance r_t on the way in: (pos, vel, time to pericentre) in
     code units (kerr_orbits.incoming_state: the periapsis state carried backwards in time)."""
     from treesph.gravity.kerr import coordinate_velocity
     from treesph.gravity.kerr_orbits import incoming_state
@@ -107,8 +113,8 @@ def relativistic_orbit(scene, hole):
     r_t = ic["star_radius"] * (scene["external"]["mass"] / ic["star_mass"]) ** (1.0 / 3.0)
     r_p, e = r_t / ic["beta"] / hole.length, ic["eccentricity"]
     x, mom, t = incoming_state(r_p * (1.0 + e), e, ic["inclination_deg"], hole.spin,
-                               ic["start_distance"] * r_t / hole.length)
-    pos, vel = hole.from_hole(x[None], coordinate_velocity(x[None], mom[None], hole.spin))
+                               ic["start_distance"] * r_t / hole.length, model=hole.flow_model)
+    pos, vel = hole.from_hole(x[None], coordinate_velocity(x[None], mom[None], hole.spin, model=hole.flow_model))
     return pos[0], vel[0], float(t * hole.gm / hole.c ** 3)
 
 
@@ -151,10 +157,10 @@ def build(scene):
     G = scene["gravity"]["G"]
     r_t = ic["star_radius"] * (M_bh / ic["star_mass"]) ** (1.0 / 3.0)
     r_p = r_t / ic["beta"]
-    if scene["external"]["kind"] == "kerr":
-        from treesph.gravity.kerr_hole import KerrHole
+    if scene["external"]["kind"] in RELATIVISTIC:
+        from treesph.gravity.external import make_external
 
-        pos, vel, t_peri = relativistic_orbit(scene, KerrHole(scene))      # includes the hole's position
+        pos, vel, t_peri = relativistic_orbit(scene, make_external(scene))   # includes the hole's position
         pos = pos - np.asarray(scene["external"]["position"], dtype=np.float64)
     else:
         pos, vel, t_peri = orbit_state(G * M_bh, r_p, ic["eccentricity"], ic["start_distance"] * r_t)
@@ -245,13 +251,14 @@ def summary(sim):
 
 def orbital_energies(snap):
     """Specific orbital energy of every gas particle about the hole, eps = v^2/2 - G M / r
-    (the hole's velocity is zero: it is fixed); about a Kerr hole the geodesic's c^2 (E - 1)."""
+    (the hole's velocity is zero: it is fixed); about a Kerr hole the geodesic's c^2 (E - 1), about
+    a Tejeda-Rosswog hole its Hamiltonian H."""
     g = snap.raw
     scene = snap.scene
-    if scene["external"]["kind"] == "kerr":
-        from treesph.gravity.kerr_hole import KerrHole
+    if scene["external"]["kind"] in RELATIVISTIC:
+        from treesph.gravity.external import make_external
 
-        return KerrHole(scene).specific_energy(np.asarray(g["Coordinates"]), np.asarray(g["Velocities"]))
+        return make_external(scene).specific_energy(np.asarray(g["Coordinates"]), np.asarray(g["Velocities"]))
     bh = snap.black_hole
     GM = scene["gravity"]["G"] * float(np.asarray(bh["BH_Mass"]).ravel()[0])
     d = np.asarray(g["Coordinates"]) - np.asarray(bh["Coordinates"]).reshape(3)
