@@ -182,8 +182,8 @@ def one_run(outdir, out):
     peak = int(np.argmax(mdot_kep))
     result.update(fallback_peak_time=float(t_kep[peak]), fallback_peak_rate=float(mdot_kep[peak]))
     if units.physical:        # (a scene in code units has no days or solar masses to give)
-        result.update(fallback_peak_days=float(units.days(t_kep[peak])),
-                      fallback_peak_msun_per_yr=float(units.msun_per_yr(mdot_kep[peak])),
+        result.update(fallback_peak_days=float(t_kep[peak] * units.scale("days")),
+                      fallback_peak_msun_per_yr=float(mdot_kep[peak] * units.scale("rate")),
                       eddington_msun_per_yr=units.eddington_rate(M_bh))
     if units.physical:
         print(f"fallback peak {result['fallback_peak_msun_per_yr']:.3g} M_sun/yr at {result['fallback_peak_days']:.3g} d "
@@ -204,7 +204,7 @@ EFFICIENCY = 0.1
 
 class ChartUnits:
     """The scene's code units as the units a chart is read in: days (hours for a short run), R_sun,
-    erg, g/cm^3 and M_sun/yr when the scene has physical units, code units otherwise."""
+    erg, g/cm^3, M_sun and M_sun/yr when the scene has physical units, code units otherwise."""
 
     def __init__(self, scene):
         from astropy import units as u
@@ -216,18 +216,22 @@ class ChartUnits:
         length = float(values.get("length_in_cm", 1.0)) * u.cm
         mass = float(values.get("mass_in_g", 1.0)) * u.g
         velocity = float(values.get("velocity_in_cm_per_s", 1.0)) * u.cm / u.s
-        self._time = (length / velocity).to(u.day).value
-        self._length = length.to(u.R_sun).value
-        self._energy = (mass * velocity ** 2).to(u.erg).value
-        self._density = (mass / length ** 3).to(u.g / u.cm ** 3).value
-        self._rate = (mass / (length / velocity)).to(u.M_sun / u.yr).value
-        self._mass = mass.to(u.M_sun).value
+        #: quantity -> (code value in the chart's unit, the unit's label)
+        self._units = {
+            "days": ((length / velocity).to(u.day).value, "[d]"),
+            "length": (length.to(u.R_sun).value, "[R$_\\odot$]"),
+            "energy": ((mass * velocity ** 2).to(u.erg).value, "[erg]"),
+            "density": ((mass / length ** 3).to(u.g / u.cm ** 3).value, "[g cm$^{-3}$]"),
+            "rate": ((mass / (length / velocity)).to(u.M_sun / u.yr).value, "[M$_\\odot$ yr$^{-1}$]"),
+            "mass": (mass.to(u.M_sun).value, "[M$_\\odot$]"),
+        }
 
-    def days(self, t):
-        return np.asarray(t) * self._time if self.physical else np.asarray(t)
+    def scale(self, quantity):
+        """What one code unit of `quantity` is in the chart's unit (1 in code units)."""
+        return self._units[quantity][0] if self.physical else 1.0
 
-    def msun_per_yr(self, mdot):
-        return np.asarray(mdot) * self._rate if self.physical else np.asarray(mdot)
+    def label(self, quantity):
+        return self._units[quantity][1] if self.physical else "[code units]"
 
     def eddington_rate(self, hole_mass):
         """L_Edd / (efficiency c^2) of a hole of `hole_mass` code masses, in M_sun/yr (nan in code units):
@@ -237,7 +241,7 @@ class ChartUnits:
         from astropy import constants as const
         from astropy import units as u
 
-        M = hole_mass * self._mass * u.M_sun
+        M = hole_mass * self.scale("mass") * u.M_sun
         luminosity = 4.0 * np.pi * const.G * M * const.m_p * const.c / const.sigma_T
         return float((luminosity / (EFFICIENCY * const.c ** 2)).to(u.M_sun / u.yr).value)
 
@@ -245,20 +249,9 @@ class ChartUnits:
         """(scale from code time, label) for the time axis of a run ending at `t_end`."""
         if not self.physical:
             return 1.0, "time [code units]"
-        if t_end * self._time < 2.0:
-            return self._time * 24.0, "time [h]"
-        return self._time, "time [d]"
-
-    def label(self, quantity):
-        physical = {"energy": "[erg]", "density": "[g cm$^{-3}$]", "length": "[R$_\\odot$]",
-                    "rate": "[M$_\\odot$ yr$^{-1}$]", "days": "[d]"}
-        return physical[quantity] if self.physical else "[code units]"
-
-    def scale(self, quantity):
-        if not self.physical:
-            return 1.0
-        return {"energy": self._energy, "density": self._density, "length": self._length, "rate": self._rate,
-                "days": self._time, "mass": self._mass}[quantity]
+        if t_end * self.scale("days") < 2.0:
+            return self.scale("days") * 24.0, "time [h]"
+        return self.scale("days"), "time [d]"
 
 
 def chart(result, states, units, energy_over_spread, mass, kepler, returns, png):
@@ -312,12 +305,12 @@ def chart(result, states, units, energy_over_spread, mass, kepler, returns, png)
     for x in (-1.0, 1.0):
         ax[1, 1].axvline(x, color="k", ls=":", lw=0.8)
     ax[1, 1].set_xlabel("specific orbital energy ε / ΔE,  ΔE = G M$_{bh}$ R$_*$ / r$_t^2$ (frozen-in spread)")
-    ax[1, 1].set_ylabel("dM / d(ε/ΔE) " + ("[M$_\\odot$]" if units.physical else "[code units]"))
+    ax[1, 1].set_ylabel(f"dM / d(ε/ΔE) {units.label('mass')}")
     ax[1, 1].set_title("debris energies at the last snapshot (dotted: ±ΔE)", fontsize=9)
     ax[1, 1].grid(alpha=0.3)
     # the fallback rate, days after pericentre; empty bins are left out, not drawn to the axis' bottom
     t_kep, mdot_kep = kepler
-    days, rate = units.days(t_kep), units.msun_per_yr(mdot_kep)
+    days, rate = t_kep * units.scale("days"), mdot_kep * units.scale("rate")
     filled = rate > 0
     ax[1, 2].loglog(days[filled], rate[filled], label="Kepler's third law from dM/dε")
     back, back_mass = returns
@@ -325,8 +318,8 @@ def chart(result, states, units, energy_over_spread, mass, kepler, returns, png)
         since = back - result["pericentre_time"]
         edges = np.geomspace(since.min(), since.max(), 41)
         counts, _ = np.histogram(since, bins=edges, weights=back_mass)
-        centres = units.days(np.sqrt(edges[1:] * edges[:-1]))
-        returned_rate = units.msun_per_yr(counts / np.diff(edges))
+        centres = np.sqrt(edges[1:] * edges[:-1]) * units.scale("days")
+        returned_rate = counts / np.diff(edges) * units.scale("rate")
         ax[1, 2].loglog(centres[counts > 0], returned_rate[counts > 0], "o", ms=3,
                         label="REBOUND returns to pericentre")
     late = filled & (t_kep > 3.0 * t_kep[np.argmax(mdot_kep)])
@@ -337,7 +330,7 @@ def chart(result, states, units, energy_over_spread, mass, kepler, returns, png)
     if units.physical:
         ax[1, 2].axhline(result["eddington_msun_per_yr"], color="C3", ls="-.", lw=0.8,
                          label=f"Eddington rate (η = {EFFICIENCY})")
-    ax[1, 2].set_xlabel("time since pericentre " + ("[d]" if units.physical else "[code units]"))
+    ax[1, 2].set_xlabel(f"time since pericentre {units.label('days')}")
     ax[1, 2].set_ylabel(f"fallback rate {units.label('rate')}")
     ax[1, 2].set_title("fallback rate of the bound debris", fontsize=9)
     ax[1, 2].legend(fontsize=8)

@@ -7,6 +7,7 @@ component that has one (self-gravity's 1/2 sum m phi, an external
 potential's sum m phi); the errors are relative to the energy and momentum
 at t = 0 (restarts carry that reference in their snapshot).
 """
+import functools
 import time as wallclock
 
 import numpy as np
@@ -80,21 +81,26 @@ class Diagnostics:
     def physical_time(self, tau):
         """Code time `tau` in the unit that suits the run's end time ('1.47 h'), or None when the
         scene's units are not physical ones (then code time is all there is)."""
-        if not hasattr(self, "_time_unit"):
-            from treesph.io.snapshot import physical_units
-
-            scene = self.sim.scene
-            self._time_unit = None
-            if physical_units(scene):
-                units = scene["units"]
-                seconds = float(units["length_in_cm"]) / float(units["velocity_in_cm_per_s"])
-                end = float(self.sim.stepper.end_ticks * self.sim.stepper.tick) * seconds
-                name, scale, _ = next(u for u in self.TIME_UNITS if end < u[2])
-                self._time_unit = (name, seconds / scale)
-        if self._time_unit is None:
+        unit = self._time_unit
+        if unit is None:
             return None
-        name, factor = self._time_unit
-        return f"{tau * factor:.4g} {name}"
+        seconds, name, scale = unit
+        return f"{tau * seconds / scale:.4g} {name}"
+
+    @functools.cached_property
+    def _time_unit(self):
+        """(seconds per code time unit, the shown unit's name, its seconds) when the scene's units are
+        physical ones, else None."""
+        from treesph.io.snapshot import physical_units
+
+        scene = self.sim.scene
+        if not physical_units(scene):
+            return None
+        units = scene["units"]
+        seconds = float(units["length_in_cm"]) / float(units["velocity_in_cm_per_s"])
+        end = float(self.sim.stepper.end_ticks * self.sim.stepper.tick) * seconds
+        name, scale, _ = next(u for u in self.TIME_UNITS if end < u[2])
+        return seconds, name, scale
 
     def errors(self, de, dp):
         # the energy of a comoving run is not conserved (no Layzer-Irvine term is tracked)
@@ -143,9 +149,8 @@ class Diagnostics:
             record["scale_factor"] = float(stepper.timeline.a(float(stepper.time)))
         else:
             record["energy_error"] = de
-            if self.physical_time(0.0) is not None:
-                units = sim.scene["units"]
-                record["time_seconds"] = record["time"] * float(units["length_in_cm"]) / float(units["velocity_in_cm_per_s"])
+            if self._time_unit is not None:
+                record["time_seconds"] = record["time"] * self._time_unit[0]
         return record
 
     def brief_progress(self, label, record):

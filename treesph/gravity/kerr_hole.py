@@ -21,6 +21,7 @@ import numpy as np
 
 from treesph.errors import RunError
 from treesph.gravity import kerr_orbits
+from treesph.gravity.kerr import KERR, TEJEDA_ROSSWOG
 from treesph.gravity.external import ExternalPotential
 
 
@@ -39,7 +40,7 @@ def rotation_to_z(axis):
 
 class KerrHole(ExternalPotential):
     #: the Hamiltonian flow of the drift (treesph.gravity.kerr): the Kerr geodesics
-    flow_model = 0
+    flow_model = KERR
 
     def __init__(self, scene):
         super().__init__(scene)
@@ -164,7 +165,7 @@ class TejedaRosswogHole(KerrHole):
     H = A [|p|^2 - (r_s / r) p_r^2] / 2 - G M / r.  Particles inside `accretion_radius` or 3 G M / c^2
     (inside the photon sphere every massive particle moving inwards plunges) are removed."""
 
-    flow_model = 1
+    flow_model = TEJEDA_ROSSWOG
     #: the capture radius in G M / c^2 (at least; `accretion_radius` may be larger)
     CAPTURE = 3.0
 

@@ -178,12 +178,14 @@ def tejeda_rosswog_periapsis_state(p, e):
     return np.array([r, 0.0, 0.0]), np.array([0.0, L / r, 0.0])
 
 
-def incoming_state(p, e, inclination_deg, a, distance, model=0):
+def incoming_state(p, e, inclination_deg, a, distance, model=None):
     """The geodesic of `periapsis_state` at `distance` on its way in: the periapsis state carried
     backwards in coordinate time (the flow is time-reversible) until r = distance, the last
     interval found by bisection.  Returns (pos, mom, time to periapsis).  model: the flow
-    (treesph.gravity.kerr.KERR, or TEJEDA_ROSSWOG: `tejeda_rosswog_periapsis_state`, a = 0)."""
+    (treesph.gravity.kerr.KERR, the default, or TEJEDA_ROSSWOG: `tejeda_rosswog_periapsis_state`, a = 0)."""
     from treesph.gravity import kerr
+
+    model = kerr.KERR if model is None else model
 
     def geodesic_drift(pos, mom, a, dt):
         return kerr.geodesic_drift(pos, mom, a, dt, model=model)

@@ -131,11 +131,8 @@ def export_swift(path, out=None):
                         what = (f"SWIFT's smoothing length: the kernel's support over gamma_K = {gamma_k:.6f} "
                                 f"({kernel}, {dim}D; Dehnen & Aly 2012)")
                     attrs, h_exp = _swift_attributes(name, dim, code_units, comoving, a, what)
-                    if attrs is None and name != "ParticleIDs" and name not in ("BH_Spin", "BH_SpinAxis",
-                                                                                "AccretedParticles"):
+                    if attrs is None:      # unknown to the unit table, or a comoving code value
                         continue
-                    if attrs is None:             # a plain number: dimensionless attributes
-                        attrs, h_exp = _swift_attributes("ParticleIDs", dim, code_units, False, 1.0, what)
                     data = np.asarray(values)
                     if data.dtype.kind == "f":
                         data = data * h ** h_exp

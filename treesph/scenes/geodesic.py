@@ -59,14 +59,14 @@ def build(scene):
         x, mom = tejeda_rosswog_periapsis_state(ic["p"], ic["eccentricity"])
         i = np.radians(ic["inclination_deg"])          # the orbit's plane tilted about the periapsis line
         mom = np.array([0.0, mom[1] * np.cos(i), mom[1] * np.sin(i)])
-        # the energy of the Schwarzschild geodesic of the same shape, E^2 = 1 + 2 H (H at periapsis)
-        r, L = x[0], x[0] * np.hypot(mom[1], mom[2])
-        E = float(np.sqrt(1.0 + 2.0 * (0.5 * (1.0 - 2.0 / r) * L * L / (r * r) - 1.0 / r)))
         Lz, Q = float(x[0] * mom[1]), float((x[0] * mom[2]) ** 2)
     else:
         x, mom, (E, Lz, Q) = periapsis_state(ic["p"], ic["eccentricity"], ic["inclination_deg"], hole.spin)
     v = coordinate_velocity(x[None], mom[None], hole.spin, model=hole.flow_model)
     pos, vel = hole.from_hole(x[None], v)
+    if scene["external"]["kind"] == "tejeda_rosswog":
+        # the energy of the Schwarzschild geodesic of the same shape, E^2 = 1 + 2 H
+        E = float(np.sqrt(1.0 + 2.0 * hole.specific_energy(pos, vel)[0] / hole.c ** 2))
     p = ParticleSet(1, 3)
     p.ptype[:] = DARK_MATTER
     p.pos[:] = pos

@@ -80,9 +80,9 @@ def check(scene):
         if ic["start_distance"] * r_t > apo:
             raise SceneError(f"initial_conditions.start_distance = {ic['start_distance']} r_t lies beyond the "
                              f"orbit's apocentre ({apo / r_t:.3g} r_t)")
-    if ext["kind"] == "tejeda_rosswog" and ic["inclination_deg"] != 0.0:
+    if ext["kind"] != "kerr" and ic["inclination_deg"] != 0.0:
         raise SceneError(f"initial_conditions.inclination_deg = {ic['inclination_deg']} is measured from a spinning "
-                         "hole's equator; the Tejeda-Rosswog hole does not spin: it needs external.kind = 'kerr'")
+                         f"hole's equator; a {ext['kind']!r} hole does not spin: it needs external.kind = 'kerr'")
     if ext["kind"] in RELATIVISTIC:
         from treesph.gravity.external import make_external
 
@@ -96,9 +96,6 @@ def check(scene):
         except ValueError as exc:
             raise SceneError(f"initial_conditions.beta = {ic['beta']}, inclination_deg = {ic['inclination_deg']}: "
                              f"{exc}") from None
-    elif ic["inclination_deg"] != 0.0:
-        raise SceneError(f"initial_conditions.inclination_deg = {ic['inclination_deg']} is measured from a spinning "
-                         f"hole's equator: it needs external.kind = 'kerr', got {ext['kind']!r}")
     star.resolve_softening(scene, ic["polytropic_index"], ic["star_mass"], ic["star_radius"], ic["n_particles"])
 
 
