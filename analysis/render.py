@@ -6,7 +6,7 @@
     python analysis/render.py --examples             # the example images only
 
 Cost: a 3D box of N particles (a jittered lattice, h = 1.2 spacings, M4: each kernel about 25
-pixels across at 1024^2), projected at 1024^2 on one core: the pixel integration alone (median of
+pixels in radius at 1024^2 for 10^6, drawn on the pyramid's first coarser level), projected at 1024^2 on one core: the pixel integration alone (median of
 3), and the whole `treesph render` command on the snapshot (whole process: start-up, reading,
 the PNG).  yt's ProjectionPlot of the same snapshot, the same pixels, side by side in the same run.
 
@@ -186,9 +186,11 @@ def main():
 `treesph render SNAPSHOT` draws an SPH column-density projection (or, with `--slice`, a slice) of a
 snapshot's gas; `treesph movie DIR` every snapshot of a run.  Each particle's kernel is integrated
 over every pixel it covers (from a table of the kernel's cumulative integral) when it is under 16
-pixels in radius (32 in a 2D run), and sampled at the pixel centres and scaled by its analytic
-integral when it is larger: the image holds the particles' mass to round-off in the first case, to
-under 1e-6 in the second (at most 6.2e-7 per kernel, measured over radii and sub-pixel offsets); see
+pixels in radius (32 in a 2D run).  A larger one is sampled at pixel centres on the coarsest level
+of a pyramid of images where it is still 8 pixels in radius (16 in 2D), and the levels are
+interpolated onto the image (cubic, mass-keeping).  The image holds the particles' mass to
+round-off when every kernel is under 16 pixels or on a coarser level, to under 1e-6 otherwise
+(at most 6.2e-7 per kernel sampled on the image's own pixels); see
 [Snapshots](../snapshots.md#pictures).
 """, sections=sections)
 

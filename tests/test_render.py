@@ -80,6 +80,51 @@ def test_a_2d_kernel_needs_the_higher_threshold():
     assert worst > 1e-6
 
 
+@pytest.mark.parametrize("kernel, dim", [("m4", 3), ("wendland_c2", 3), ("m6", 2), ("wendland_c2", 2)])
+def test_a_kernel_drawn_on_a_coarser_level_keeps_its_weight(kernel, dim):
+    """Kernels from the sampling threshold to four times it, at sub-pixel offsets, in a 320^2 image:
+    on a coarser level of the pyramid (where one may be only half the threshold in radius, its
+    lattice sum off by up to 4e-5) the residual goes to the centre pixel and the prolongation keeps
+    the mass, so each deposits its weight to round-off.  And each image is the one sampled on the
+    image's own pixels (max_level = 0) to within the prolongation's error: measured at most 3.4e-3
+    (M4), 7.4e-3 (Wendland C2, whose centre is only C2) of the peak, at the peak."""
+    exact_below = EXACT_BELOW[dim]
+    tables = cumulative_table(kernel, dim), radial_table(kernel, dim)
+    worst_mass = worst_pixel = 0.0
+    smallest_difference = np.inf
+    for radius in np.arange(exact_below, 4 * exact_below + 0.1, exact_below / 4):
+        for offset in np.linspace(0.0, 1.0, 5):
+            args = (np.array([160.3 + offset]), np.array([159.9 + offset / 3]), np.array([radius]), np.array([1.0]),
+                    *tables, 0.0, 0.0, 1.0)
+            pyramid, whole = np.zeros((320, 320)), np.zeros((320, 320))
+            pixels.deposit(*args, pyramid, exact_below)
+            pixels.deposit(*args, whole, exact_below, 0)
+            worst_mass = max(worst_mass, abs(pyramid.sum() - 1.0))
+            worst_pixel = max(worst_pixel, np.abs(pyramid - whole).max() / whole.max())
+            smallest_difference = min(smallest_difference, np.abs(pyramid - whole).max() / whole.max())
+    assert worst_mass < 1e-12
+    assert worst_pixel < 1e-2
+    assert smallest_difference > 1e-9        # every one of them was drawn on a coarser level
+
+
+def test_a_crowd_drawn_on_the_pyramid_is_the_crowd_sampled_whole(rng):
+    """400 kernels 16 to 128 pixels in radius, many cut by the image's edges, on a 512^2 image: the
+    pyramid against sampling every kernel on the image's pixels.  Where kernels overlap the
+    prolongation's error (fourth order in the coarse pixel over the image's own scale) is smaller
+    than an isolated peak's: measured median 2.3e-4, at most 2.1e-3 of the peak (M4)."""
+    n = 400
+    x, y = rng.uniform(0.0, 512.0, n), rng.uniform(0.0, 512.0, n)
+    radius, mass = rng.uniform(16.0, 128.0, n), rng.uniform(0.5, 1.5, n)
+    tables = cumulative_table("m4", 3), radial_table("m4", 3)
+    pyramid, whole = np.zeros((512, 512)), np.zeros((512, 512))
+    pixels.deposit(x, y, radius, mass, *tables, 0.0, 0.0, 1.0, pyramid)
+    pixels.deposit(x, y, radius, mass, *tables, 0.0, 0.0, 1.0, whole, 16.0, 0)
+    assert np.median(np.abs(pyramid / whole - 1.0)) < 5e-4
+    assert np.abs(pyramid - whole).max() < 4e-3 * whole.max()
+    # the mass inside the image: the same to the kernels' cut shares
+    assert pyramid.sum() == pytest.approx(whole.sum(), rel=1e-4)
+
+
 def test_a_sampled_kernel_is_its_profile_at_every_pixel_centre():
     """One kernel 20.3 pixels in radius at an arbitrary sub-pixel position: every pixel of the image
     (the support circle's chords and the pixels around them) is the radial table at that pixel's

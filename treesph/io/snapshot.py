@@ -33,6 +33,7 @@ leaves a truncated snapshot behind.
 import json
 import os
 import pathlib
+from collections.abc import Mapping
 
 import h5py
 import numpy as np
@@ -331,6 +332,34 @@ def _durable_replace(tmp, path):
         os.close(fd)
 
 
+
+class _Columns(Mapping):
+    """A particle type's datasets, the whole set across parts, each read from the files when it is
+    first asked for (numpy, code units)."""
+
+    def __init__(self, snapshot, kind):
+        self._snapshot, self._kind, self._read = snapshot, kind, {}
+
+    @property
+    def complete(self):
+        return len(self._read) == len(self._snapshot.datasets[self._kind])
+
+    def __getitem__(self, name):
+        if name not in self._read:
+            if name not in self._snapshot.datasets[self._kind]:
+                raise KeyError(name)
+            rows = sum(self._snapshot._rows[self._kind])
+            self._read.update(self._snapshot._read_rows(self._kind, 0, rows, [name]))
+            if name not in self._read:                # no rows at all, as before: no dataset
+                raise KeyError(name)
+        return self._read[name]
+
+    def __iter__(self):
+        return iter(self._snapshot.datasets[self._kind])
+
+    def __len__(self):
+        return len(self._snapshot.datasets[self._kind])
+
 class Snapshot:
     """A snapshot read back (one file or every part of a multi-file set): `.header`, `.scene`,
     `.units` (the run's code units as astropy Quantities in cgs), `.time`, the gas fields, dark
@@ -406,29 +435,31 @@ class Snapshot:
                 self.field_units[name] = unit
         self.time = self.header["Time"] * T
 
-    def _read_rows(self, kind, start, stop):
-        """Every dataset of particle type `kind`, rows [start, stop) of the whole set (across parts),
-        read from the files (only the parts and rows asked for)."""
-        out = {name: [] for name in self.datasets[kind]}
+    def _read_rows(self, kind, start, stop, names=None):
+        """The datasets `names` (default: every one) of particle type `kind`, rows [start, stop) of
+        the whole set (across parts), read from the files (only the parts and rows asked for)."""
+        names = self.datasets[kind] if names is None else names
+        out = {name: [] for name in names}
         first = 0
         for part, count in zip(self.parts, self._rows[kind]):
             a, b = max(start, first), min(stop, first + count)
             if a < b:
                 with h5py.File(part, "r") as f:
                     group = f[f"PartType{kind}"]
-                    for name in self.datasets[kind]:
+                    for name in names:
                         out[name].append(group[name][a - first:b - first])
             first += count
         return {name: np.concatenate(chunks) for name, chunks in out.items() if chunks}
 
     def _whole(self, kind):
         if kind not in self._loaded:
-            self._loaded[kind] = self._read_rows(kind, 0, sum(self._rows[kind]))
+            self._loaded[kind] = _Columns(self, kind)
         return self._loaded[kind]
 
     @property
     def raw(self):
-        """Gas datasets (numpy, code units), the whole set (read on first use)."""
+        """Gas datasets (numpy, code units), the whole set; each dataset is read on first use (a
+        picture of 10^6 particles needs three of its twenty)."""
         return self._whole(0)
 
     @property
@@ -470,7 +501,7 @@ class Snapshot:
             if count == 0:
                 continue
             rows = slice(count * rank // size, count * (rank + 1) // size)
-            if kind in self._loaded:      # read whole already: slice it, do not read again
+            if kind in self._loaded and self._loaded[kind].complete:   # read whole already: slice it
                 columns = {name: values[rows] for name, values in self._loaded[kind].items()}
             else:
                 columns = self._read_rows(kind, rows.start, rows.stop)

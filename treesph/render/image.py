@@ -19,12 +19,13 @@ from treesph.hydro.sph import support_factor
 from treesph.render import pixels
 from treesph.render.tables import cumulative_table, radial_table
 
-#: kernels at least this many pixels in radius are sampled at the pixel centres and scaled by their
-#: analytic integral (`pixels.deposit`), smaller ones integrated over each pixel from the cumulative
-#: table.  The pixel-centre sum errs by at most 6.2e-7 of a kernel's mass in a 3D run's projection
-#: from 16 pixels (any kernel, any sub-pixel offset; the radial table's kinks set that floor); a 2D
-#: run's kernel, not smoothed by a projection, errs by up to 3.2e-6 at 16-24 pixels and 6.1e-7 from
-#: 32 (tests/test_render.py scans both)
+#: kernels at least this many pixels in radius are sampled at pixel centres (`pixels.deposit`:
+#: on the coarsest level of its pyramid where they keep half this radius), smaller ones integrated
+#: over each pixel from the cumulative table.  On the image's own pixels the pixel-centre sum errs
+#: by at most 6.2e-7 of a kernel's mass in a 3D run's projection from 16 pixels (any kernel, any
+#: sub-pixel offset; the radial table's kinks set that floor); a 2D run's kernel, not smoothed by a
+#: projection, errs by up to 3.2e-6 at 16-24 pixels and 6.1e-7 from 32 (tests/test_render.py scans
+#: both); on a coarser level the residual is put back at the kernel's centre
 EXACT_BELOW = {2: 32.0, 3: 16.0}
 
 QUANTITIES = ("density", "temperature", "velocity")
@@ -150,12 +151,15 @@ def make_image(snapshot, quantity="density", projection="z", slice_at=None, regi
         if np.isfinite(period):
             depth = np.ascontiguousarray(slice_at + np.mod(depth - slice_at + 0.5 * period, period) - 0.5 * period)
 
+    # the cumulative table (half a second to build) only when some kernel is small enough to read it
+    small = len(support) and support.min() < EXACT_BELOW[dim] * pixel
+    table = cumulative_table(kernel, dim) if small else np.zeros((2, 2))
+
     def deposit(weight):
         image = np.zeros((ny, int(pixels_x)))
         if slice_at is None or dim == 2:
-            pixels.deposit(x, y, support, np.ascontiguousarray(weight, dtype=np.float64),
-                           cumulative_table(kernel, dim), radial_table(kernel, dim), left, bottom, pixel, image,
-                           EXACT_BELOW[dim])
+            pixels.deposit(x, y, support, np.ascontiguousarray(weight, dtype=np.float64), table,
+                           radial_table(kernel, dim), left, bottom, pixel, image, EXACT_BELOW[dim])
         else:
             h = support / support_factor(kernel)
             pixels.sample_slice(x, y, depth, np.ascontiguousarray(h),

@@ -7,10 +7,11 @@ taken from a table of the kernel's cumulative integral I(X, Y) = int_{-1}^{X} in
 corners bilinear in the table.  The shares of a particle's pixels telescope to I at the corners
 of its whole footprint, so a particle inside the image deposits its weight exactly, to round-off,
 however small it is against a pixel (no particle falls between pixel centres).  A kernel many
-pixels across (16 or more in radius for a projection, 32 in a 2D run) is sampled at the pixel
-centres instead (its share varies little over a pixel), scaled by the analytic integral: its mass
-is then right to under 1e-6.  F is the kernel's line-of-sight integral for a projection of
-a 3D run and the 2D kernel itself for a 2D run.
+pixels across (16 or more in radius for a projection, 32 in a 2D run) is sampled at pixel centres
+instead (its share varies little over a pixel), scaled by the analytic integral, on the coarsest
+level of a pyramid of images (pixels 2^L times larger) where it keeps half that radius; the levels
+are interpolated onto the image (row.h's prolong, cubic and mass-keeping).  F is the kernel's
+line-of-sight integral for a projection of a 3D run and the 2D kernel itself for a 2D run.
 
 Slices sample the 3D kernel at the pixel centres (the SPH interpolant there).
 """
@@ -20,6 +21,12 @@ from libc.math cimport floor, sqrt
 from libc.stdlib cimport free, malloc, realloc
 
 from treesph.hydro.kernels cimport kernel_f, kernel_norm, kernel_support
+
+
+cdef extern from "row.h" nogil:
+    double sample_row(double* row, const double* value, const double* slope, int m, long a0, long a1,
+                      double x0, double step, double dy2, double scale)
+    void prolong(double* fine, long ny_f, long nx_f, const double* coarse, long ny_c, long nx_c, double* line)
 
 
 cdef inline double clamp_unit(double v) noexcept nogil:
@@ -53,19 +60,7 @@ cdef inline int grow(double** buffer, Py_ssize_t* capacity, Py_ssize_t need) noe
 
 
 # the helpers take raw pointers: a memoryview passed to a function costs an atomic reference
-# count per call, more than the lookup itself
-cdef inline double radial(const double* profile, Py_ssize_t m, double s2) noexcept nogil:
-    """F at s^2 (support radii squared), linear in the (m + 1)-entry table of F(s^2); 0 outside."""
-    cdef double f
-    cdef Py_ssize_t i
-    if s2 >= 1.0:
-        return 0.0
-    f = s2 * m
-    i = <Py_ssize_t>f
-    f -= i
-    return (1.0 - f) * profile[i] + f * profile[i + 1]
-
-
+# count per call, more than the work itself
 cdef inline bint chord(double x, double dy, double H, double left, double pixel, Py_ssize_t* a0,
                        Py_ssize_t* a1) noexcept nogil:
     """The pixel columns a0..a1 (a margin of one each side) whose centres may lie inside the
@@ -81,20 +76,29 @@ cdef inline bint chord(double x, double dy, double H, double left, double pixel,
 
 def deposit(const double[::1] x, const double[::1] y, const double[::1] support, const double[::1] weight,
             const double[:, ::1] table, const double[::1] profile, double left, double bottom, double pixel,
-            double[:, ::1] image, double exact_below=16.0):
+            double[:, ::1] image, double exact_below=16.0, int max_level=-1):
     """Add each particle's weight times its share of every pixel, divided by the pixel's area, to
     image (ny, nx) whose pixel (0, 0) has its lower-left corner at (left, bottom).  Particles
     outside deposit what of them falls inside; support > 0 required.
 
     A kernel under `exact_below` pixels in radius is integrated over each pixel from the cumulative
-    `table`, exactly; a larger one is sampled at its pixel centres from the radial `profile`
-    (F(s^2)), one cached lookup per pixel instead of four scattered ones, and deposits its weight to
-    under 1e-6 (see below).  The midpoint rule errs per pixel by ~ (pixel / H)^2 F'' / 24 F there,
-    under 1e-3."""
+    `table`, exactly.  A larger one is sampled at pixel centres from the radial `profile` (F(s^2)),
+    on the coarsest of a pyramid of images (pixels 2^L times larger) where it is still at least
+    exact_below / 2 pixels in radius, so that no kernel costs more than about pi exact_below^2
+    samples however large it is; the levels are then added to the image by a cubic prolongation
+    (row.h, which keeps the mass).  Up to `max_level` levels (-1: as many as keep 64 pixels across the
+    image's narrower side; 0: every kernel sampled on the image itself).
+
+    Mass: on the image itself a sampled kernel deposits its weight to under 1e-6 (the lattice sum
+    against the analytic integral, below); on a coarser level, where it may be only 8 pixels in
+    radius (7e-6), the lattice sum's residual is added at the kernel's centre pixel, so its weight is
+    kept to round-off (a kernel cut by the level's edge keeps the analytic share).  Per pixel: the
+    midpoint rule errs by ~ (pixel / H)^2 F'' / 24 F; the prolongation is of fourth order in the
+    coarse pixel over the image's own scale: at most 3.4e-3 of an isolated M4 kernel's peak at 8
+    coarse pixels in radius, a median 2e-4 where kernels overlap (tests/test_render.py)."""
     cdef Py_ssize_t n = x.shape[0], ny = image.shape[0], nx = image.shape[1]
     cdef Py_ssize_t p, a, b, ia0, ia1, ib0, ib1, wa, wb, ja0, jb0
     cdef double H, inv_H, w, dx, dy, scale
-    cdef double* row
     cdef const double* table_data = &table[0, 0]
     cdef Py_ssize_t table_m = table.shape[0] - 1
     cdef const double* profile_data = &profile[0]
@@ -113,10 +117,55 @@ def deposit(const double[::1] x, const double[::1] y, const double[::1] support,
     cdef const double* row1
     cdef double gx, gy
     cdef Py_ssize_t a0, a1
-    if corners == NULL or index == NULL:
+    # the profile's slope per cell, for the branch-free row loop (row.h); 0 at the last entry, as
+    # the profile is, so that a pixel clamped there adds nothing
+    cdef double* slope = <double*>malloc((profile_m + 1) * sizeof(double))
+    if corners == NULL or index == NULL or slope == NULL:
         free(corners)
         free(index)
+        free(slope)
         raise MemoryError("deposit: no memory for the corner buffer")
+    if profile[profile_m] != 0.0:
+        free(corners)
+        free(index)
+        free(slope)
+        raise ValueError("deposit: the radial profile must vanish at the support's edge (its last entry)")
+    for k in range(profile_m):
+        slope[k] = profile[k + 1] - profile[k]
+    slope[profile_m] = 0.0
+
+    # the pyramid: level L has pixels 2^L times larger and a margin of two of its pixels around the
+    # level below (so that the interpolation onto it needs no edge rule: row.h's prolong)
+    cdef double largest = 0.0
+    for p in range(n):
+        if support[p] > largest:
+            largest = support[p]
+    cdef int levels = 0
+    cdef Py_ssize_t narrow = nx if nx < ny else ny
+    while ((max_level < 0 or levels < max_level) and largest >= exact_below * pixel * (1 << levels)
+           and narrow >= 64 * (1 << (levels + 1)) and levels < 30):
+        levels += 1
+    pyramid = [image]
+    for k in range(levels):
+        pyramid.append(np.zeros(((pyramid[k].shape[0] + 1) // 2 + 4, (pyramid[k].shape[1] + 1) // 2 + 4)))
+    cdef double* level_data[31]
+    cdef Py_ssize_t level_nx[31]
+    cdef Py_ssize_t level_ny[31]
+    cdef double level_left[31]
+    cdef double level_bottom[31]
+    cdef double[:, ::1] level_view
+    for k in range(levels + 1):
+        level_view = pyramid[k]
+        level_data[k] = &level_view[0, 0]
+        level_ny[k] = level_view.shape[0]
+        level_nx[k] = level_view.shape[1]
+        level_left[k] = left if k == 0 else level_left[k - 1] - 2.0 * pixel * (1 << k)
+        level_bottom[k] = bottom if k == 0 else level_bottom[k - 1] - 2.0 * pixel * (1 << k)
+    cdef int level
+    cdef double level_pixel, lattice_sum, residual, lx, ly
+    cdef Py_ssize_t cx, cy, lnx, lny
+    cdef double* level_image
+    cdef double* line = NULL
     try:
         with nogil:
             for p in range(n):
@@ -128,7 +177,9 @@ def deposit(const double[::1] x, const double[::1] y, const double[::1] support,
                 ia1 = <Py_ssize_t>floor((x[p] + H - left) / pixel)
                 jb0 = <Py_ssize_t>floor((y[p] - H - bottom) / pixel)
                 ib1 = <Py_ssize_t>floor((y[p] + H - bottom) / pixel)
-                if ia1 < 0 or ib1 < 0 or ja0 >= nx or jb0 >= ny:
+                # (a sampled kernel may also reach the image through a coarse level's margin, two
+                # of its pixels, under H wide, beyond the image: it is tested on its level)
+                if (ia1 < 0 or ib1 < 0 or ja0 >= nx or jb0 >= ny) and (levels == 0 or H < exact_below * pixel):
                     continue
                 # the part of the footprint inside the image
                 ia0 = ja0 if ja0 > 0 else 0
@@ -175,29 +226,69 @@ def deposit(const double[::1] x, const double[::1] y, const double[::1] support,
                                                             - corners[b * wa + a + 1] + corners[b * wa + a])
                 else:
                     # a kernel many pixels across: sampled at the pixel centres inside its support
-                    # circle, in one pass.  The midpoint sum of F over the pixel lattice equals the
+                    # circle, in one pass, on the coarsest level where it is >= exact_below / 2
+                    # pixels in radius.  The midpoint sum of F over the pixel lattice equals the
                     # integral, (H / pixel)^2 in the profile's units, up to F's Fourier transform at
                     # the lattice's wavenumbers (Poisson summation) and the table's kinks: measured
                     # at most 6.2e-7 of the weight for a projection from 16 pixels in radius, 6.1e-7
                     # for a 2D kernel from 32 (treesph.render.image.EXACT_BELOW; the test scans radii
                     # and sub-pixel offsets), so the scale is analytic: no second pass or footprint
                     # buffer, whose normalisation cost a third of the time
-                    scale = w * pixel * pixel * inv_H * inv_H
+                    level = 0
+                    while level < levels and H >= exact_below * pixel * (1 << level):
+                        level += 1
+                    level_pixel = pixel * (1 << level)
+                    level_image = level_data[level]
+                    lnx = level_nx[level]
+                    lny = level_ny[level]
+                    lx = level_left[level]
+                    ly = level_bottom[level]
+                    ja0 = <Py_ssize_t>floor((x[p] - H - lx) / level_pixel)
+                    ia1 = <Py_ssize_t>floor((x[p] + H - lx) / level_pixel)
+                    jb0 = <Py_ssize_t>floor((y[p] - H - ly) / level_pixel)
+                    ib1 = <Py_ssize_t>floor((y[p] + H - ly) / level_pixel)
+                    ia0 = ja0 if ja0 > 0 else 0
+                    ib0 = jb0 if jb0 > 0 else 0
+                    if ia1 >= lnx:
+                        ia1 = lnx - 1
+                    if ib1 >= lny:
+                        ib1 = lny - 1
+                    # the value added per sample is weight F / H^2 (a density per area), whatever
+                    # the level's pixel
+                    scale = weight[p] * inv_H * inv_H
+                    lattice_sum = 0.0
                     for b in range(ib0, ib1 + 1):
-                        dy = (bottom + (b + 0.5) * pixel - y[p]) * inv_H
-                        if chord(x[p], dy, H, left, pixel, &a0, &a1):
+                        dy = (ly + (b + 0.5) * level_pixel - y[p]) * inv_H
+                        if chord(x[p], dy, H, lx, level_pixel, &a0, &a1):
                             continue
                         if a0 < ia0:
                             a0 = ia0
                         if a1 > ia1:
                             a1 = ia1
-                        row = &image[b, 0]
-                        for a in range(a0, a1 + 1):
-                            dx = (left + (a + 0.5) * pixel - x[p]) * inv_H
-                            row[a] += scale * radial(profile_data, profile_m, dx * dx + dy * dy)
+                        lattice_sum += sample_row(level_image + b * lnx, profile_data, slope, <int>profile_m,
+                                                  a0, a1, (lx + 0.5 * level_pixel - x[p]) * inv_H,
+                                                  level_pixel * inv_H, dy * dy, scale)
+                    # on a coarser level (8 pixels in radius and up, 7e-6) the residual of the
+                    # lattice sum goes to the centre pixel, when the whole kernel is on the level
+                    if level > 0 and ja0 >= 0 and jb0 >= 0 and ia1 < lnx - 1 and ib1 < lny - 1:
+                        residual = weight[p] - scale * lattice_sum * level_pixel * level_pixel
+                        cx = <Py_ssize_t>floor((x[p] - lx) / level_pixel)
+                        cy = <Py_ssize_t>floor((y[p] - ly) / level_pixel)
+                        level_image[cy * lnx + cx] += residual / (level_pixel * level_pixel)
+            # the levels into the image, coarsest first
+            if levels > 0:
+                line = <double*>malloc(level_nx[1] * sizeof(double))
+                if line == NULL:
+                    with gil:
+                        raise MemoryError("deposit: no memory for the prolongation")
+                for level in range(levels, 0, -1):
+                    prolong(level_data[level - 1], level_ny[level - 1], level_nx[level - 1], level_data[level],
+                            level_ny[level], level_nx[level], line)
     finally:
         free(corners)
         free(index)
+        free(slope)
+        free(line)
 
 
 def sample_slice(const double[::1] x, const double[::1] y, const double[::1] z, const double[::1] h,
