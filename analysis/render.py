@@ -76,7 +76,12 @@ def bench(n, pixels=1024):
         deposit_module.deposit(x, y, support, mass, *tables, 0.0, 0.0, 1.0 / pixels, image)
         times.append(time.perf_counter() - start)
     t_deposit = float(np.median(times))
-    mine = make_image(snap, "density", "z", pixels_x=pixels)
+    times = []
+    for _ in range(3):
+        start = time.perf_counter()
+        mine = make_image(snap, "density", "z", pixels_x=pixels)
+        times.append(time.perf_counter() - start)
+    t_image = float(np.median(times))
     command = [sys.executable, "-m", "treesph", "render", str(path), "--pixels", str(pixels), "--out",
                str(OUT / "box.png")]
     start = time.perf_counter()
@@ -89,7 +94,8 @@ def bench(n, pixels=1024):
     t_yt = time.perf_counter() - start
     difference = np.abs(theirs / mine.values - 1.0)
     total = float(mass.sum())
-    return {"n": len(mass), "pixels": f"{pixels}²", "deposit": t_deposit, "command": t_command, "yt": t_yt,
+    return {"n": len(mass), "pixels": f"{pixels}²", "deposit": t_deposit, "image": t_image, "command": t_command,
+            "yt": t_yt,
             "rate": len(mass) / t_deposit, "mass_mine": mine.values.sum() / pixels ** 2 / total - 1.0,
             "mass_yt": theirs.sum() / pixels ** 2 / total - 1.0, "median": float(np.median(difference)),
             "p99": float(np.percentile(difference, 99)), "max": float(difference.max())}
@@ -167,14 +173,17 @@ def main():
             print(row, flush=True)
         sections["Cost and agreement with yt"] = (
             "One core; a periodic box of jittered-lattice particles (M4, h = 1.2 spacings), column density "
-            "along z.  *deposit*: the pixel integration (median of 3); *treesph render*: the whole command "
-            "(whole process: start-up, reading the snapshot, the PNG); *yt*: `yt.load` + `ProjectionPlot` of "
+            "along z.  *deposit*: the pixel integration (median of 3); *image*: the rendering, "
+            "`treesph.render.image.make_image` on the loaded snapshot (the periodic images of the kernels that "
+            "cross the box's faces included; median of 3); *treesph render*: the whole command "
+            "(whole process: Python's start-up and imports, reading the snapshot, the rendering, the PNG); "
+            "*yt*: `yt.load` + `ProjectionPlot` of "
             "the same snapshot at the same pixels (once).  Mass: the image's total against the particles'.  "
             "|yt / treesph − 1| over all pixels.\n\n" + table(rows, [
-                "n", "pixels", ("deposit", "deposit [s]"), ("rate", "particles/s"),
+                "n", "pixels", ("deposit", "deposit [s]"), ("rate", "particles/s"), ("image", "image [s]"),
                 ("command", "treesph render [s]"), ("yt", "yt [s]"), ("mass_mine", "mass: treesph − 1"),
                 ("mass_yt", "mass: yt − 1"), ("median", "median |Δ|"), ("p99", "99th pct |Δ|"),
-                ("max", "max |Δ|")], {"deposit": ".2f", "command": ".1f", "yt": ".1f", "rate": ".3g",
+                ("max", "max |Δ|")], {"deposit": ".2f", "image": ".2f", "command": ".1f", "yt": ".1f", "rate": ".3g",
                                       "mass_mine": ".1e", "mass_yt": ".1e", "median": ".1e", "p99": ".1e",
                                       "max": ".1e"}))
     if args.examples or both:
@@ -188,9 +197,10 @@ snapshot's gas; `treesph movie DIR` every snapshot of a run.  Each particle's ke
 over every pixel it covers (from a table of the kernel's cumulative integral) when it is under 16
 pixels in radius (32 in a 2D run).  A larger one is sampled at pixel centres on the coarsest level
 of a pyramid of images where it is still 8 pixels in radius (16 in 2D), and the levels are
-interpolated onto the image (cubic, mass-keeping).  The image holds the particles' mass to
-round-off when every kernel is under 16 pixels or on a coarser level, to under 1e-6 otherwise
-(at most 6.2e-7 per kernel sampled on the image's own pixels); see
+interpolated onto the image (cubic, mass-keeping).  A kernel inside the image deposits its mass
+to round-off when it is under 16 pixels or drawn on a coarser level, to under 1e-6 when it is
+sampled on the image's own pixels (at most 6.2e-7); a periodic box's image holds the box's mass to
+3e-8 (below: the kernels cut by the faces are interpolated near the edge); see
 [Snapshots](../snapshots.md#pictures).
 """, sections=sections)
 

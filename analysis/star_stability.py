@@ -2,6 +2,7 @@
 
     python analysis/star_stability.py OUTDIR [--out analysis/out]   # after treesph run runs/star_stability.toml
     python analysis/star_stability.py --study [--n 1000 4000] [--kernels wendland_c4 wendland_c2]
+    python analysis/star_stability.py --centre [--n 500 2000 20000] --docs   # the central temperature
 
 For one run (a scene with initial_conditions.relaxed = true): against time, the
 central density (mean SPH density of the inner 5% of the mass,
@@ -182,6 +183,43 @@ def pairing(ns, out):
     return results
 
 
+def centre(ns, out, cache=None):
+    """The main job's star (runs/tde.toml, its own relaxation) at each N: the hottest particle's
+    temperature at t = 0 against the polytrope's central temperature, exact and as the central
+    particle's kernel sees it (Polytrope.kernel_averaged_density), and the centre's support."""
+    from astropy import constants, units as u
+
+    from treesph.exact.lane_emden import Polytrope
+    from treesph.hydro.sph import support_factor
+    from treesph.simulation import Simulation
+
+    cache = str(cache or out / "stars")
+    rows = []
+    for n in ns:
+        start = time.perf_counter()
+        run = out / f"centre_{n}"
+        sim = Simulation.from_scene(ROOT / "runs" / "tde.toml", quiet=True, run={"output_dir": str(run)},
+                                    sets=[f"initial_conditions.n_particles={n}", f"initial_conditions.star_cache={cache}",
+                                          "run.end_time=0.1", "run.output_interval=0.1"])
+        sim.run()
+        wall = time.perf_counter() - start
+        scene, snap = sim.scene, load(run / "snapshot_0000.hdf5")
+        ic, hydro = scene["initial_conditions"], scene["hydro"]
+        star = Polytrope(ic["polytropic_index"], ic["star_mass"], ic["star_radius"])
+        velocity = snap.units["velocity"].to(u.cm / u.s).value
+        # T = mu m_p P / (rho k_B): the polytrope's, in K, from astropy's constants
+        to_kelvin = hydro["mean_molecular_weight"] * constants.m_p.cgs.value * velocity ** 2 / constants.k_B.cgs.value
+        temperature, h = snap.raw["Temperature"], snap.raw["SmoothingLength"]
+        hottest = int(np.argmax(temperature))
+        exact = to_kelvin * star.K * star.rho_c ** (star.gamma - 1.0)
+        seen = to_kelvin * star.K * star.kernel_averaged_density(hydro["kernel"], h[hottest]) ** (star.gamma - 1.0)
+        rows.append({"n": n, "T": float(temperature[hottest]), "exact": exact, "vs_exact": temperature[hottest] / exact - 1.0,
+                     "vs_seen": temperature[hottest] / seen - 1.0,
+                     "support": support_factor(hydro["kernel"]) * h[hottest] / ic["star_radius"], "wall": wall})
+        print(rows[-1], flush=True)
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("outdir", nargs="?")
@@ -201,9 +239,32 @@ def main():
     ap.add_argument("--starts", action="store_true",
                     help="each start (glass, lattice, random) against Lane-Emden before relaxation (--n, default 2000 "
                          "20000 100000; first kernel of --kernels, default wendland_c2)")
+    ap.add_argument("--centre", action="store_true",
+                    help="the main job's star at t = 0: its central temperature against the polytrope's (--n, default "
+                         "500 2000 20000)")
+    ap.add_argument("--cache", help="--centre: the star cache (default OUT/stars)")
     args = ap.parse_args()
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.centre:
+        rows = centre(args.n if args.n != [1000, 4000] else [500, 2000, 20000], out, args.cache)
+        if args.docs:
+            from report import table, write_page
+
+            write_page("stars", "Polytropic stars", STARS_INTRO, {"The centre at t = 0": (
+                "The README's main job (`runs/tde.toml`: n = 1.5, μ = 0.62, Wendland C2, its own relaxation from "
+                "the glass) at each N: the hottest particle's temperature at t = 0 against the polytrope's central "
+                "temperature, exact and as the central particle's kernel sees it (the Lane–Emden density averaged "
+                "over that kernel, `Polytrope.kernel_averaged_density`), and the kernel's support at the centre.  "
+                "What separates the SPH star's centre from the exact one is the kernel's averaging of the "
+                "density, which falls as h²; the relaxed star matches the averaged profile.  Wall time: the "
+                "relaxation and the first step.\n\n"
+                + table(rows, [("n", "N"), ("T", "T_hottest [K]"), ("exact", "T_c exact [K]"),
+                               ("vs_exact", "against exact"), ("vs_seen", "against the kernel's view"),
+                               ("support", "support / R"), ("wall", "wall [s]")],
+                        {"T": ".4g", "exact": ".4g", "vs_exact": "+.2%", "vs_seen": "+.2%", "support": ".3f",
+                         "wall": ".0f"}))})
+        return
     if args.pairing:
         rows = pairing(args.n if args.n != [1000, 4000] else [500, 2000], out)
         if args.docs:

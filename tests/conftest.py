@@ -1,5 +1,10 @@
+import os
+import pathlib
+
 import numpy as np
 import pytest
+
+RUNS = pathlib.Path(__file__).resolve().parents[1] / "runs"
 
 
 def plummer(n, rng, scale=1.0):
@@ -16,12 +21,57 @@ def rng():
     return np.random.default_rng(12345)
 
 
+def _shared_directory(tmp_path_factory, name):
+    """A directory shared by every pytest-xdist worker of this run (their base temporary directories'
+    parent), or the run's own when there are no workers."""
+    base = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        base = base.parent
+    path = base / name
+    path.mkdir(exist_ok=True)
+    return path
+
+
 @pytest.fixture(scope="session")
-def star_cache(tmp_path_factory):
+def seed_star_glass(tmp_path_factory):
+    """seed(cache, scene, sets): put the glass the star of `scene` (with `sets`) starts from into the
+    star cache directory `cache`, made once for the whole run.  A star's 16^3 glass takes ~35 s, and
+    half a dozen tests each relax a star in their own empty cache (the cold-cache, fault and MPI
+    tests need the star itself uncached, not its glass).  The glass is made under a file lock in a
+    directory all workers share, so one worker makes it and the others wait for it."""
+    import fcntl
+    import shutil
+
+    from treesph.config import load_scene
+    from treesph.scenes import glass
+
+    shared = _shared_directory(tmp_path_factory, "star_glasses")
+
+    def seed(cache, scene, sets=()):
+        config = load_scene(scene, sets=sets)
+        ic = config["initial_conditions"]
+        if ic.get("start", "glass") != "glass":
+            return None
+        side = glass.glass_side(ic["n_particles"])
+        with open(shared / ".lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            made = glass.glass_file(config["hydro"], side, str(shared))
+        cache = pathlib.Path(cache)
+        cache.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(made, cache / pathlib.Path(made).name)
+        return cache / pathlib.Path(made).name
+
+    return seed
+
+
+@pytest.fixture(scope="session")
+def star_cache(tmp_path_factory, seed_star_glass):
     """One cache of relaxed stars per test process (a 500-particle star takes ~45 s to relax): the
     encounter and the reader tests ask for the same star (under pytest-xdist each worker has its
-    own)."""
-    return str(tmp_path_factory.mktemp("stars"))
+    own), seeded with the glass of the main job's star."""
+    cache = tmp_path_factory.mktemp("stars")
+    seed_star_glass(cache, RUNS / "tde.toml")
+    return str(cache)
 
 
 @pytest.fixture(scope="session")

@@ -90,3 +90,34 @@ def test_kelvin_helmholtz_shares():
     whole = assert_shares_make_the_whole(kelvin_helmholtz, scene, sizes=(3, 7))
     # the particles' volumes m / rho tile the unit box (each row is its band's density)
     assert float(np.sum(whole.mass / whole.rho)) == pytest.approx(1.0, rel=2e-2)
+
+
+@pytest.fixture(scope="module")
+def small_star_scene(star_cache):
+    """A 300-particle star of the main job, relaxed briefly into the suite's star cache."""
+    from treesph.scenes import tde
+
+    scene = load_scene(RUNS / "tde.toml", sets=["initial_conditions.n_particles=300", "initial_conditions.relax_time=0.5",
+                                                f"initial_conditions.star_cache={star_cache}",
+                                                "run.output_interval=0.5"])
+    tde.prepare(scene, None)
+    return scene
+
+
+def test_a_cached_star_is_read_by_rows(small_star_scene):
+    """The encounter reads each rank's rows of the cached star (and sums its centre of mass in
+    chunks): the shares make the serial star bit for bit, at rest at the origin, and the whole is
+    the cached snapshot's particles, shifted to their centre of mass."""
+    from treesph.io import load
+    from treesph.scenes import star, tde
+
+    whole = assert_shares_make_the_whole(tde, small_star_scene)
+    cached = tde.relaxed_star(small_star_scene, claim=False)
+    raw = load(cached).raw
+    mass, pos = raw["Masses"], raw["Coordinates"]
+    centre = np.sum(mass[:, None] * pos, axis=0) / mass.sum()
+    orbit = whole.pos - (pos - centre)          # every particle shifted by the same orbit position
+    assert np.allclose(orbit, orbit[0], rtol=0, atol=1e-9 * np.abs(orbit[0]).max())
+    star_alone = star.load_relaxed(cached)
+    assert np.allclose(np.sum(star_alone.mass[:, None] * star_alone.pos, axis=0), 0.0, atol=1e-14)
+    assert np.allclose(np.sum(star_alone.mass[:, None] * star_alone.vel, axis=0), 0.0, atol=1e-14)

@@ -268,9 +268,10 @@ def test_a_cold_gas_with_the_balsara_switch_stays_finite(tmp_path):
     assert np.isfinite(sim.particles.balsara).all()
 
 
-def test_a_swapped_or_corrupt_star_cache_is_rebuilt_and_named(tmp_path, capsys):
+def test_a_swapped_or_corrupt_star_cache_is_rebuilt_and_named(tmp_path, capsys, seed_star_glass):
     from treesph.scenes import star
 
+    seed_star_glass(tmp_path / "stars", RUNS / "star_stability.toml", ["initial_conditions.n_particles=300"])
     scene = Simulation.from_scene(RUNS / "star_stability.toml", quiet=True, run={"output_dir": str(tmp_path / "a")},
                                   sets=["initial_conditions.n_particles=300", "initial_conditions.relax_time=1.0",
                                         f"initial_conditions.star_cache={tmp_path / 'stars'}"]).scene

@@ -11,6 +11,34 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
+def _source_with_built_extensions(tmp):
+    """A copy of the source tree (the files git tracks, the generated C and the compiled
+    extensions), with each extension also where setuptools' build_ext looks for it (build/lib.*):
+    it then finds them up to date and the wheel is packed from them instead of compiling them all
+    again (three minutes of CI).  The compilation itself is what the suite's own install did."""
+    import shutil
+
+    listed = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=False)
+    if listed.returncode != 0:
+        return ROOT                       # not a git checkout: build from the tree itself
+    source = tmp / "source"
+    built = source / "build" / f"lib.{sysconfig.get_platform()}-{sys.implementation.cache_tag}"
+    suffix = sysconfig.get_config_var("EXT_SUFFIX")
+    for name in listed.stdout.split("\n"):
+        if name and (ROOT / name).is_file():
+            (source / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / name, source / name)
+            if name.startswith("treesph/") and name.endswith(".pyx"):
+                stem = name[:-len(".pyx")]
+                if (ROOT / (stem + ".c")).is_file():
+                    shutil.copy2(ROOT / (stem + ".c"), source / (stem + ".c"))
+                extension = ROOT / (stem + suffix)
+                if extension.is_file():
+                    (built / stem).parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copy(extension, built / (stem + suffix))   # copy, not copy2: newer than its sources
+    return source
+
+
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory):
     """A fresh environment holding treesph from its wheel, with the test environment's other
@@ -23,7 +51,7 @@ def installed(tmp_path_factory):
     # install builds in an isolated environment): otherwise pip fetches them, as for any user
     isolation = ["--no-build-isolation"] if importlib.util.find_spec("Cython") else []
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", *isolation, "-q", "-w", str(wheels),
-                    str(ROOT)], check=True, cwd=tmp, timeout=900)
+                    str(_source_with_built_extensions(tmp))], check=True, cwd=tmp, timeout=900)
     env_dir = tmp / "env"
     subprocess.run([sys.executable, "-m", "venv", str(env_dir)], check=True, timeout=300)
     python = env_dir / "bin" / "python"

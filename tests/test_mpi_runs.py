@@ -158,11 +158,12 @@ def test_pancake_two_ranks_match_one(tmp_path, scene, n):
             assert np.abs(x - y).max() <= 1e-10 * np.abs(x).max(), (name, field)
 
 
-def test_tidal_disruption_two_ranks_match_one(tmp_path):
+def test_tidal_disruption_two_ranks_match_one(tmp_path, seed_star_glass):
     # the external hole's field and time step, and the cached star read by both runs
     # (a short relaxation: the comparison is to round-off whatever the star; CI time)
     sets = ["initial_conditions.n_particles=300", "run.end_time=1.0", "run.output_interval=0.5",
             f"initial_conditions.star_cache={tmp_path / 'stars'}", "initial_conditions.relax_time=0.5"]
+    seed_star_glass(tmp_path / "stars", RUNS / "tde.toml", sets)
     one = Simulation.from_scene(RUNS / "tde.toml", sets=sets, quiet=True, run={"output_dir": str(tmp_path / "one")})
     one.run()
     parallel("tde.toml", tmp_path / "two", sets)
@@ -176,12 +177,14 @@ def test_tidal_disruption_two_ranks_match_one(tmp_path):
     assert bh_a["BH_Mass"][0] == bh_b["BH_Mass"][0]
 
 
-def test_cold_star_cache_is_filled_once_by_rank_zero(tmp_path):
-    """With an empty cache, both ranks relax the star together and rank 0 writes it once; both then
-    build from the one cached file, and the run equals a serial one from the same cache."""
+def test_cold_star_cache_is_filled_once_by_rank_zero(tmp_path, seed_star_glass):
+    """With no star in the cache (only its glass, made once for the suite), both ranks relax the
+    star together and rank 0 writes it once; both then build from the one cached file, and the run
+    equals a serial one from the same cache."""
     cache = tmp_path / "stars"
     sets = ["initial_conditions.n_particles=300", f"initial_conditions.star_cache={cache}",
             "initial_conditions.relax_time=0.5", "run.end_time=0.5", "run.output_interval=0.5"]
+    seed_star_glass(cache, RUNS / "star_stability.toml", sets)
     res = parallel("star_stability.toml", tmp_path / "two", sets)
     stars = sorted(cache.glob("star_*.hdf5"))
     assert len(stars) == 1 and not list(cache.glob("tmp*")), (stars, res.stdout)

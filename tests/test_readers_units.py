@@ -21,11 +21,11 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def star_snapshot(tmp_path_factory, star_cache):
-    """t = 0 of the README's main job (runs/tde.toml) at 500 particles (the encounter tests' star)."""
+    """t = 0 of the README's main job (runs/tde.toml as shipped: 2000 particles, its own relaxation,
+    about 15 s from the suite's glass)."""
     out = tmp_path_factory.mktemp("tde_units")
     sim = Simulation.from_scene(ROOT / "runs" / "tde.toml", quiet=True,
-                                sets=["initial_conditions.n_particles=500", "initial_conditions.relax_time=4.0",
-                                      f"initial_conditions.star_cache={star_cache}", "run.end_time=0.1",
+                                sets=[f"initial_conditions.star_cache={star_cache}", "run.end_time=0.1",
                                       "run.output_interval=0.1"],
                                 run={"output_dir": str(out / "run")})
     sim.run()
@@ -50,6 +50,15 @@ def central_temperature(scene):
             * velocity ** 2 / constants.k_B.cgs.value)
 
 
+def smoothed_central_temperature(scene, raw, particle):
+    """The polytrope's temperature at its central density averaged by the kernel of `particle`
+    (Lane-Emden and a quadrature, not the particles' own densities): the exact profile's centre as
+    an SPH kernel of that smoothing length sees it."""
+    star = polytrope_temperature(scene, 1.0)[1]
+    density = star.kernel_averaged_density(scene["hydro"]["kernel"], raw["SmoothingLength"][particle])
+    return polytrope_temperature(scene, density)[0]
+
+
 def test_plain_yt_load_gives_solar_units_and_the_polytropes_temperature(star_snapshot):
     import yt
 
@@ -72,9 +81,13 @@ def test_plain_yt_load_gives_solar_units_and_the_polytropes_temperature(star_sna
     expected = polytrope_temperature(scene, raw["Density"])[0]
     # every particle at the polytrope's entropy: the unit chain u -> T to round-off
     assert np.allclose(temperature, expected, rtol=1e-9)
-    # the centre of the SPH star is the polytrope's to the resolution's smoothing (measured: -7% at
-    # 500 particles, -6% at 2000 in the main job; 7.7e6 K exact for mu = 0.62), not 37 K
-    assert temperature.max() == pytest.approx(central_temperature(scene), rel=0.12)
+    # the centre: the hottest particle is the polytrope's central temperature as the SPH kernel
+    # sees it (the polytrope's density averaged over the central particle's kernel, whose support
+    # is 0.38 R at 2000 particles), to 1%; measured 0.3%.  Against the exact 7.7e6 K (mu = 0.62)
+    # that averaging costs -5.7% here (it falls as h^2: docs/validation/star.md), not 37 K
+    hottest = int(np.argmax(temperature))
+    assert temperature[hottest] == pytest.approx(smoothed_central_temperature(scene, raw, hottest), rel=0.01)
+    assert temperature[hottest] == pytest.approx(central_temperature(scene), rel=0.07)
     assert float(ad["PartType0", "SmoothingLength"].to("cm").max()) == pytest.approx(
         raw["SmoothingLength"].max() * u.R_sun.to(u.cm), rel=1e-12)
 

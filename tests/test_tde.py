@@ -14,7 +14,8 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def cache(star_cache):
+def cache(star_cache, seed_star_glass):
+    seed_star_glass(star_cache, ROOT / "runs" / "star_stability.toml")      # the stability bench's star too
     return star_cache
 
 

@@ -75,8 +75,9 @@ class Diagnostics:
         return f"t = {tau:.5g}" + (f" = {physical}" if physical else "")
 
     #: the units a physical time is shown in, each up to the first time it is worth the next
-    TIME_UNITS = (("s", 1.0, 120.0), ("min", 60.0, 7200.0), ("h", 3600.0, 2 * 86400.0), ("d", 86400.0, 3.15576e7),
-                  ("yr", 3.15576e7, 3.15576e13), ("Myr", 3.15576e13, 3.15576e16), ("Gyr", 3.15576e16, np.inf))
+    #: (unit, the end time below which it is used), the seconds from astropy (yr: the Julian year)
+    TIME_UNITS = (("s", "2 min"), ("min", "2 h"), ("h", "2 d"), ("d", "1 yr"), ("yr", "1 Myr"), ("Myr", "1 Gyr"),
+                  ("Gyr", None))
 
     def physical_time(self, tau):
         """Code time `tau` in the unit that suits the run's end time ('1.47 h'), or None when the
@@ -99,8 +100,10 @@ class Diagnostics:
         units = scene["units"]
         seconds = float(units["length_in_cm"]) / float(units["velocity_in_cm_per_s"])
         end = float(self.sim.stepper.end_ticks * self.sim.stepper.tick) * seconds
-        name, scale, _ = next(u for u in self.TIME_UNITS if end < u[2])
-        return seconds, name, scale
+        import astropy.units as u
+
+        name = next(unit for unit, below in self.TIME_UNITS if below is None or end < u.Quantity(below).to_value(u.s))
+        return seconds, name, u.Unit(name).to(u.s)
 
     def errors(self, de, dp):
         # the energy of a comoving run is not conserved (no Layzer-Irvine term is tracked)

@@ -84,6 +84,17 @@ class Polytrope:
         return self.mass * np.interp(np.asarray(r, dtype=np.float64) / self.alpha, self.xi, self.mass_fraction,
                                      right=1.0)
 
+    def kernel_averaged_density(self, kernel, h, points=4000):
+        """The density averaged by an SPH kernel of smoothing length h centred on the star's
+        centre, int W(r, h) rho(r) d^3r / int W d^3r: what a particle at the centre of a perfect
+        SPH star of this profile measures, the polytrope's central density at resolution h (its
+        deficit against rho_c grows as h^2 while the support is inside the star)."""
+        from treesph.hydro.sph import evaluate_kernel, support_factor
+
+        radius = np.linspace(0.0, support_factor(kernel) * h, points + 1)[1:]
+        weight = 4.0 * np.pi * radius ** 2 * evaluate_kernel(kernel, 3, radius / h, h)[0]
+        return float(np.trapezoid(weight * self.density(radius), radius) / np.trapezoid(weight, radius))
+
     def radius_of_mass(self, fraction):
         """The radius enclosing `fraction` of the mass (the stretch map's inverse)."""
         return self.alpha * np.interp(fraction, self.mass_fraction, self.xi)

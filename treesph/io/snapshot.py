@@ -41,7 +41,13 @@ import numpy as np
 from treesph.io.units import attributes as dataset_units
 from treesph.io.units import code_unit
 
-SECONDS_PER_GYR = 3.15576e16
+
+def seconds_per_gyr():
+    """GADGET's Time_GYR attribute's unit: astropy's gigayear (Julian years) in seconds."""
+    import astropy.units as u
+
+    return u.Gyr.to(u.s)
+
 
 #: the format's vocabulary: dataset name -> ParticleSet field, for every type.  Which of them a
 #: snapshot holds is decided by the physics of the run: each component of the step loop names
@@ -237,7 +243,7 @@ def write_snapshot(path, particles, *, time, scene, units, periods, state, datas
         if cosmology is None:
             header.attrs["Time"] = float(time)
             header.attrs["Redshift"] = 0.0
-            header.attrs["Time_GYR"] = float(time) * (length / velocity) / SECONDS_PER_GYR
+            header.attrs["Time_GYR"] = float(time) * (length / velocity) / seconds_per_gyr()
         else:
             a = float(cosmology["a"])
             header.attrs["Time"] = a
@@ -476,6 +482,11 @@ class Snapshot:
     def n(self):
         """Gas particles (dark matter: n_dark_matter)."""
         return sum(self._rows[0])
+
+    def gas_rows(self, start, stop, names=None):
+        """The gas datasets `names` (default: every one), rows [start, stop) of the whole set across
+        parts, read alone from the files (a rank's share of a cached star)."""
+        return self._read_rows(0, start, stop, names)
 
     @property
     def n_dark_matter(self):

@@ -164,6 +164,8 @@ def export_swift(path, out=None):
 
 
 def _write_header(f, snap, counts, comoving, a, h, time_unit, code_units, gamma_k):
+    from treesph.io.snapshot import seconds_per_gyr
+
     scene, header, dim = snap.scene, snap.header, snap.dim
     lengths = np.asarray(header.get("BoxLengths", np.full(3, float(header.get("BoxSize", 0.0)))), dtype=np.float64)
     if not np.any(lengths > 0):
@@ -176,7 +178,7 @@ def _write_header(f, snap, counts, comoving, a, h, time_unit, code_units, gamma_
         lengths = np.max([b[1] for b in boxes], axis=0) - np.min([b[0] for b in boxes], axis=0)
     lengths = np.where(lengths > 0, lengths, 1.0) * h ** (-1.0 if comoving else 0.0)
     if comoving:
-        seconds = float(header["Time_GYR"]) * 3.15576e16
+        seconds = float(header["Time_GYR"]) * seconds_per_gyr()
         time = seconds / time_unit
     else:
         time = float(header["Time"])

@@ -200,19 +200,38 @@ def cache_problem(path, raw):
                             count=ic["n_particles"] if ic.get("start", "random") != "lattice" else None)
 
 
-def load_relaxed(path):
-    """The gas of a relaxed star's snapshot, centre of mass at rest at the origin."""
+#: rows per read of the whole star when its centre of mass is summed (no rank holds a whole column)
+CENTRE_CHUNK = 1 << 16
+
+
+def load_relaxed(path, share=(0, 1)):
+    """The gas of a relaxed star's snapshot, centre of mass at rest at the origin: rows
+    [N rank / size, N (rank + 1) / size) for share = (rank, size), read alone from the file.  The
+    centre of mass and its velocity are summed over the whole star in fixed chunks, the same on
+    every rank and for any rank count, so the shares put together are the serial star bit for bit
+    and no rank holds a whole column."""
     from treesph.io import load
 
-    raw = load(path).raw
-    p = ParticleSet(len(raw["ParticleIDs"]), 3)
+    snap = load(path)
+    n, (rank, size) = snap.n, share
+    start, stop = n * rank // size, n * (rank + 1) // size
+    names = {"Coordinates": "pos", "Velocities": "vel", "Masses": "mass", "InternalEnergy": "u",
+             "SmoothingLengthH": "h", "Density": "rho"}
+    rows = snap.gas_rows(start, stop, [*names, "ParticleIDs"])
+    p = ParticleSet(stop - start, 3)
     p.ptype[:] = GAS
-    for dataset, field in (("Coordinates", "pos"), ("Velocities", "vel"), ("Masses", "mass"),
-                           ("InternalEnergy", "u"), ("SmoothingLengthH", "h"), ("Density", "rho")):
-        getattr(p, field)[:] = raw[dataset]
-    p.ids[:] = np.asarray(raw["ParticleIDs"])
-    p.pos -= np.sum(p.mass[:, None] * p.pos, axis=0) / p.mass.sum()
-    p.vel -= np.sum(p.mass[:, None] * p.vel, axis=0) / p.mass.sum()
+    for dataset, field in names.items():
+        getattr(p, field)[:] = rows[dataset]
+    p.ids[:] = np.asarray(rows["ParticleIDs"])
+    total, moment, momentum = 0.0, np.zeros(3), np.zeros(3)
+    for first in range(0, n, CENTRE_CHUNK):
+        chunk = snap.gas_rows(first, min(n, first + CENTRE_CHUNK), ["Coordinates", "Velocities", "Masses"])
+        mass = chunk["Masses"]
+        total += mass.sum()
+        moment += np.sum(mass[:, None] * chunk["Coordinates"][:, :3], axis=0)
+        momentum += np.sum(mass[:, None] * chunk["Velocities"][:, :3], axis=0)
+    p.pos -= moment / total
+    p.vel -= momentum / total
     return p
 
 
@@ -228,7 +247,12 @@ def prepare(scene, comm):
         glass.glass_file(scene["hydro"], glass.glass_side(ic["n_particles"]), ic["star_cache"], comm)
 
 
-def build(scene):
+#: the generator builds a rank's share itself (build(scene, share=(rank, size))): a relaxed star is
+#: read by rows from its cache; an unrelaxed one (a relaxation's own start) is built whole and cut
+DISTRIBUTED = True
+
+
+def build(scene, share=(0, 1)):
     ic = scene["initial_conditions"]
     star = Polytrope(ic["polytropic_index"], ic["mass"], ic["radius"], scene["gravity"]["G"])
     info = {"polytrope": star, "dynamical_time": star.dynamical_time, "central_density": star.rho_c}
@@ -237,7 +261,7 @@ def build(scene):
                                                 ic["n_particles"], ic["relax_time"], ic["relax_stop_ratio"],
                                                 ic["star_cache"], ic["seed"], ic["relax_method"],
                                                 ic["relax_timestep"], claim=False, start=ic["relax_start"]))
-        return load_relaxed(info["relaxed_star"]), np.full(3, np.inf), info
+        return load_relaxed(info["relaxed_star"], share), np.full(3, np.inf), info
     glass_path = None
     if ic["start"] == "glass":
         glass_path = glass.glass_file(scene["hydro"], glass.glass_side(ic["n_particles"]), ic["star_cache"],
@@ -247,6 +271,11 @@ def build(scene):
     rho = star.density(r)
     u = star.K * rho ** (1.0 / star.n) / (scene["hydro"]["gamma"] - 1.0)
     particles = gas(pos, star.mass / n, rho, u, 3, scene["hydro"]["eta"])
+    rank, size = share
+    if size > 1:
+        keep = np.zeros(n, dtype=bool)
+        keep[n * rank // size:n * (rank + 1) // size] = True
+        particles = particles.subset(keep)
     return particles, np.full(3, np.inf), info
 
 

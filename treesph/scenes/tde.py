@@ -147,9 +147,13 @@ def prepare(scene, comm):
     relaxed_star(scene, comm)
 
 
-def build(scene):
+#: the generator builds a rank's share itself: each rank reads its rows of the cached star
+DISTRIBUTED = True
+
+
+def build(scene, share=(0, 1)):
     ic = scene["initial_conditions"]
-    p = star.load_relaxed(relaxed_star(scene, claim=False))
+    p = star.load_relaxed(relaxed_star(scene, claim=False), share)
     M_bh = scene["external"]["mass"]
     G = scene["gravity"]["G"]
     r_t = ic["star_radius"] * (M_bh / ic["star_mass"]) ** (1.0 / 3.0)
