@@ -198,7 +198,7 @@ def centre(ns, out, cache=None):
     for n in ns:
         start = time.perf_counter()
         run = out / f"centre_{n}"
-        sim = Simulation.from_scene(ROOT / "runs" / "tde.toml", quiet=True, run={"output_dir": str(run)},
+        sim = Simulation.from_scene(ROOT / "runs" / "tde.toml", quiet=True, run={"output_dir": str(run)}, overwrite=True,
                                     sets=[f"initial_conditions.n_particles={n}", f"initial_conditions.star_cache={cache}",
                                           "run.end_time=0.1", "run.output_interval=0.1"])
         sim.run()
@@ -257,13 +257,11 @@ def main():
                 "temperature, exact and as the central particle's kernel sees it (the Lane–Emden density averaged "
                 "over that kernel, `Polytrope.kernel_averaged_density`), and the kernel's support at the centre.  "
                 "What separates the SPH star's centre from the exact one is the kernel's averaging of the "
-                "density, which falls as h²; the relaxed star matches the averaged profile.  Wall time: the "
-                "relaxation and the first step.\n\n"
+                "density, which shrinks with the kernel (roughly as h²); the relaxed star matches the averaged profile.\n\n"
                 + table(rows, [("n", "N"), ("T", "T_hottest [K]"), ("exact", "T_c exact [K]"),
                                ("vs_exact", "against exact"), ("vs_seen", "against the kernel's view"),
-                               ("support", "support / R"), ("wall", "wall [s]")],
-                        {"T": ".4g", "exact": ".4g", "vs_exact": "+.2%", "vs_seen": "+.2%", "support": ".3f",
-                         "wall": ".0f"}))})
+                               ("support", "support / R")],
+                        {"T": ".4g", "exact": ".4g", "vs_exact": "+.2%", "vs_seen": "+.2%", "support": ".3f"}))})
         return
     if args.pairing:
         rows = pairing(args.n if args.n != [1000, 4000] else [500, 2000], out)

@@ -84,7 +84,7 @@ def test_plain_yt_load_gives_solar_units_and_the_polytropes_temperature(star_sna
     # the centre: the hottest particle is the polytrope's central temperature as the SPH kernel
     # sees it (the polytrope's density averaged over the central particle's kernel, whose support
     # is 0.38 R at 2000 particles), to 1%; measured 0.3%.  Against the exact 7.7e6 K (mu = 0.62)
-    # that averaging costs -5.7% here (it falls as h^2: docs/validation/star.md), not 37 K
+    # that averaging costs -5.7% here (-1.7% at 2e4 particles: docs/validation/stars.md), not 37 K
     hottest = int(np.argmax(temperature))
     assert temperature[hottest] == pytest.approx(smoothed_central_temperature(scene, raw, hottest), rel=0.01)
     assert temperature[hottest] == pytest.approx(central_temperature(scene), rel=0.07)
