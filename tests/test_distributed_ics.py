@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from treesph.config import load_scene, validate_scene
-from treesph.scenes import box, kelvin_helmholtz, noh, square, vortex
+from treesph.scenes import box, homologous, kelvin_helmholtz, nbody, noh, square, vortex, zeldovich
 from treesph.scenes.lattice import cubic, kept_rows
 
 RUNS = pathlib.Path(__file__).resolve().parents[1] / "runs"
@@ -45,6 +45,23 @@ def test_noh_shares(scene_file, n):
     dim, R = scene["scene"]["dimension"], scene["initial_conditions"]["radius"]
     lattice = cubic([n] * dim, [2 * R / n] * dim, [-R] * dim)
     assert np.array_equal(whole.pos[:, :dim], lattice[np.linalg.norm(lattice, axis=1) < R])
+
+
+def test_homologous_sphere_shares():
+    """The homologous sphere: the lattice points inside the radius, moving at v = H r."""
+    scene = validate_scene({
+        "scene": {"dimension": 3, "initial_conditions": "homologous", "name": "homologous"},
+        "initial_conditions": {"hubble_rate": -1.0, "n_across": 11},
+        "physics": {"hydro": "sph", "gravity": "none", "boundary": "open"},
+        "hydro": {"kernel": "wendland_c4", "eos": "ideal", "gamma": 5.0 / 3.0},
+        "run": {"end_time": 0.5, "output_interval": 0.5}})
+    whole = assert_shares_make_the_whole(homologous, scene)
+    lattice = cubic([11] * 3, [2 / 11] * 3, [-1.0] * 3)
+    assert np.array_equal(whole.pos, lattice[np.linalg.norm(lattice, axis=1) < 1.0])
+    assert np.array_equal(whole.vel, -whole.pos)
+    shares = [homologous.build(scene, share=(r, 3))[2] for r in range(3)]
+    assert np.array_equal(np.concatenate([info["initial_radius"] for info in shares]), np.linalg.norm(whole.pos, axis=1))
+    assert [info["first_id"] for info in shares] == [whole.n * r // 3 for r in range(3)]
 
 
 @pytest.mark.parametrize("sets", [[], ['physics.boundary="open"', "initial_conditions.outer_radius=0.7"]])
@@ -121,3 +138,24 @@ def test_a_cached_star_is_read_by_rows(small_star_scene):
     star_alone = star.load_relaxed(cached)
     assert np.allclose(np.sum(star_alone.mass[:, None] * star_alone.pos, axis=0), 0.0, atol=1e-14)
     assert np.allclose(np.sum(star_alone.mass[:, None] * star_alone.vel, axis=0), 0.0, atol=1e-14)
+
+
+@pytest.mark.parametrize("scene_file, n", [("pancake_2d.toml", 12), ("pancake_3d_triaxial.toml", 6), ("hdm_2d.toml", 10)])
+def test_zeldovich_shares(scene_file, n):
+    """Plane waves are built by each rank for its own rows; a random field (hdm_2d) is made whole
+    and cut.  Either way the shares make the serial set, and the unperturbed lattice underneath is
+    the cell-centred one (gas first, then the dark matter's)."""
+    scene = load_scene(RUNS / scene_file, sets=[f"initial_conditions.n_per_axis={n}"])
+    whole = assert_shares_make_the_whole(zeldovich, scene)
+    dim = scene["scene"]["dimension"]
+    assert whole.n % n ** dim == 0 and np.all(np.diff(whole.ptype) >= 0)
+
+
+@pytest.mark.parametrize("sets", [["initial_conditions.n_particles=10000"], ['initial_conditions.model="triple"']])
+def test_nbody_shares(sets):
+    """A Plummer sphere of three random streams (4096 bodies each): the shares make the serial
+    sphere, and the serial sphere is at rest at the origin; the triple is cut from its three bodies."""
+    scene = load_scene(RUNS / "plummer_nbody.toml", sets=sets)
+    whole = assert_shares_make_the_whole(nbody, scene)
+    assert np.allclose(np.sum(whole.mass[:, None] * whole.pos, axis=0), 0.0, atol=1e-15)
+    assert np.allclose(np.sum(whole.mass[:, None] * whole.vel, axis=0), 0.0, atol=1e-15)

@@ -14,8 +14,10 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 def _source_with_built_extensions(tmp):
     """A copy of the source tree (the files git tracks, the generated C and the compiled
     extensions), with each extension also where setuptools' build_ext looks for it (build/lib.*):
-    it then finds them up to date and the wheel is packed from them instead of compiling them all
-    again (three minutes of CI).  The compilation itself is what the suite's own install did."""
+    built without build isolation (Cython is in the test extra), cythonize and build_ext then find
+    them up to date and the wheel is packed from them instead of compiling them all again (three
+    minutes of CI; an isolated build installs a fresh Cython, whose headers are newer than any C).
+    The compilation itself is what the suite's own install did."""
     import shutil
 
     listed = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=False)
@@ -24,18 +26,23 @@ def _source_with_built_extensions(tmp):
     source = tmp / "source"
     built = source / "build" / f"lib.{sysconfig.get_platform()}-{sys.implementation.cache_tag}"
     suffix = sysconfig.get_config_var("EXT_SUFFIX")
+    generated = []
     for name in listed.stdout.split("\n"):
         if name and (ROOT / name).is_file():
             (source / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(ROOT / name, source / name)
             if name.startswith("treesph/") and name.endswith(".pyx"):
-                stem = name[:-len(".pyx")]
-                if (ROOT / (stem + ".c")).is_file():
-                    shutil.copy2(ROOT / (stem + ".c"), source / (stem + ".c"))
-                extension = ROOT / (stem + suffix)
-                if extension.is_file():
-                    (built / stem).parent.mkdir(parents=True, exist_ok=True)
-                    shutil.copy(extension, built / (stem + suffix))   # copy, not copy2: newer than its sources
+                generated.append(name[:-len(".pyx")])
+    # dated now, after the sources and Cython's own headers (copy, not copy2): the C after them,
+    # the extensions after the C
+    for stem in generated:
+        if (ROOT / (stem + ".c")).is_file():
+            shutil.copy(ROOT / (stem + ".c"), source / (stem + ".c"))
+    for stem in generated:
+        extension = ROOT / (stem + suffix)
+        if extension.is_file():
+            (built / stem).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy(extension, built / (stem + suffix))
     return source
 
 

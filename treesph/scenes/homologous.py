@@ -11,7 +11,7 @@ pressure `pressure` (cold against the flow by default: c_s / |H R| = 0.1).
 import numpy as np
 
 from treesph.schema import Field, SceneError
-from treesph.scenes.lattice import cubic, gas
+from treesph.scenes.lattice import gas, kept_rows
 
 PARAMETERS = {
     "radius": Field("float", 1.0, above=0.0, doc="the sphere's initial radius"),
@@ -39,18 +39,27 @@ def particle_count(scene):
     return scene["initial_conditions"]["n_across"] ** scene["scene"]["dimension"]
 
 
-def build(scene):
+#: the generator builds a rank's share itself (build(scene, share=(rank, size)))
+DISTRIBUTED = True
+
+
+def build(scene, share=(0, 1)):
+    """The share = (rank, size) of the lattice points inside the sphere, in the lattice's order
+    (every share of every rank count together is the same set, bit for bit).  info["initial_radius"]
+    is the share's own, indexed by ID - info["first_id"]."""
     ic = scene["initial_conditions"]
     dim = scene["scene"]["dimension"]
     n = ic["n_across"]
     dx = 2.0 * ic["radius"] / n
-    pos = cubic([n] * dim, [dx] * dim, [-ic["radius"]] * dim)
-    pos = pos[np.linalg.norm(pos, axis=1) < ic["radius"]]
+    pos, first, _ = kept_rows([n] * dim, [dx] * dim, [-ic["radius"]] * dim,
+                              lambda q: np.linalg.norm(q, axis=1) < ic["radius"], share)
     gamma = scene["hydro"]["gamma"]
     u = ic["pressure"] / ((gamma - 1.0) * ic["density"])
     particles = gas(pos, ic["density"] * dx ** dim, ic["density"], u, dim, scene["hydro"]["eta"],
                     velocity=ic["hubble_rate"] * pos)
-    info = {"initial_radius": np.linalg.norm(pos, axis=1), "entropy": ic["pressure"] / ic["density"] ** gamma}
+    particles.ids[:] = np.arange(first, first + len(pos))
+    info = {"initial_radius": np.linalg.norm(pos, axis=1), "first_id": first,
+            "entropy": ic["pressure"] / ic["density"] ** gamma}
     return particles, np.full(dim, np.inf), info
 
 

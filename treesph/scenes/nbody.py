@@ -53,28 +53,55 @@ def check(scene):
                              "for a hierarchical triple")
 
 
-def plummer(n, seed, cutoff):
-    """(pos, vel, mass) of a Plummer sphere in Hénon units."""
-    rng = np.random.default_rng(seed)
+#: bodies per random stream of a Plummer sphere: chunk k draws from its own stream (the seed's
+#: k-th spawned child), so any rank makes any chunk alone, whatever the rank count
+PLUMMER_CHUNK = 4096
+
+
+def _plummer_chunk(k, n, seed, cutoff):
+    """Positions and velocities of bodies [k C, min((k + 1) C, n)) (C = PLUMMER_CHUNK), before the
+    centre-of-mass shift."""
+    count = min(PLUMMER_CHUNK, n - k * PLUMMER_CHUNK)
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(k,)))
     a = PLUMMER_SCALE
     m_cut = cutoff ** 3 / (cutoff ** 2 + 1.0) ** 1.5
-    x = rng.random(n) * m_cut
+    x = rng.random(count) * m_cut
     r = a / np.sqrt(x ** (-2.0 / 3.0) - 1.0)
-    pos = r[:, None] * _isotropic(rng, n)
+    pos = r[:, None] * _isotropic(rng, count)
     # escape speed sqrt(2 |phi|), phi = -1 / sqrt(r^2 + a^2); q = v / v_esc from g(q) = q^2 (1 - q^2)^(7/2)
     v_esc = np.sqrt(2.0) * (r ** 2 + a ** 2) ** -0.25
-    q = np.empty(n)
-    todo = np.arange(n)
+    q = np.empty(count)
+    todo = np.arange(count)
     while todo.size:
         trial = rng.random(todo.size)
         accept = rng.random(todo.size) * 0.1 < trial ** 2 * (1.0 - trial ** 2) ** 3.5
         q[todo[accept]] = trial[accept]
         todo = todo[~accept]
-    vel = (q * v_esc)[:, None] * _isotropic(rng, n)
-    mass = np.full(n, 1.0 / n)
-    pos -= np.sum(mass[:, None] * pos, axis=0)
-    vel -= np.sum(mass[:, None] * vel, axis=0)
-    return pos, vel, mass
+    vel = (q * v_esc)[:, None] * _isotropic(rng, count)
+    return pos, vel
+
+
+def plummer(n, seed, cutoff, share=(0, 1)):
+    """(pos, vel, mass) of a Plummer sphere in Hénon units: bodies [n rank / size, n (rank + 1) /
+    size) for share = (rank, size).  The centre of mass and its velocity are summed chunk by chunk
+    over the whole sphere (every rank draws every chunk once, holding one at a time), so the shares
+    of any rank count together are the serial sphere, bit for bit."""
+    rank, size = share
+    first, last = n * rank // size, n * (rank + 1) // size
+    mass = 1.0 / n
+    moment, momentum = np.zeros(3), np.zeros(3)
+    pos_parts, vel_parts = [], []
+    for k in range((n + PLUMMER_CHUNK - 1) // PLUMMER_CHUNK):
+        pos, vel = _plummer_chunk(k, n, seed, cutoff)
+        moment += mass * pos.sum(axis=0)
+        momentum += mass * vel.sum(axis=0)
+        a, b = max(first - k * PLUMMER_CHUNK, 0), min(last - k * PLUMMER_CHUNK, len(pos))
+        if a < b:
+            pos_parts.append(pos[a:b])
+            vel_parts.append(vel[a:b])
+    pos = np.concatenate(pos_parts) if pos_parts else np.zeros((0, 3))
+    vel = np.concatenate(vel_parts) if vel_parts else np.zeros((0, 3))
+    return pos - moment, vel - momentum, np.full(len(pos), mass)
 
 
 def _isotropic(rng, n):
@@ -114,10 +141,17 @@ def particle_count(scene):
     return ic["n_particles"] if ic["model"] == "plummer" else 3
 
 
-def build(scene):
+#: the generator builds a rank's share itself (build(scene, share=(rank, size))); a triple is three
+#: bodies, made whole and cut
+DISTRIBUTED = True
+
+
+def build(scene, share=(0, 1)):
     ic = scene["initial_conditions"]
+    first = 0
     if ic["model"] == "plummer":
-        pos, vel, mass = plummer(ic["n_particles"], ic["seed"], ic["cutoff"])
+        pos, vel, mass = plummer(ic["n_particles"], ic["seed"], ic["cutoff"], share)
+        first = ic["n_particles"] * share[0] // share[1]
         info = {"model": "plummer", "crossing_time": 2.0 * np.sqrt(2.0)}
     else:
         G = scene["gravity"]["G"]
@@ -127,9 +161,12 @@ def build(scene):
         info = {"model": "triple",
                 "inner_period": 2.0 * np.pi * np.sqrt(ic["inner_a"] ** 3 / (G * (m[0] + m[1]))),
                 "outer_period": 2.0 * np.pi * np.sqrt(ic["outer_a"] ** 3 / (G * m.sum()))}
+        rows = slice(3 * share[0] // share[1], 3 * (share[0] + 1) // share[1])
+        pos, vel, mass, first = pos[rows], vel[rows], mass[rows], rows.start
     p = ParticleSet(len(mass), 3)
     p.ptype[:] = DARK_MATTER
     p.pos[:] = pos
     p.vel[:] = vel
     p.mass[:] = mass
+    p.ids[:] = np.arange(first, first + len(mass))
     return p, np.full(3, np.inf), info

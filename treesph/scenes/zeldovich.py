@@ -19,7 +19,8 @@ from treesph.schema import Field, SceneError
 from treesph.exact.zeldovich import PlaneWaves
 from treesph.integrate.cosmology import CodeUnits, CosmologicalTimeline, growth_factor, make_background
 from treesph.particles import DARK_MATTER, GAS, ParticleSet
-from treesph.scenes.lattice import cubic
+from treesph.scenes.lattice import cubic_rows
+from treesph.scenes.lattice import share as lattice_share
 
 #: a comoving field: cosmology.enabled scenes take it
 COMOVING = True
@@ -85,7 +86,16 @@ def particle_count(scene):
     return 2 * scene["initial_conditions"]["n_per_axis"] ** scene["scene"]["dimension"]
 
 
-def build(scene):
+#: the generator builds a rank's share itself (build(scene, share=(rank, size))): plane waves are a
+#: function of each lattice point, so a rank makes its own rows; a random field needs the whole
+#: grid's FFT and is made whole on every rank and cut (a distributed FFT is not written yet)
+DISTRIBUTED = True
+
+
+def build(scene, share=(0, 1)):
+    """Rows [N rank / size, N (rank + 1) / size) of the particles (the gas lattice, then the dark
+    matter's) for share = (rank, size): the shares of any rank count together are the serial set,
+    bit for bit."""
     ic = scene["initial_conditions"]
     cosmo = scene["cosmology"]
     dim = scene["scene"]["dimension"]
@@ -107,10 +117,18 @@ def build(scene):
         species.append((GAS, fb, 0.0))
     if fb < 1:
         species.append((DARK_MATTER, 1.0 - fb, 0.5 if ic["dark_matter_lattice"] == "interleaved" else 0.0))
+    per_species = n ** dim
+    total = per_species * len(species)
+    random_field = ic["delta_rms"] > 0
+    # a random field is made on the whole grid (its FFT), then cut to the share below
+    start, stop = (0, total) if random_field else lattice_share(total, *share)
     blocks = []
-    for ptype, fraction, shift in species:
+    for k, (ptype, fraction, shift) in enumerate(species):
         spacing = L / n
-        q = cubic([n] * dim, [spacing] * dim, [shift * spacing] * dim)
+        first, last = max(start - k * per_species, 0), min(stop - k * per_species, per_species)
+        if last <= first:
+            continue
+        q = cubic_rows([n] * dim, [spacing] * dim, [shift * spacing] * dim, first, last)
         x = q.copy()
         p = np.zeros_like(q)
         overdensity = np.ones(len(q))
@@ -128,16 +146,23 @@ def build(scene):
         block.ptype[:] = ptype
         block.pos[:, :dim] = np.mod(x, L)
         block.vel[:, :dim] = p
-        block.mass[:] = fraction * rho_bar * volume / len(q)
+        block.mass[:] = fraction * rho_bar * volume / per_species
         block.rho[:] = fraction * rho_bar * overdensity
         block.h[:] = scene["hydro"]["eta"] * (block.mass / block.rho) ** (1.0 / dim)
         if ptype == GAS:
             block.u[:] = units.internal_energy(ic["temperature"] * overdensity ** (2.0 / 3.0), gamma,
                                            scene["hydro"]["mean_molecular_weight"])
         blocks.append(block)
-    particles = ParticleSet.from_fields({name: np.concatenate([getattr(b, name) for b in blocks])
-                                         for name in blocks[0].fields()}, dim)
-    particles.ids[:] = np.arange(particles.n)
+    if blocks:
+        particles = ParticleSet.from_fields({name: np.concatenate([getattr(b, name) for b in blocks])
+                                             for name in blocks[0].fields()}, dim)
+    else:                                  # a share of no rows (more ranks than particles)
+        particles = ParticleSet(0, dim)
+    particles.ids[:] = np.arange(start, start + particles.n)
+    if random_field and share[1] > 1:
+        keep = np.zeros(particles.n, dtype=bool)
+        keep[slice(*lattice_share(total, *share))] = True
+        particles = particles.subset(keep)
     info = {"pancake": pancake, "a_start": a0, "temperature": ic["temperature"], "rho_bar": rho_bar,
             "hubble0": units.H0}
     return particles, box, info

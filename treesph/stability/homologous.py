@@ -49,7 +49,7 @@ def homologous_run(method, hubble_rate=-1.0, n_across=20, end_time=0.5):
     sim, wall = simulate(raw, f"homologous {method}")
     p = sim.particles
     g = sim.scene["hydro"]["gamma"]
-    r0 = sim.info["initial_radius"][p.ids]
+    r0 = sim.info["initial_radius"][p.ids - sim.info["first_id"]]
     inner = r0 < 0.6 * sim.scene["initial_conditions"]["radius"]
     entropy = p.pressure / p.rho ** g
     ic = sim.scene["initial_conditions"]
