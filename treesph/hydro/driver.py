@@ -137,8 +137,8 @@ class HydroDriver:
         scheme.finish_density(p, hydro_active)
         if scheme.needs_step_lengths:
             scheme.update_switches(p, hydro_active, self._step_lengths(state, hydro_active))
-        # the density pass's view and its tree go before the force pass's view is made (MPI: each
-        # is a copy of the rank's reach; two at once would be the run's memory peak)
+        # the density pass's tree goes before the force pass (MPI: the force pass refreshes the
+        # density pass's view of the rank's reach in place, so one view is alive at a time)
         del view, view_tree, view_act, radius, conv
         view, view_act = nb.force_view(p, scheme, hydro_active)
         scheme.forces(view, view_act)
@@ -217,6 +217,8 @@ class LocalNeighbourhood:
 
 #: fields every view of local + ghost particles carries, and those the loops fill in
 DENSITY_FIELDS = ("pos", "vel", "mass", "h", "ids", "ptype")
+#: the view's fields no pass of a step changes (the force pass reuses them from the density view)
+VIEW_FIXED = ("pos", "vel", "mass", "ids", "ptype")
 FORCE_FIELDS = ("pos", "vel", "mass", "h", "rho", "omega", "pressure", "sound_speed", "u", "alpha", "balsara", "ids",
                 "ptype")
 _VIEW_OUTPUTS = (("rho", ()), ("omega", ()), ("div_v", ()), ("neighbours", ()), ("pressure", ()),
@@ -275,6 +277,7 @@ class HaloNeighbourhood:
         scheme.candidates = (view.ptype == GAS).view(np.uint8) if self.mixed else None
         tree = HashedOctTree(view.pos, view.mass, self.dim, dtree.root_lo, dtree.root_size, self.box3,
                              DEFAULT_LEAF_SIZE, tiebreak=view.ids)
+        self.view = view                      # the force pass refreshes this view (force_view)
         return view, tree, act, radius, conv
 
     def _merge(self, local_values, ghost_values):
@@ -291,11 +294,32 @@ class HaloNeighbourhood:
         return out
 
     def force_view(self, p, scheme, active):
-        # the force pass needs the ghosts' new densities and pressures: a second exchange
-        names = FORCE_FIELDS + scheme.force_fields
+        """The density pass's view, its particles in the same rows, with what that pass changed
+        refreshed: the local rows from the particles, the ghosts by a second exchange of those
+        fields only (positions, velocities, masses, IDs and types are the density view's).  The
+        outputs start from zero, as in a new view.  Refreshing in place instead of building a
+        second view halves the copies and the exchange's volume."""
+        view = self.view
+        names = tuple(name for name in FORCE_FIELDS + scheme.force_fields if name not in VIEW_FIXED)
         ghosts = self.halo.fetch({name: getattr(p, name) for name in names})
-        view, _, act = self._combined(p, scheme, ghosts, active, names, self.order)
-        scheme.candidates = (view.ptype == GAS).view(np.uint8) if self.mixed else None
+        for name in names:
+            local = getattr(p, name)[self.local_index]
+            values = getattr(view, name, None)
+            if values is None or values.shape[1:] != local.shape[1:] or values.dtype != local.dtype:
+                values = np.empty((view.n,) + local.shape[1:], dtype=local.dtype)
+                setattr(view, name, values)
+            values[self.local_rows] = local
+            values[self.ghost_rows] = ghosts[name]
+        inputs = set(FORCE_FIELDS + scheme.force_fields)
+        for name, _ in _VIEW_OUTPUTS:
+            if name not in inputs:
+                getattr(view, name)[...] = 0.0
+        for name in scheme.density_results:
+            if name not in inputs:
+                getattr(view, name)[...] = 0.0
+        act = np.zeros(view.n, dtype=np.uint8)
+        act[self.local_rows] = active[self.local_index]
+        self.view = None                  # the caller holds it now: freed with the step
         return view, act
 
     def keep_forces(self, p, view, active):
