@@ -74,6 +74,20 @@ cdef inline bint chord(double x, double dy, double H, double left, double pixel,
     return False
 
 
+cdef inline void footprint(double x, double y, double H, double left, double bottom, double pixel,
+                           Py_ssize_t* ja0, Py_ssize_t* jb0, Py_ssize_t* ia0, Py_ssize_t* ia1,
+                           Py_ssize_t* ib0, Py_ssize_t* ib1) noexcept nogil:
+    """The pixel columns and rows the square [x - H, x + H] x [y - H, y + H] touches on a grid of
+    pixels from (left, bottom): the first ones unclipped (ja0, jb0) and clipped at 0 (ia0, ib0), the
+    last ones (ia1, ib1) unclipped (the caller clips them at its grid's size)."""
+    ja0[0] = <Py_ssize_t>floor((x - H - left) / pixel)
+    ia1[0] = <Py_ssize_t>floor((x + H - left) / pixel)
+    jb0[0] = <Py_ssize_t>floor((y - H - bottom) / pixel)
+    ib1[0] = <Py_ssize_t>floor((y + H - bottom) / pixel)
+    ia0[0] = ja0[0] if ja0[0] > 0 else 0
+    ib0[0] = jb0[0] if jb0[0] > 0 else 0
+
+
 def deposit(const double[::1] x, const double[::1] y, const double[::1] support, const double[::1] weight,
             const double[:, ::1] table, const double[::1] profile, double left, double bottom, double pixel,
             double[:, ::1] image, double exact_below=16.0, int max_level=-1):
@@ -172,18 +186,13 @@ def deposit(const double[::1] x, const double[::1] y, const double[::1] support,
                 H = support[p]
                 inv_H = 1.0 / H
                 w = weight[p] * inv_area
-                # the pixel columns and rows the footprint [x - H, x + H] touches (unclipped)
-                ja0 = <Py_ssize_t>floor((x[p] - H - left) / pixel)
-                ia1 = <Py_ssize_t>floor((x[p] + H - left) / pixel)
-                jb0 = <Py_ssize_t>floor((y[p] - H - bottom) / pixel)
-                ib1 = <Py_ssize_t>floor((y[p] + H - bottom) / pixel)
+                # the pixel columns and rows the footprint [x - H, x + H] touches
+                footprint(x[p], y[p], H, left, bottom, pixel, &ja0, &jb0, &ia0, &ia1, &ib0, &ib1)
                 # (a sampled kernel may also reach the image through a coarse level's margin, two
                 # of its pixels, under H wide, beyond the image: it is tested on its level)
                 if (ia1 < 0 or ib1 < 0 or ja0 >= nx or jb0 >= ny) and (levels == 0 or H < exact_below * pixel):
                     continue
                 # the part of the footprint inside the image
-                ia0 = ja0 if ja0 > 0 else 0
-                ib0 = jb0 if jb0 > 0 else 0
                 if ia1 >= nx:
                     ia1 = nx - 1
                 if ib1 >= ny:
@@ -243,12 +252,7 @@ def deposit(const double[::1] x, const double[::1] y, const double[::1] support,
                     lny = level_ny[level]
                     lx = level_left[level]
                     ly = level_bottom[level]
-                    ja0 = <Py_ssize_t>floor((x[p] - H - lx) / level_pixel)
-                    ia1 = <Py_ssize_t>floor((x[p] + H - lx) / level_pixel)
-                    jb0 = <Py_ssize_t>floor((y[p] - H - ly) / level_pixel)
-                    ib1 = <Py_ssize_t>floor((y[p] + H - ly) / level_pixel)
-                    ia0 = ja0 if ja0 > 0 else 0
-                    ib0 = jb0 if jb0 > 0 else 0
+                    footprint(x[p], y[p], H, lx, ly, level_pixel, &ja0, &jb0, &ia0, &ia1, &ib0, &ib1)
                     if ia1 >= lnx:
                         ia1 = lnx - 1
                     if ib1 >= lny:
