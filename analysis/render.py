@@ -198,7 +198,9 @@ over every pixel it covers (from a table of the kernel's cumulative integral) wh
 pixels in radius (32 in a 2D run).  A larger one is sampled at pixel centres on the coarsest level
 of a pyramid of images where it is still 8 pixels in radius (16 in 2D), and the levels are
 interpolated onto the image (cubic, mass-keeping).  A kernel inside the image deposits its mass
-to round-off when it is under 16 pixels or drawn on a coarser level, to under 1e-6 when it is
+to round-off when it is under 16 pixels, or drawn on a coarser level at least two of its pixels
+from the image's edge (closer, its interpolation's fringe is cut: up to 2e-5 when tangent; the
+default region leaves a margin of a quarter of the largest support), and to under 1e-6 when it is
 sampled on the image's own pixels (at most 6.2e-7); a periodic box's image holds the box's mass to
 3e-8 (below: the kernels cut by the faces are interpolated near the edge); see
 [Snapshots](../snapshots.md#pictures).

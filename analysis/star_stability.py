@@ -190,7 +190,6 @@ def centre(ns, out, cache=None):
     from astropy import constants, units as u
 
     from treesph.exact.lane_emden import Polytrope
-    from treesph.hydro.sph import support_factor
     from treesph.simulation import Simulation
 
     cache = str(cache or out / "stars")
@@ -209,13 +208,16 @@ def centre(ns, out, cache=None):
         velocity = snap.units["velocity"].to(u.cm / u.s).value
         # T = mu m_p P / (rho k_B): the polytrope's, in K, from astropy's constants
         to_kelvin = hydro["mean_molecular_weight"] * constants.m_p.cgs.value * velocity ** 2 / constants.k_B.cgs.value
-        temperature, h = snap.raw["Temperature"], snap.raw["SmoothingLength"]
+        # SmoothingLengthH is h; SmoothingLength is GADGET's, the kernel's support
+        temperature, h, support = snap.raw["Temperature"], snap.raw["SmoothingLengthH"], snap.raw["SmoothingLength"]
         hottest = int(np.argmax(temperature))
         exact = to_kelvin * star.K * star.rho_c ** (star.gamma - 1.0)
         seen = to_kelvin * star.K * star.kernel_averaged_density(hydro["kernel"], h[hottest]) ** (star.gamma - 1.0)
         rows.append({"n": n, "T": float(temperature[hottest]), "exact": exact, "vs_exact": temperature[hottest] / exact - 1.0,
                      "vs_seen": temperature[hottest] / seen - 1.0,
-                     "support": support_factor(hydro["kernel"]) * h[hottest] / ic["star_radius"], "wall": wall})
+                     "support": support[hottest] / ic["star_radius"], "density": snap.raw["Density"][hottest] / star.rho_c - 1.0,
+                     "kernel_density": star.kernel_averaged_density(hydro["kernel"], h[hottest]) / star.rho_c - 1.0,
+                     "wall": wall})
         print(rows[-1], flush=True)
     return rows
 
@@ -255,13 +257,16 @@ def main():
                 "The README's main job (`runs/tde.toml`: n = 1.5, μ = 0.62, Wendland C2, its own relaxation from "
                 "the glass) at each N: the hottest particle's temperature at t = 0 against the polytrope's central "
                 "temperature, exact and as the central particle's kernel sees it (the Lane–Emden density averaged "
-                "over that kernel, `Polytrope.kernel_averaged_density`), and the kernel's support at the centre.  "
-                "What separates the SPH star's centre from the exact one is the kernel's averaging of the "
-                "density, which shrinks with the kernel (roughly as h²); the relaxed star matches the averaged profile.\n\n"
+                "over that kernel, `Polytrope.kernel_averaged_density`), that particle's density against ρ_c and "
+                "against the kernel's average, and the kernel's support at the centre.  The kernel's averaging "
+                "is only part of the deficit: the relaxed SPH star's own equilibrium (softened gravity, the "
+                "resolution of its core) holds a lower central density still; both shrink with N.\n\n"
                 + table(rows, [("n", "N"), ("T", "T_hottest [K]"), ("exact", "T_c exact [K]"),
-                               ("vs_exact", "against exact"), ("vs_seen", "against the kernel's view"),
+                               ("vs_exact", "T against exact"), ("vs_seen", "T against the kernel's view"),
+                               ("density", "ρ against ρ_c"), ("kernel_density", "kernel's average against ρ_c"),
                                ("support", "support / R")],
-                        {"T": ".4g", "exact": ".4g", "vs_exact": "+.2%", "vs_seen": "+.2%", "support": ".3f"}))})
+                        {"T": ".4g", "exact": ".4g", "vs_exact": "+.2%", "vs_seen": "+.2%", "density": "+.2%",
+                         "kernel_density": "+.2%", "support": ".3f"}))})
         return
     if args.pairing:
         rows = pairing(args.n if args.n != [1000, 4000] else [500, 2000], out)

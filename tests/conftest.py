@@ -50,7 +50,10 @@ def seed_star_glass(tmp_path_factory):
     def seed(cache, scene, sets=()):
         config = load_scene(scene, sets=sets)
         ic = config["initial_conditions"]
-        if ic.get("start", "glass") != "glass":
+        # a relaxed star's relaxation starts from relax_start (the encounter's star too), an
+        # unrelaxed one is built from start
+        start = ic.get("relax_start", "glass") if ic.get("relaxed", True) else ic.get("start", "glass")
+        if start != "glass":
             return None
         side = glass.glass_side(ic["n_particles"])
         with open(shared / ".lock", "w") as lock:

@@ -256,6 +256,7 @@ class HaloNeighbourhood:
         from treesph.tree.neighbors import particles_near_boxes
 
         dtree = self.trees.distributed
+        self.view = None                  # a retry's old view goes before the new one is made
         self.halo = Halo(self.comm.raw, self.trees.hot, dtree.groups, list_radius, active)
         # the local particles the active ones can reach, and those whose kernels reach the active
         # (the symmetric search of the halo, applied to this rank's own active groups)

@@ -74,8 +74,11 @@ def _region(positions, support, region, periods):
         return left, right, bottom, top
     if periods is not None and np.all(np.isfinite(periods)):
         return 0.0, float(periods[0]), 0.0, float(periods[1])
-    lo = (positions - support[:, None]).min(axis=0)
-    hi = (positions + support[:, None]).max(axis=0)
+    # a margin of a quarter of the largest support: a kernel drawn on a coarser level of the
+    # pyramid (pixels up to H / 8) keeps its interpolation's fringe, and so its mass, inside
+    margin = 0.25 * float(support.max())
+    lo = (positions - support[:, None]).min(axis=0) - margin
+    hi = (positions + support[:, None]).max(axis=0) + margin
     return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
 
 
@@ -172,8 +175,12 @@ def make_image(snapshot, quantity="density", projection="z", slice_at=None, regi
         image = column
     else:
         weighted = deposit(mass * values)
-        # a mean over next to no gas is noise: pixels below 1e-6 of the peak column are left empty
+        # a mean over next to no gas is noise: pixels below 1e-6 of the peak column are left empty;
+        # a mass-weighted mean lies within the particles' values, which the pyramid's cubic
+        # interpolation (its small negative fringes) could leave where a kernel's edge meets faint gas
         image = np.divide(weighted, column, out=np.full_like(column, np.nan), where=column > 1e-6 * column.max())
+        if len(values):
+            image = np.clip(image, float(np.min(values)), float(np.max(values)))
     L = snapshot.units["length"].to(u.cm).value * u.cm
     M = snapshot.units["mass"].to(u.g).value * u.g
     projected = slice_at is None or dim == 2

@@ -38,8 +38,9 @@ static inline double sample_row(double *restrict row, const double *restrict val
    odd one).  Per axis they add up to 2 over the fine pixels each coarse pixel reaches, so every
    coarse pixel hands its value times four fine pixels' area to the fine grid (what lands outside
    the fine image is the mass outside it): the prolongation keeps the mass.  Its error is of fourth
-   order in coarse pixel / H (bilinear weights erred by 2e-3 of an isolated kernel's peak at 8
-   coarse pixels in radius).  `line` is scratch for nx_c values. */
+   order in coarse pixel / H: 3e-3 of an isolated M4 kernel's peak at 8 coarse pixels in radius
+   (bilinear weights: 3e-2).  The negative weights leave a fringe just outside a kernel's support,
+   down to -4e-4 of its peak.  `line` is scratch for nx_c values. */
 static inline void prolong(double *restrict fine, long ny_f, long nx_f, const double *restrict coarse, long ny_c,
                            long nx_c, double *restrict line)
 {

@@ -217,9 +217,11 @@ def load_relaxed(path, share=(0, 1)):
     start, stop = n * rank // size, n * (rank + 1) // size
     names = {"Coordinates": "pos", "Velocities": "vel", "Masses": "mass", "InternalEnergy": "u",
              "SmoothingLengthH": "h", "Density": "rho"}
-    rows = snap.gas_rows(start, stop, [*names, "ParticleIDs"])
     p = ParticleSet(stop - start, 3)
     p.ptype[:] = GAS
+    if stop == start:                     # more ranks than particles: an empty share
+        return p
+    rows = snap.gas_rows(start, stop, [*names, "ParticleIDs"])
     for dataset, field in names.items():
         getattr(p, field)[:] = rows[dataset]
     p.ids[:] = np.asarray(rows["ParticleIDs"])
