@@ -312,10 +312,7 @@ class HaloNeighbourhood:
             values[self.local_rows] = local
             values[self.ghost_rows] = ghosts[name]
         inputs = set(FORCE_FIELDS + scheme.force_fields)
-        for name, _ in _VIEW_OUTPUTS:
-            if name not in inputs:
-                getattr(view, name)[...] = 0.0
-        for name in scheme.density_results:
+        for name in [name for name, _ in _VIEW_OUTPUTS] + list(scheme.density_results):
             if name not in inputs:
                 getattr(view, name)[...] = 0.0
         act = np.zeros(view.n, dtype=np.uint8)

@@ -14,6 +14,7 @@ import numpy as np
 
 from treesph.schema import Field, SceneError
 from treesph.particles import DARK_MATTER, ParticleSet
+from treesph.scenes.lattice import share as lattice_share
 
 PARAMETERS = {
     "model": Field("str", "plummer", allowed=["plummer", "triple"],
@@ -86,8 +87,7 @@ def plummer(n, seed, cutoff, share=(0, 1)):
     size) for share = (rank, size).  The centre of mass and its velocity are summed chunk by chunk
     over the whole sphere (every rank draws every chunk once, holding one at a time), so the shares
     of any rank count together are the serial sphere, bit for bit."""
-    rank, size = share
-    first, last = n * rank // size, n * (rank + 1) // size
+    first, last = lattice_share(n, *share)
     mass = 1.0 / n
     moment, momentum = np.zeros(3), np.zeros(3)
     pos_parts, vel_parts = [], []
@@ -148,10 +148,9 @@ DISTRIBUTED = True
 
 def build(scene, share=(0, 1)):
     ic = scene["initial_conditions"]
-    first = 0
     if ic["model"] == "plummer":
         pos, vel, mass = plummer(ic["n_particles"], ic["seed"], ic["cutoff"], share)
-        first = ic["n_particles"] * share[0] // share[1]
+        first = lattice_share(ic["n_particles"], *share)[0]
         info = {"model": "plummer", "crossing_time": 2.0 * np.sqrt(2.0)}
     else:
         G = scene["gravity"]["G"]
@@ -161,7 +160,7 @@ def build(scene, share=(0, 1)):
         info = {"model": "triple",
                 "inner_period": 2.0 * np.pi * np.sqrt(ic["inner_a"] ** 3 / (G * (m[0] + m[1]))),
                 "outer_period": 2.0 * np.pi * np.sqrt(ic["outer_a"] ** 3 / (G * m.sum()))}
-        rows = slice(3 * share[0] // share[1], 3 * (share[0] + 1) // share[1])
+        rows = slice(*lattice_share(3, *share))
         pos, vel, mass, first = pos[rows], vel[rows], mass[rows], rows.start
     p = ParticleSet(len(mass), 3)
     p.ptype[:] = DARK_MATTER

@@ -27,7 +27,7 @@ from treesph.exact.lane_emden import Polytrope
 from treesph.particles import GAS, ParticleSet
 from treesph.scenes import glass
 from treesph.scenes.cache import cache_path, cached_run, settings_problem
-from treesph.scenes.lattice import cubic, gas
+from treesph.scenes.lattice import cubic, gas, rows_of, share as lattice_share
 
 PARAMETERS = {
     "polytropic_index": Field("float", 1.5, minimum=0.0, maximum=4.9,
@@ -213,8 +213,8 @@ def load_relaxed(path, share=(0, 1)):
     from treesph.io import load
 
     snap = load(path)
-    n, (rank, size) = snap.n, share
-    start, stop = n * rank // size, n * (rank + 1) // size
+    n = snap.n
+    start, stop = lattice_share(n, *share)
     names = {"Coordinates": "pos", "Velocities": "vel", "Masses": "mass", "InternalEnergy": "u",
              "SmoothingLengthH": "h", "Density": "rho"}
     p = ParticleSet(stop - start, 3)
@@ -273,12 +273,7 @@ def build(scene, share=(0, 1)):
     rho = star.density(r)
     u = star.K * rho ** (1.0 / star.n) / (scene["hydro"]["gamma"] - 1.0)
     particles = gas(pos, star.mass / n, rho, u, 3, scene["hydro"]["eta"])
-    rank, size = share
-    if size > 1:
-        keep = np.zeros(n, dtype=bool)
-        keep[n * rank // size:n * (rank + 1) // size] = True
-        particles = particles.subset(keep)
-    return particles, np.full(3, np.inf), info
+    return rows_of(particles, share), np.full(3, np.inf), info
 
 
 def central_density(pos, mass, rho, fraction=0.05):

@@ -19,7 +19,7 @@ from treesph.schema import Field, SceneError
 from treesph.exact.zeldovich import PlaneWaves
 from treesph.integrate.cosmology import CodeUnits, CosmologicalTimeline, growth_factor, make_background
 from treesph.particles import DARK_MATTER, GAS, ParticleSet
-from treesph.scenes.lattice import cubic_rows
+from treesph.scenes.lattice import cubic_rows, rows_of
 from treesph.scenes.lattice import share as lattice_share
 
 #: a comoving field: cosmology.enabled scenes take it
@@ -159,10 +159,8 @@ def build(scene, share=(0, 1)):
     else:                                  # a share of no rows (more ranks than particles)
         particles = ParticleSet(0, dim)
     particles.ids[:] = np.arange(start, start + particles.n)
-    if random_field and share[1] > 1:
-        keep = np.zeros(particles.n, dtype=bool)
-        keep[slice(*lattice_share(total, *share))] = True
-        particles = particles.subset(keep)
+    if random_field:
+        particles = rows_of(particles, share)
     info = {"pancake": pancake, "a_start": a0, "temperature": ic["temperature"], "rho_bar": rho_bar,
             "hubble0": units.H0}
     return particles, box, info
