@@ -195,13 +195,11 @@ def centre(ns, out, cache=None):
     cache = str(cache or out / "stars")
     rows = []
     for n in ns:
-        start = time.perf_counter()
         run = out / f"centre_{n}"
         sim = Simulation.from_scene(ROOT / "runs" / "tde.toml", quiet=True, run={"output_dir": str(run)}, overwrite=True,
                                     sets=[f"initial_conditions.n_particles={n}", f"initial_conditions.star_cache={cache}",
                                           "run.end_time=0.1", "run.output_interval=0.1"])
         sim.run()
-        wall = time.perf_counter() - start
         scene, snap = sim.scene, load(run / "snapshot_0000.hdf5")
         ic, hydro = scene["initial_conditions"], scene["hydro"]
         star = Polytrope(ic["polytropic_index"], ic["star_mass"], ic["star_radius"])
@@ -212,12 +210,12 @@ def centre(ns, out, cache=None):
         temperature, h, support = snap.raw["Temperature"], snap.raw["SmoothingLengthH"], snap.raw["SmoothingLength"]
         hottest = int(np.argmax(temperature))
         exact = to_kelvin * star.K * star.rho_c ** (star.gamma - 1.0)
-        seen = to_kelvin * star.K * star.kernel_averaged_density(hydro["kernel"], h[hottest]) ** (star.gamma - 1.0)
+        averaged = star.kernel_averaged_density(hydro["kernel"], h[hottest])
+        seen = to_kelvin * star.K * averaged ** (star.gamma - 1.0)
         rows.append({"n": n, "T": float(temperature[hottest]), "exact": exact, "vs_exact": temperature[hottest] / exact - 1.0,
                      "vs_seen": temperature[hottest] / seen - 1.0,
                      "support": support[hottest] / ic["star_radius"], "density": snap.raw["Density"][hottest] / star.rho_c - 1.0,
-                     "kernel_density": star.kernel_averaged_density(hydro["kernel"], h[hottest]) / star.rho_c - 1.0,
-                     "wall": wall})
+                     "kernel_density": averaged / star.rho_c - 1.0})
         print(rows[-1], flush=True)
     return rows
 
