@@ -66,24 +66,41 @@ cdef inline double kernel_norm(int kind, int dim) noexcept nogil:
         return 39.0 / (14.0 * pi)
     return 1365.0 / (512.0 * pi)
 
+cdef inline void m4_f(double q, double* f, double* df) noexcept nogil:
+    """The cubic spline's f(q) and df/dq: both pieces at once, (2 - q)^3 / 4 - (1 - q)^3 with
+    each bracket clipped at 0, so no branch on q (a pair loop meets q in random order, and a
+    branch on it mispredicts); the ternaries compile to maxsd (libm's fmax would be a call)."""
+    cdef double a = 2.0 - q
+    cdef double b = 1.0 - q
+    a = a if a > 0.0 else 0.0
+    b = b if b > 0.0 else 0.0
+    f[0] = 0.25 * a * a * a - b * b * b
+    df[0] = 3.0 * b * b - 0.75 * a * a
+
+cdef inline void c2_f(double q, double* f, double* df) noexcept nogil:
+    """Wendland C2 in 2D and 3D: (1 - q/2)^4 (1 + 2 q), df/dq = -5 q (1 - q/2)^3, the bracket
+    clipped at 0 (no branch)."""
+    cdef double s = 1.0 - 0.5 * q
+    s = s if s > 0.0 else 0.0
+    f[0] = s * s * s * s * (1.0 + 2.0 * q)
+    df[0] = -5.0 * q * s * s * s
+
 cdef inline void kernel_f(int kind, int dim, double q, double* f, double* df) noexcept nogil:
-    """Dimensionless kernel f(q) and its derivative df/dq (zero outside the support)."""
+    """Dimensionless kernel f(q) and its derivative df/dq (zero outside the support).  Not
+    recursive (the tailored kernel calls m4_f), so the C compiler can inline it in the pair loops."""
     cdef double a, b, c, r, s, s2, s3, s4, s5, s6, s7
     f[0] = 0.0
     df[0] = 0.0
+    if kind == KERNEL_M4:
+        m4_f(q, f, df)
+        return
+    if kind == KERNEL_C2 and dim > 1:
+        c2_f(q, f, df)
+        return
     if kind == KERNEL_M4T:
-        kernel_f(KERNEL_M4, dim, q, f, df)
+        m4_f(q, f, df)
         df[0] = 2.0 * q * f[0] + q * q * df[0]
         f[0] = q * q * f[0]
-        return
-    if kind == KERNEL_M4:
-        if q < 1.0:
-            f[0] = 1.0 - 1.5 * q * q + 0.75 * q * q * q
-            df[0] = -3.0 * q + 2.25 * q * q
-        elif q < 2.0:
-            a = 2.0 - q
-            f[0] = 0.25 * a * a * a
-            df[0] = -0.75 * a * a
         return
     if kind == KERNEL_M6:
         if q >= 3.0:
@@ -100,10 +117,11 @@ cdef inline void kernel_f(int kind, int dim, double q, double* f, double* df) no
                 f[0] += 15.0 * c * c * c * c * c
                 df[0] -= 75.0 * c * c * c * c
         return
-    if q >= 2.0:
-        return
     r = 0.5 * q
+    # clipped at 0: every Wendland polynomial below has a factor of s, so it vanishes outside
+    # the support without a branch
     s = 1.0 - r
+    s = s if s > 0.0 else 0.0
     s2 = s * s
     s3 = s2 * s
     s4 = s2 * s2
@@ -131,3 +149,14 @@ cdef inline void kernel_f(int kind, int dim, double q, double* f, double* df) no
         else:
             f[0] = s7 * s * (1.0 + 8.0 * r + 25.0 * r * r + 32.0 * r * r * r)
             df[0] = 0.5 * (-22.0 * r * s7 * (1.0 + 7.0 * r + 16.0 * r * r))
+
+cdef inline void kernel_pair(int kind, int dim, double q, double* f, double* df) noexcept nogil:
+    """kernel_f for the pair loops: the cubic spline and Wendland C2 in 2D/3D (the shipped
+    scenes' kernels) in a few inlined lines, the others through kernel_f, which is too long
+    for the C compiler to inline (measured: a call per pair, 7% of the force loop)."""
+    if kind == KERNEL_M4:
+        m4_f(q, f, df)
+    elif kind == KERNEL_C2 and dim > 1:
+        c2_f(q, f, df)
+    else:
+        kernel_f(kind, dim, q, f, df)

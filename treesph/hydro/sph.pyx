@@ -56,8 +56,9 @@ import numpy as np
 cimport numpy as cnp
 from libc.stdint cimport int64_t, int32_t, uint8_t
 from libc.math cimport sqrt, fabs, pow
+from libc.stdlib cimport malloc, free
 
-from treesph.hydro.kernels cimport kernel_f, kernel_norm, kernel_support
+from treesph.hydro.kernels cimport kernel_f, kernel_norm, kernel_pair, kernel_support
 from treesph.hydro.pair_terms cimport conduction_signal, physical_approach, signal_velocity, viscous_pressure
 from treesph.hydro.smoothing cimport h_step, pow_int
 from treesph.tree.hot cimport min_image
@@ -88,6 +89,22 @@ def evaluate_kernel(str kernel, int dim, q, double h=1.0):
         wv[k] = norm * f
         dwv[k] = norm * df / h
     return w, dw
+
+
+def ideal_gas_eos(const double[::1] rho, const double[::1] u, double[::1] pressure, double[::1] sound_speed,
+                  const uint8_t[::1] mask, bint where, double gamma):
+    """P = (gamma - 1) rho u and c = sqrt(gamma (gamma - 1) max(u, 0)) (eos.IdealGas, the same
+    arithmetic) of the particles with mask == where, in one pass: after each drift the inactive
+    particles' predictions need it, and numpy would gather and scatter N-long masked copies."""
+    cdef Py_ssize_t n = rho.shape[0], i
+    cdef double gm1 = gamma - 1.0, gg = gamma * (gamma - 1.0)
+    if u.shape[0] != n or pressure.shape[0] != n or sound_speed.shape[0] != n or mask.shape[0] != n:
+        raise ValueError("ideal_gas_eos: rho, u, pressure, sound_speed and mask must have the same length")
+    with nogil:
+        for i in range(n):
+            if (mask[i] != 0) == where:
+                pressure[i] = gm1 * rho[i] * u[i]
+                sound_speed[i] = sqrt(gg * (u[i] if u[i] > 0.0 else 0.0))
 
 
 def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1] mass,
@@ -124,10 +141,47 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
     cdef double lap, amax
     if switches and (u is None or alpha is None or alpha_neighbour_max is None):
         raise ValueError("the conductivity switch's density pass needs u, alpha, laplace_u and alpha_neighbour_max")
+    # the separations of a list's pairs within its radius, computed once per particle: the h
+    # iteration then evaluates kernels only, and the velocity gradients wait for the final h
+    # (the same operations in the same order as one pass per iteration: bit for bit the same sums)
+    cdef int64_t longest = 0, nb, b
+    for i in range(n):
+        if active[i] and not converged[i] and offsets[i + 1] - offsets[i] > longest:
+            longest = offsets[i + 1] - offsets[i]
+    cdef double* sep = <double*>malloc(5 * (longest + 1) * sizeof(double))
+    cdef int64_t* pair = <int64_t*>malloc((longest + 1) * sizeof(int64_t))
+    if sep == NULL or pair == NULL:
+        free(sep)
+        free(pair)
+        raise MemoryError("SPH density: out of memory for a neighbour list's separations")
+    cdef double* sep_x = sep
+    cdef double* sep_y = sep + (longest + 1)
+    cdef double* sep_z = sep + 2 * (longest + 1)
+    cdef double* sep_r2 = sep + 3 * (longest + 1)
+    cdef double* sep_m = sep + 4 * (longest + 1)
+    cdef double L2
     with nogil:
         for i in range(n):
             if not active[i] or converged[i]:
                 continue
+            L2 = list_radius[i] * list_radius[i]
+            nb = 0
+            for k in range(offsets[i], offsets[i + 1]):
+                j = index[k]
+                dx = min_image(pos[i, 0] - pos[j, 0], Lx)
+                dy = min_image(pos[i, 1] - pos[j, 1], Ly)
+                dz = min_image(pos[i, 2] - pos[j, 2], Lz)
+                r2 = dx * dx + dy * dy + dz * dz
+                # beyond the list radius no h of this round reaches (R h <= list_radius)
+                if r2 >= L2:
+                    continue
+                sep_x[nb] = dx
+                sep_y[nb] = dy
+                sep_z[nb] = dz
+                sep_r2[nb] = r2
+                sep_m[nb] = mass[j]
+                pair[nb] = j
+                nb += 1
             hh = h[i]
             lo = 0.0
             hi = 1e300
@@ -144,45 +198,15 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
                 kernel_f(kind, dim, 0.0, &f, &df)
                 rs = mass[i] * sigma * inv_hd * f
                 drs = -mass[i] * sigma * inv_hd * inv_h * dim * f
-                dv = 0.0
-                cx = 0.0
-                cy = 0.0
-                cz = 0.0
-                count = 0.0
-                lap = 0.0
-                amax = 0.0
-                for k in range(offsets[i], offsets[i + 1]):
-                    j = index[k]
-                    dx = min_image(pos[i, 0] - pos[j, 0], Lx)
-                    dy = min_image(pos[i, 1] - pos[j, 1], Ly)
-                    dz = min_image(pos[i, 2] - pos[j, 2], Lz)
-                    r2 = dx * dx + dy * dy + dz * dz
-                    if r2 >= H2:
-                        continue
-                    count += 1.0
-                    r = sqrt(r2)
+                for b in range(nb):
+                    # no test against the support: the kernel is 0 beyond it (a branch here
+                    # would mispredict for a third of the list)
+                    r = sqrt(sep_r2[b])
                     q = r * inv_h
-                    kernel_f(kind, dim, q, &f, &df)
-                    rs += mass[j] * sigma * inv_hd * f
+                    kernel_pair(kind, dim, q, &f, &df)
+                    rs += sep_m[b] * sigma * inv_hd * f
                     # dW/dh = -(sigma / h^(d+1)) (d f + q df/dq)
-                    drs -= mass[j] * sigma * inv_hd * inv_h * (dim * f + q * df)
-                    if r > 0.0:
-                        # grad_i W = (x_ij / r) dW/dr, dW/dr = sigma df / h^(d+1)
-                        fac = mass[j] * sigma * inv_hd * inv_h * df / r
-                        gx = fac * dx
-                        gy = fac * dy
-                        gz = fac * dz
-                        dvx = vel[i, 0] - vel[j, 0]
-                        dvy = vel[i, 1] - vel[j, 1]
-                        dvz = vel[i, 2] - vel[j, 2]
-                        dv += dvx * gx + dvy * gy + dvz * gz
-                        cx += dvy * gz - dvz * gy
-                        cy += dvz * gx - dvx * gz
-                        cz += dvx * gy - dvy * gx
-                        if switches:
-                            lap += fac * (u[i] - u[j])
-                            if alpha[j] > amax:
-                                amax = alpha[j]
+                    drs -= sep_m[b] * sigma * inv_hd * inv_h * (dim * f + q * df)
                 if fixed_h:
                     done = True
                     break
@@ -196,6 +220,41 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
                 converged[i] = 0
                 need_longer += 1
                 continue
+            # the velocity gradients (and the switch's sums) at the final h
+            H2 = (R * hh) * (R * hh)
+            inv_h = 1.0 / hh
+            inv_hd = pow_int(inv_h, dim)
+            dv = 0.0
+            cx = 0.0
+            cy = 0.0
+            cz = 0.0
+            count = 0.0
+            lap = 0.0
+            amax = 0.0
+            for b in range(nb):
+                if sep_r2[b] >= H2:
+                    continue
+                count += 1.0
+                r = sqrt(sep_r2[b])
+                if r > 0.0:
+                    j = pair[b]
+                    kernel_pair(kind, dim, r * inv_h, &f, &df)
+                    # grad_i W = (x_ij / r) dW/dr, dW/dr = sigma df / h^(d+1)
+                    fac = sep_m[b] * sigma * inv_hd * inv_h * df / r
+                    gx = fac * sep_x[b]
+                    gy = fac * sep_y[b]
+                    gz = fac * sep_z[b]
+                    dvx = vel[i, 0] - vel[j, 0]
+                    dvy = vel[i, 1] - vel[j, 1]
+                    dvz = vel[i, 2] - vel[j, 2]
+                    dv += dvx * gx + dvy * gy + dvz * gz
+                    cx += dvy * gz - dvz * gy
+                    cy += dvz * gx - dvx * gz
+                    cz += dvx * gy - dvy * gx
+                    if switches:
+                        lap += fac * (u[i] - u[j])
+                        if alpha[j] > amax:
+                            amax = alpha[j]
             converged[i] = 1
             rho[i] = rs
             omega[i] = 1.0 if fixed_h else 1.0 + hh / (dim * rs) * drs
@@ -210,6 +269,8 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
             if switches:
                 laplace_u[i] = 2.0 * lap / rs
                 alpha_neighbour_max[i] = amax if amax > alpha[i] else alpha[i]
+    free(sep)
+    free(pair)
     return need_longer
 
 
@@ -250,7 +311,7 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
     cdef double Hi, Hj, dx, dy, dz, r2, r, inv_r, q, f, df, dWi, dWj, dWbar, ex, ey, ez
     cdef double vx, vy, vz, w, pi_term, pj_term, fpair, de, ax, ay, az, du, vsig_max, vs
     cdef double rho_bar, visc, vsig_u, hmax, inv_hi, inv_hj, Hmax, w_phys
-    cdef double stress_j
+    cdef double stress_j, grad_i, half_w_i
     cdef double Wbar, kappa, v2, smooth_x, smooth_y, smooth_z, fbar, f_dp, f_dp_inv, stress_i, stress_ij
     cdef bint smoothing = smooth_momentum > 0.0 or smooth_energy > 0.0
     cdef bint stress = stress_epsilon > 0.0
@@ -267,6 +328,9 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
                 continue
             Hi = R * h[i]
             inv_hi = 1.0 / h[i]
+            # i's factors of dW/dr and W (sigma / h^(d+1), sigma / (2 h^d)), once per particle
+            grad_i = sigma * pow_int(inv_hi, dim) * inv_hi
+            half_w_i = 0.5 * sigma * pow_int(inv_hi, dim)
             ax = 0.0
             ay = 0.0
             az = 0.0
@@ -298,14 +362,14 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
                 Wbar = 0.0
                 fbar = 0.0
                 if r < Hi:
-                    kernel_f(kind, dim, r * inv_hi, &f, &df)
-                    dWi = sigma * pow_int(inv_hi, dim) * inv_hi * df
-                    Wbar = 0.5 * sigma * pow_int(inv_hi, dim) * f
+                    kernel_pair(kind, dim, r * inv_hi, &f, &df)
+                    dWi = grad_i * df
+                    Wbar = half_w_i * f
                     fbar = 0.5 * f
                 dWj = 0.0
                 if r < Hj:
                     inv_hj = 1.0 / h[j]
-                    kernel_f(kind, dim, r * inv_hj, &f, &df)
+                    kernel_pair(kind, dim, r * inv_hj, &f, &df)
                     dWj = sigma * pow_int(inv_hj, dim) * inv_hj * df
                     Wbar += 0.5 * sigma * pow_int(inv_hj, dim) * f
                     fbar += 0.5 * f
