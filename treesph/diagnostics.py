@@ -239,10 +239,13 @@ class Health:
         individual time steps is short: ten collectives per step would cost more than the check)."""
         p = self.sim.state.particles
         message = None
+        rows = np.flatnonzero(active)
         for name in self.QUANTITIES:
             values = getattr(p, name)
-            if np.isfinite(values).all():  # the common case needs no per-particle mask
-                continue
+            # u and v are predicted for every particle, the rest computed for the active ones only
+            # (indices, not a mask: a step with individual time steps touches few of the N)
+            if np.isfinite(values if name in ("u", "vel") else values[rows]).all():
+                continue        # the common case needs no per-particle mask
             bad = ~np.isfinite(values.reshape(p.n, -1)).all(axis=1)
             if name not in ("u", "vel"):
                 bad &= active  # inactive particles keep last step's values; checked when active

@@ -192,15 +192,16 @@ class Simulation:
         for component in self.components:
             if hasattr(component, "begin"):
                 component.begin(state, active)
-        p.acc[active] = 0.0
-        p.work[active] = 0.0
-        p.du_dt[active] = 0.0
+        rows = np.flatnonzero(active)      # (indices: a mask would cost a pass over all N per array)
+        p.acc[rows] = 0.0
+        p.work[rows] = 0.0
+        p.du_dt[rows] = 0.0
         for component in self.components:
             if hasattr(component, "compute"):
                 t0 = wallclock.perf_counter()
                 component.compute(state, self.tree, active)
                 self.timings[component.timing] += wallclock.perf_counter() - t0
-        self.updates += int(active.sum())
+        self.updates += rows.size
         self.health.check(active)
         return active
 

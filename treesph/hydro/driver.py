@@ -100,7 +100,7 @@ class HydroDriver:
     def after_drift(self, state, active):
         """Pressure and sound speed of the inactive particles at their predicted rho and u (the
         active get theirs after the density pass)."""
-        self.scheme.update_eos(state.particles, ~active)
+        self.scheme.update_eos_inactive(state.particles, active)
 
     def invalidate(self):
         """The particle set changed (accretion): no lists until the next force evaluation."""

@@ -13,7 +13,7 @@ import numpy as np
 from treesph.errors import RunError
 
 from treesph.hydro import sph
-from treesph.hydro.eos import make_eos
+from treesph.hydro.eos import IdealGas, make_eos
 from treesph.tree.api import DEFAULT_NEIGHBOR_GROUP
 from treesph.tree.neighbors import neighbor_search
 
@@ -142,6 +142,14 @@ class SPHScheme:
     def update_eos(self, p, mask=slice(None)):
         p.pressure[mask] = self.eos.pressure(p.rho[mask], p.u[mask])
         p.sound_speed[mask] = self.eos.sound_speed(p.rho[mask], p.u[mask])
+
+    def update_eos_inactive(self, p, active):
+        """Pressure and sound speed of the particles not in `active` (bool): an ideal gas in one
+        C pass (every step, over nearly all N), any other equation of state through update_eos."""
+        if type(self.eos) is IdealGas:
+            sph.ideal_gas_eos(p.rho, p.u, p.pressure, p.sound_speed, active.view(np.uint8), False, self.eos.gamma)
+        else:
+            self.update_eos(p, ~active)
 
     def compute(self, p, tree, active):
         """Density, pressure and forces of the active particles (arrays in key order)."""

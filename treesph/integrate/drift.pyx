@@ -20,14 +20,29 @@ def drift_and_predict(double[:, ::1] pos, double[:, ::1] vel, const double[:, ::
                       const double[::1] div_v, const double[::1] kick_h, const double[::1] kick_g,
                       const double[::1] cooling,
                       const uint8_t[::1] active, double drift, const double[::1] box, int dim, bint hydro,
-                      bint split_gravity, bint move=True):
+                      bint split_gravity, bint move=True, const int64_t[::1] t_begin=None,
+                      const int64_t[::1] t_end=None, int64_t t_now=0, double tick=0.0):
+    """kick_h, kick_g, cooling None (a Newtonian run): each particle's kick factor from the
+    middle of its step to now is computed here, t_now tick - (t_begin + t_end) / 2 tick (the
+    stepper's tau arithmetic, so the same numbers), and there is no cooling, instead of three
+    arrays of N made per step."""
     cdef Py_ssize_t n = pos.shape[0], i
     cdef int a
-    cdef double g, L, kh, kg
+    cdef double g, L, kh, kg, e
+    cdef bint newtonian = kick_h is None
+    cdef double now = <double>t_now * tick
+    if newtonian and (t_begin is None or t_end is None):
+        raise ValueError("drift_and_predict: without kick factors it needs t_begin and t_end")
+    if not newtonian and (kick_g is None or cooling is None):
+        raise ValueError("drift_and_predict: kick_h needs kick_g and cooling")
     with nogil:
         for i in range(n):
-            kh = kick_h[i]
-            kg = kick_g[i]
+            if newtonian:
+                kh = now - (0.5 * <double>(t_begin[i] + t_end[i])) * tick
+                kg = kh
+            else:
+                kh = kick_h[i]
+                kg = kick_g[i]
             for a in range(3):
                 if move:
                     pos[i, a] += vel_half[i, a] * drift
@@ -39,8 +54,12 @@ def drift_and_predict(double[:, ::1] pos, double[:, ::1] vel, const double[:, ::
                 vel[i, a] = vel_half[i, a] + acc[i, a] * kh
                 if split_gravity:
                     vel[i, a] += acc_grav[i, a] * kg
-            u[i] = u_half[i] * cooling[i] + du_dt[i] * kh
+            if newtonian:
+                u[i] = u_half[i] + du_dt[i] * kh
+            else:
+                u[i] = u_half[i] * cooling[i] + du_dt[i] * kh
             if hydro and not active[i]:
-                g = div_v[i] * drift
-                rho[i] *= exp(-g)
-                h[i] *= exp(g / dim)
+                # h *= exp(div v D / d), rho *= exp(-div v D) = its d-th power's inverse: one exp
+                e = exp(div_v[i] * drift / dim)
+                h[i] *= e
+                rho[i] /= e * e * e if dim == 3 else (e * e if dim == 2 else e)

@@ -22,6 +22,12 @@ import numpy as np
 from treesph.integrate.drift import drift_and_predict
 
 
+def _rows(active):
+    """The indices of a boolean mask: a step indexes a dozen arrays by its active set, and a mask
+    costs a pass over all N each time, the indices only the active particles."""
+    return np.flatnonzero(active) if active.dtype == bool else active
+
+
 class BlockStepper:
     """The timeline and the leapfrog of a run; `time_ticks` is where the run is."""
 
@@ -126,14 +132,16 @@ class BlockStepper:
         drift = float(self.timeline.drift(self.tau(t_next) - dt, self.tau(t_next)))
         if self.orbit is not None:
             self.orbit.drift(p, drift)
-        mid = 0.5 * (p.t_begin + p.t_end)
-        kh, kg = self.kicks(mid, np.full(p.n, t_next))
+        if self.timeline.cosmological or self.momentum_hole is not None:
+            mid = 0.5 * (p.t_begin + p.t_end)
+            kh, kg = self.kicks(mid, np.full(p.n, t_next))
+            factors = (np.ascontiguousarray(kh, dtype=np.float64), np.ascontiguousarray(kg, dtype=np.float64),
+                       np.ascontiguousarray(self.cooling(mid, np.full(p.n, t_next)), dtype=np.float64))
+        else:
+            factors = (None, None, None)     # Newtonian: the kick factors are made in the drift's loop
         drift_and_predict(p.pos, p.vel, p.vel_half, p.acc, p.acc_grav, p.u, p.u_half, p.du_dt, p.rho, p.h,
-                          p.div_v, np.ascontiguousarray(kh, dtype=np.float64),
-                          np.ascontiguousarray(kg, dtype=np.float64),
-                          np.ascontiguousarray(self.cooling(mid, np.full(p.n, t_next)), dtype=np.float64),
-                          active.view(np.uint8), drift, state.box3, state.dim, self.hydro, self.split_gravity,
-                          self.orbit is None)
+                          p.div_v, *factors, active.view(np.uint8), drift, state.box3, state.dim, self.hydro,
+                          self.split_gravity, self.orbit is None, p.t_begin, p.t_end, t_next, self.tick)
         if self.momentum_hole is not None:
             # about a relativistic hole the kicks act on the momentum: the velocities the forces and
             # du/dt see are predicted the same way (a prediction in dx/dt is wrong by O(v^2 / c^2) of the kick)
@@ -142,6 +150,7 @@ class BlockStepper:
 
     def kick_open(self, p, active):
         """First half kick of the steps starting now."""
+        active = _rows(active)
         steps = self.dt_ticks(p.bin[active])
         p.t_begin[active] = self.time_ticks
         p.t_end[active] = self.time_ticks + steps
@@ -154,6 +163,7 @@ class BlockStepper:
 
     def kick_close(self, p, active):
         """Second half kick of the steps ending now; returns their (t_begin, t_end) in ticks."""
+        active = _rows(active)
         t_b, t_e = p.t_begin[active], p.t_end[active]
         kh, kg = self.kicks(0.5 * (t_b + t_e), t_e)
         p.vel[active] = self._kicked(p, active, p.vel_half[active], kh, kg)

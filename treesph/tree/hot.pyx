@@ -142,28 +142,39 @@ cdef void _fill_table(HashSlot* table, uint64_t mask, int dim, int bits, const u
 cdef void _bounding_boxes(TreeData* t) noexcept nogil:
     """Tight bounding boxes: leaves from their particles, parents from their children.
 
-    Cells are in pre-order, so a reverse sweep meets every child before its parent.
+    Cells are in pre-order, so a reverse sweep meets every child before its parent, and all of
+    a cell's children after the previous cell of its level: one running box per level collects
+    the children of the next cell met at the level above (no hash lookup of parents; a refit
+    runs this every step).
     """
-    cdef int64_t c, p, i
-    cdef int a
-    for c in range(3 * t.n_cells):
-        t.cell_lo[c] = 1e300
-        t.cell_hi[c] = -1e300
+    cdef int64_t c, i
+    cdef int a, level
+    cdef double lo[66 * 3]
+    cdef double hi[66 * 3]
+    cdef double x
+    for i in range(66 * 3):
+        lo[i] = 1e300
+        hi[i] = -1e300
     for c in range(t.n_cells - 1, -1, -1):
+        level = key_level(t.cell_key[c], t.dim)
+        for a in range(3):
+            t.cell_lo[3 * c + a] = lo[3 * (level + 1) + a]
+            t.cell_hi[3 * c + a] = hi[3 * (level + 1) + a]
+            lo[3 * (level + 1) + a] = 1e300
+            hi[3 * (level + 1) + a] = -1e300
         if t.cell_childmask[c] == 0:
             for i in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
                 for a in range(3):
-                    if t.pos[3 * i + a] < t.cell_lo[3 * c + a]:
-                        t.cell_lo[3 * c + a] = t.pos[3 * i + a]
-                    if t.pos[3 * i + a] > t.cell_hi[3 * c + a]:
-                        t.cell_hi[3 * c + a] = t.pos[3 * i + a]
-        if c > 0:
-            p = parent_cell(t, c)
-            for a in range(3):
-                if t.cell_lo[3 * c + a] < t.cell_lo[3 * p + a]:
-                    t.cell_lo[3 * p + a] = t.cell_lo[3 * c + a]
-                if t.cell_hi[3 * c + a] > t.cell_hi[3 * p + a]:
-                    t.cell_hi[3 * p + a] = t.cell_hi[3 * c + a]
+                    x = t.pos[3 * i + a]
+                    if x < t.cell_lo[3 * c + a]:
+                        t.cell_lo[3 * c + a] = x
+                    if x > t.cell_hi[3 * c + a]:
+                        t.cell_hi[3 * c + a] = x
+        for a in range(3):
+            if t.cell_lo[3 * c + a] < lo[3 * level + a]:
+                lo[3 * level + a] = t.cell_lo[3 * c + a]
+            if t.cell_hi[3 * c + a] > hi[3 * level + a]:
+                hi[3 * level + a] = t.cell_hi[3 * c + a]
 
 
 cdef void _moments(TreeData* t) noexcept nogil:

@@ -230,6 +230,9 @@ cdef int _record_group(Search* s, int64_t gstart, int64_t gcount, const double* 
     cdef int a
     cdef double rg = 0.0
     cdef bint any_active = False
+    cdef double lo[3]
+    cdef double hi[3]
+    cdef const double* x
     for i in range(gstart, gstart + gcount):
         if s.active == NULL or s.active[i]:
             any_active = True
@@ -237,6 +240,23 @@ cdef int _record_group(Search* s, int64_t gstart, int64_t gcount, const double* 
                 rg = s.radius[i]
     if not any_active:
         return 0
+    if s.active != NULL:
+        # with individual steps a group is often only partly active: the box of its active
+        # particles alone (inside the cell's tight box; positions are padded to 3 components)
+        # has fewer candidate leaves
+        for a in range(3):
+            lo[a] = ghi[a]
+            hi[a] = glo[a]
+        for i in range(gstart, gstart + gcount):
+            if s.active[i]:
+                x = &s.t.pos[3 * i]
+                for a in range(3):
+                    if x[a] < lo[a]:
+                        lo[a] = x[a]
+                    if x[a] > hi[a]:
+                        hi[a] = x[a]
+        glo = lo
+        ghi = hi
     if _reserve_groups(g, g.n + 1) != 0:
         return -1
     if _refine(s, glo, ghi, rg, 64, begin, end, &g.leaves) != 0:
