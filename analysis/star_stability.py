@@ -73,10 +73,12 @@ def study(ns, kernels, out, relaxations=(SHIPPED,), ranks=1):
     glass)."""
     results = []
     launch = [sys.executable] if ranks == 1 else ["mpiexec", "-n", str(ranks), sys.executable]
-    for method, timestep, relax_time, start in relaxations:
+    for method, timestep, relax_time, start, *rest in relaxations:
+        entropy = rest[0] if rest else "fixed"
         for kernel in kernels:
             for n in ns:
-                label = f"{kernel}_{n}_{method}_{timestep}_{relax_time:g}_{start}"
+                label = f"{kernel}_{n}_{method}_{timestep}_{relax_time:g}_{start}" + ("" if entropy == "fixed" else
+                                                                                    f"_{entropy}")
                 outdir = out / f"star_stability_{label}"
                 t0 = time.perf_counter()
                 subprocess.run(launch + ["-m", "treesph", "run", str(ROOT / "runs" / "star_stability.toml"),
@@ -85,18 +87,34 @@ def study(ns, kernels, out, relaxations=(SHIPPED,), ranks=1):
                                 "--set", f"initial_conditions.relax_timestep={timestep}",
                                 "--set", f"initial_conditions.relax_time={relax_time}",
                                 "--set", f"initial_conditions.relax_start={start}",
+                                "--set", f"initial_conditions.relax_entropy={entropy}",
                                 "--set", f"initial_conditions.star_cache={out / ('stars_' + label)}"],
                                check=True, stdout=subprocess.DEVNULL)
                 wall = time.perf_counter() - t0
                 rows = history(outdir)
                 results.append({"kernel": kernel, "n": n, "ranks": ranks,
-                                "relaxation": f"{method}, {timestep} steps, {relax_time:g} t_dyn, from {start}",
-                                "wall_incl_relaxation": wall, **drifts(rows), "rows": rows})
+                                "relaxation": f"{method}, {timestep} steps, {relax_time:g} t_dyn, from {start}"
+                                              + ("" if entropy == "fixed" else f", entropy {entropy}"),
+                                "wall_incl_relaxation": wall, **drifts(rows), **start_centre(outdir), "rows": rows})
                 r = results[-1]
                 print(f"{kernel:12s} N = {n:6d} ({r['relaxation']}): central density drift {r['density_drift']:.2%}, "
                       f"energy {r['energy_drift']:.2e} over {r['duration']:.3g} t_dyn; wall {wall:.0f} s (incl. "
                       f"relaxation)", flush=True)
     return results
+
+
+def start_centre(outdir):
+    """The relaxed star at t = 0: its hottest particle's u (T at fixed composition) and that particle's
+    density against the polytrope's centre."""
+    from treesph.exact.lane_emden import Polytrope
+
+    snap = load(sorted(series(outdir))[0])
+    ic, hydro, g = snap.scene["initial_conditions"], snap.scene["hydro"], snap.raw
+    star = Polytrope(ic["polytropic_index"], ic["mass"], ic["radius"], snap.scene["gravity"]["G"])
+    u, rho = np.asarray(g["InternalEnergy"]), np.asarray(g["Density"])
+    hottest = int(np.argmax(u))
+    u_c = star.K * star.rho_c ** (1.0 / star.n) / (hydro["gamma"] - 1.0)
+    return {"centre_u": float(u[hottest] / u_c - 1.0), "centre_rho": float(rho[hottest] / star.rho_c - 1.0)}
 
 
 def starts(ns, kernel, out):
@@ -234,7 +252,9 @@ def main():
                     help="--study: compare relaxation methods (damping / shift, global / individual steps, duration)")
     ap.add_argument("--relax", nargs="+", metavar="METHOD:STEPS:T_DYN:START",
                     help="--study --relaxations: these relaxations instead of the standard list, e.g. "
-                         "damping:individual:3:glass")
+                         "damping:individual:3:glass or shift:individual:3:glass:profile (relax_entropy)")
+    ap.add_argument("--section", default="Relaxation methods",
+                    help="--study --relaxations --docs: the section of docs/validation/stars.md to write")
     ap.add_argument("--ranks", type=int, default=1, help="--study: run each star on this many MPI ranks")
     ap.add_argument("--starts", action="store_true",
                     help="each start (glass, lattice, random) against Lane-Emden before relaxation (--n, default 2000 "
@@ -303,7 +323,8 @@ def main():
     if args.study and args.relaxations:
         chosen = RELAXATIONS
         if args.relax:
-            chosen = [(m, steps, float(t), start) for m, steps, t, start in (spec.split(":") for spec in args.relax)]
+            chosen = [(m, steps, float(t), start, *rest) for m, steps, t, start, *rest in
+                      (spec.split(":") for spec in args.relax)]
         runs = study(args.n, args.kernels, out, chosen, args.ranks)
     elif args.study:
         runs = study(args.n, args.kernels, out, ranks=args.ranks)
@@ -319,14 +340,18 @@ def main():
     if args.docs and args.study and args.relaxations:
         from report import table, write_page
 
-        write_page("stars", "Polytropic stars", STARS_INTRO, {"Relaxation methods": (
-            "How the star is relaxed (`initial_conditions.relax_method`, `relax_timestep`, `relax_time`) against "
-            "how still it then stays: the relaxed star of `runs/star_stability.toml` left alone for 10 t_dyn, the "
-            "largest drift of its central density and total energy; wall time on one core, relaxation included."
+        write_page("stars", "Polytropic stars", STARS_INTRO, {args.section: (
+            "How the star is relaxed (`initial_conditions.relax_method`, `relax_timestep`, `relax_time`, "
+            "`relax_entropy`) against how still it then stays: the relaxed star of `runs/star_stability.toml` left "
+            "alone for 10 t_dyn, the largest drift of its central density and total energy; at t = 0, the hottest "
+            "particle's u (its temperature) against the polytrope's central u and its density against ρ_c; wall "
+            "time on one core, relaxation included."
             "\n\n" + table(runs, [("relaxation", "relaxation"), ("kernel", "kernel"), ("n", "N"),
+                                   ("centre_u", "hottest u vs u_c (t = 0)"), ("centre_rho", "its ρ vs ρ_c"),
                                    ("density_drift", "central density drift"), ("energy_drift", "energy drift"),
                                    ("wall_incl_relaxation", "wall [s]")],
-                            {"density_drift": ".2%", "energy_drift": ".1e", "wall_incl_relaxation": ".0f"}))})
+                            {"density_drift": ".2%", "energy_drift": ".1e", "wall_incl_relaxation": ".0f",
+                             "centre_u": "+.2%", "centre_rho": "+.2%"}))})
     elif args.docs and args.study:
         from report import table, write_page
 

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from treesph.exact.lane_emden import Polytrope, solve
+from treesph.schema import SceneError
 from treesph.simulation import Simulation
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -107,6 +108,33 @@ def test_shifting_relaxation_moves_particles_from_rest(tmp_path):
     sim.run()
     assert np.abs(sim.particles.vel).max() == 0.0
     assert sim.relaxation.shift_ratio(sim) < 0.2 * first
+
+
+def test_profile_relaxation_holds_the_polytropes_temperature(tmp_path):
+    # relaxation.entropy = "profile" (relax-o-matic): every particle's u is the polytrope's u(r) at
+    # its distance from the origin, whatever its SPH density, so the relaxed star's temperature
+    # profile is the polytrope's; the particles move to where their SPH density balances it
+    sim = Simulation.from_scene(ROOT / "runs" / "star_relax.toml", quiet=True, run={"output_dir": str(tmp_path)},
+                                sets=["initial_conditions.n_particles=500", "relaxation.method=shift",
+                                      "relaxation.entropy=profile", "run.end_time=0.5", "run.output_interval=0.25",
+                                      "relaxation.stop_ratio=1e-12"])
+    sim.run()
+    p, star = sim.particles, sim.info["polytrope"]
+    gamma = sim.scene["hydro"]["gamma"]
+    r = np.linalg.norm(p.pos, axis=1)
+    exact = star.K * star.density(r) ** (1.0 / star.n) / (gamma - 1.0)
+    np.testing.assert_allclose(p.u, exact, rtol=1e-12, atol=1e-14 * exact.max())
+    # the entropy that carries it is the one a run from this star keeps: A = (gamma - 1) u / rho^(gamma - 1)
+    np.testing.assert_allclose(p.entropy, (gamma - 1.0) * p.u / p.rho ** (gamma - 1.0), rtol=1e-12)
+    moved = Simulation.from_scene(ROOT / "runs" / "star_relax.toml", quiet=True,
+                                  sets=["initial_conditions.n_particles=500"]).particles
+    assert np.abs(p.pos - moved.pos).max() > 1e-3       # it did relax
+
+
+def test_profile_relaxation_needs_a_star(tmp_path):
+    with pytest.raises(SceneError, match="relaxation.entropy = 'profile'.*'sedov'"):
+        Simulation.from_scene(ROOT / "runs" / "sedov_3d.toml", quiet=True,
+                              sets=["relaxation.enabled=true", "relaxation.damping_time=1", "relaxation.entropy=profile"])
 
 
 @pytest.mark.slow     # CI time: 58 s; analysis/star_stability.py measures the drift

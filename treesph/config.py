@@ -195,10 +195,15 @@ SCHEMA = {
                               doc="e-folding time of the damping, code units; 0 = 0.3 x the scene's dynamical time"),
         "stop_ratio": Field("float", 1e-7, above=0.0,
                             doc="stop at the first output with E_kin / |E_grav| below this"),
-        "entropy": Field("str", "fixed", allowed=["fixed", "evolved"],
+        "entropy": Field("str", "fixed", allowed=["fixed", "evolved", "profile"],
                          doc="fixed: each particle keeps its entropy A = P / rho^gamma, u = A rho^(gamma-1) / "
                              "(gamma - 1) from its current density, so viscosity cannot heat the relaxing body "
-                             "(needs hydro.eos = 'ideal'); evolved: u follows the energy equation"),
+                             "(needs hydro.eos = 'ideal'); evolved: u follows the energy equation; profile "
+                             "(initial_conditions = 'star'): u is the polytrope's u(r) at the particle's distance "
+                             "from the origin, so P = (gamma - 1) rho u(r) balances gravity where the SPH density "
+                             "is the target's and the particles settle there, the temperature profile exact "
+                             "(Phantom's relax-o-matic, Lau et al. 2022); the relaxed star keeps A from u(r) and "
+                             "its SPH density"),
     },
     "integrator": {
         "timestep": Field("str", "individual", allowed=["individual", "global"],
@@ -341,9 +346,12 @@ def validate_scene(raw, source="scene", default_name="scene"):
         raise SceneError(f"{source}: hydro.smoothing = 'fixed' needs integrator.timestep = 'global' (got "
                          f"{scene['integrator']['timestep']!r}): inactive particles' h would be predicted")
     relax = scene["relaxation"]
-    if (relax["enabled"] and relax["entropy"] == "fixed" and scene["physics"]["hydro"] != "none"
+    if relax["enabled"] and relax["entropy"] == "profile" and scene["scene"]["initial_conditions"] != "star":
+        raise SceneError(f"{source}: relaxation.entropy = 'profile' takes u(r) of the star's polytrope: it needs "
+                         f"scene.initial_conditions = 'star', got {scene['scene']['initial_conditions']!r}")
+    if (relax["enabled"] and relax["entropy"] in ("fixed", "profile") and scene["physics"]["hydro"] != "none"
             and scene["hydro"]["eos"] != "ideal"):
-        raise SceneError(f"{source}: relaxation.entropy = 'fixed' needs hydro.eos = 'ideal', got "
+        raise SceneError(f"{source}: relaxation.entropy = {relax['entropy']!r} needs hydro.eos = 'ideal', got "
                          f"{scene['hydro']['eos']!r}; use relaxation.entropy = 'evolved'")
     run = scene["run"]
     cosmo = scene["cosmology"]

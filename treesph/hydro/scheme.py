@@ -82,6 +82,8 @@ class SPHScheme:
         self.list_rebuilds = 0
         #: a fixed-entropy relaxation: u from each particle's entropy and its new density
         self.fixed_entropy = False
+        #: a relaxation's target u(pos) (relaxation.entropy = 'profile'), or None
+        self.target_energy = None
         self.timings = {"neighbour search": 0.0, "density": 0.0, "forces": 0.0}
 
     #: fields beyond SPH's that the scheme's halos carry (density, force pass) and returns
@@ -196,6 +198,11 @@ class SPHScheme:
 
     def finish_density(self, p, mask):
         """Pressure, sound speed and switches of the particles whose density is new."""
+        if self.target_energy is not None:
+            # relax-o-matic (Lau et al. 2022): the entropy that gives the profile's u(r) at the
+            # particle's place with its SPH density
+            g = self.eos.gamma
+            p.entropy[mask] = (g - 1.0) * self.target_energy(p.pos[mask]) / p.rho[mask] ** (g - 1.0)
         if self.fixed_entropy:
             # u = A rho^(gamma-1) / (gamma-1) at the new density; u_half too, so the closing kick
             # (u = u_half + du/dt dt/2 with du/dt = 0) keeps it

@@ -5,7 +5,10 @@ Velocities decay as exp(-t / tau) on top of the forces, tau the damping time
 star's fundamental mode; 0.1 t_dyn over-damps its slow global contraction,
 which then creeps on for tens of t_dyn).  With `entropy = "fixed"` every gas
 particle keeps its entropy A = (gamma - 1) u / rho^(gamma - 1): u follows
-its density, so viscosity cannot heat the relaxing body.  The run stops at
+its density, so viscosity cannot heat the relaxing body; with `entropy =
+"profile"` (a star) u is the polytrope's u(r) where the particle is, so the
+particles settle where their SPH density is the profile's (relax-o-matic, Lau
+et al. 2022).  The run stops at
 the first output after one damping time where E_kin / |E_grav| (self-gravity
 and any external potential) is below `stop_ratio`.
 """
@@ -25,8 +28,14 @@ class Relaxation:
         self.stop_ratio = relax["stop_ratio"]
         self.shift = relax["method"] == "shift"
         self.hydro = hydro
-        self.fix_entropy = hydro is not None and relax["entropy"] == "fixed"
+        self.fix_entropy = hydro is not None and relax["entropy"] in ("fixed", "profile")
         self.gamma = scene["hydro"]["gamma"]
+        self.profile = None
+        if hydro is not None and relax["entropy"] == "profile":
+            from treesph.exact.lane_emden import Polytrope
+
+            ic = scene["initial_conditions"]
+            self.profile = Polytrope(ic["polytropic_index"], ic["mass"], ic["radius"], scene["gravity"]["G"])
         #: set at the output where the stop criterion is met
         self.done = False
 
@@ -46,6 +55,11 @@ class Relaxation:
         g = self.gamma
         p.entropy[gas] = (g - 1.0) * p.u[gas] / p.rho[gas] ** (g - 1.0)
         self.hydro.fixed_entropy = True
+        if self.profile is not None:
+            star, g = self.profile, self.gamma
+            # u(r) = P / ((gamma - 1) rho) of the polytrope, with the gas's own gamma (as the star's build)
+            self.hydro.scheme.target_energy = lambda pos: (
+                star.K * star.density(np.sqrt(np.einsum("ij,ij->i", pos, pos))) ** (1.0 / star.n) / (g - 1.0))
 
     def end_step(self, state, active, t_begin, t_end):
         """Damp the velocities of the particles whose steps just closed (shift: to rest)."""

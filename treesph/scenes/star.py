@@ -54,6 +54,10 @@ RELAXATION_PARAMETERS = {
     "star_cache": Field("str", "out/stars", doc="where relaxed stars are kept"),
     "relax_method": Field("str", "damping", allowed=["damping", "shift"],
                           doc="how the cached star is relaxed (relaxation.method: damping at 0.3 t_dyn, or shifting)"),
+    "relax_entropy": Field("str", "fixed", allowed=["fixed", "profile"],
+                           doc="the cached star's relaxation.entropy: fixed (each particle's entropy from the "
+                               "stretch map), or profile (u = the polytrope's u(r) where the particle is, so it "
+                               "settles where its SPH density is the profile's: relax-o-matic)"),
     "relax_start": Field("str", "glass", allowed=["random", "glass"],
                          doc="the cached star's start (start above): random points, or the glass"),
     "relax_timestep": Field("str", "individual", allowed=["global", "individual"],
@@ -144,7 +148,7 @@ def stretch_map(pos, radius_of_mass):
 
 
 def relaxation_scene(scene, index, mass, radius, n_particles, relax_time, stop_ratio, seed=1, method="damping",
-                     timestep="individual", start="glass"):
+                     timestep="individual", start="glass", entropy="fixed"):
     """The relaxation run of a star with `scene`'s hydro, gravity, viscosity, conductivity,
     conservative smoothing and artificial stress (from a glass or random points, damping
     e-folding time 0.3 t_dyn at fixed entropy); the cache key is its JSON."""
@@ -162,7 +166,7 @@ def relaxation_scene(scene, index, mass, radius, n_particles, relax_time, stop_r
         "asph": dict(scene["asph"]),
         "gravity": dict(scene["gravity"]),
         "units": {"system": "solar"} if scene["units"]["system"] == "solar" else dict(scene["units"]),
-        "relaxation": {"enabled": True, "stop_ratio": stop_ratio, "entropy": "fixed", "damping_time": 0.3 * t_dyn,
+        "relaxation": {"enabled": True, "stop_ratio": stop_ratio, "entropy": entropy, "damping_time": 0.3 * t_dyn,
                        **({"method": method} if method != "damping" else {})},
         "integrator": {"timestep": timestep},
         "run": {"end_time": relax_time * t_dyn, "output_interval": 0.5 * t_dyn},
@@ -170,7 +174,7 @@ def relaxation_scene(scene, index, mass, radius, n_particles, relax_time, stop_r
 
 
 def relaxed_star(scene, index, mass, radius, n_particles, relax_time, stop_ratio, cache, seed=1, method="damping",
-                 timestep="individual", comm=None, claim=True, start="glass"):
+                 timestep="individual", comm=None, claim=True, start="glass", entropy="fixed"):
     """Path of the relaxed star's snapshot, relaxing (and caching) it if needed (claim = False: the
     path alone, for the build after `prepare` filled the cache).
 
@@ -181,7 +185,7 @@ def relaxed_star(scene, index, mass, radius, n_particles, relax_time, stop_ratio
     from treesph.parallel.comm import communicator
 
     raw = relaxation_scene(scene, index, mass, radius, n_particles, relax_time, stop_ratio, seed, method, timestep,
-                           start)
+                           start, entropy)
     path = cache_path(cache, "star", raw)
     if not claim:
         return path
@@ -244,7 +248,7 @@ def prepare(scene, comm):
     if ic["relaxed"]:
         relaxed_star(scene, ic["polytropic_index"], ic["mass"], ic["radius"], ic["n_particles"], ic["relax_time"],
                      ic["relax_stop_ratio"], ic["star_cache"], ic["seed"], ic["relax_method"], ic["relax_timestep"],
-                     comm=comm, start=ic["relax_start"])
+                     comm=comm, start=ic["relax_start"], entropy=ic["relax_entropy"])
     elif ic["start"] == "glass":
         glass.glass_file(scene["hydro"], glass.glass_side(ic["n_particles"]), ic["star_cache"], comm)
 
@@ -262,7 +266,8 @@ def build(scene, share=(0, 1)):
         info["relaxed_star"] = str(relaxed_star(scene, ic["polytropic_index"], ic["mass"], ic["radius"],
                                                 ic["n_particles"], ic["relax_time"], ic["relax_stop_ratio"],
                                                 ic["star_cache"], ic["seed"], ic["relax_method"],
-                                                ic["relax_timestep"], claim=False, start=ic["relax_start"]))
+                                                ic["relax_timestep"], claim=False, start=ic["relax_start"],
+                                                entropy=ic["relax_entropy"]))
         return load_relaxed(info["relaxed_star"], share), np.full(3, np.inf), info
     glass_path = None
     if ic["start"] == "glass":

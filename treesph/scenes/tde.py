@@ -121,7 +121,8 @@ def relaxed_star(scene, comm=None, claim=True):
     ic = scene["initial_conditions"]
     return star.relaxed_star(scene, ic["polytropic_index"], ic["star_mass"], ic["star_radius"], ic["n_particles"],
                              ic["relax_time"], ic["relax_stop_ratio"], ic["star_cache"], method=ic["relax_method"],
-                             timestep=ic["relax_timestep"], comm=comm, claim=claim, start=ic["relax_start"])
+                             timestep=ic["relax_timestep"], comm=comm, claim=claim, start=ic["relax_start"],
+                             entropy=ic["relax_entropy"])
 
 
 def orbit_state(GM, r_p, e, r0):
