@@ -10,32 +10,35 @@ rho = rho_c theta^n, rho_c = M / (4 pi alpha^3 omega_n), omega_n = -xi_1^2
 theta'(xi_1), P = K rho^(1 + 1/n) with K = 4 pi G alpha^2 rho_c^(1 - 1/n) / (n + 1).
 (Tabulated: xi_1 = 3.65375 for n = 1.5, 6.89685 for n = 3.)
 """
+import functools
+
 import numpy as np
 
 
-def _rhs(xi, y, n):
-    theta, dtheta = y
+def _rhs(xi, theta, dtheta, n):
     # beyond the surface (the last step only): theta^n continued by its limit at the surface
     power = theta ** n if theta > 0 else (1.0 if n == 0 else 0.0)
-    return np.array([dtheta, -power - 2.0 * dtheta / xi])
+    return dtheta, -power - 2.0 * dtheta / xi
 
 
-def solve(n, step=2e-4):
-    """(xi, theta, dtheta/dxi) on a grid from ~0 to the surface xi_1 (last point), n in [0, 5)."""
-    if not (0.0 <= n < 5.0):
-        raise ValueError(f"polytropic index n = {n!r}: a finite polytrope needs 0 <= n < 5")
+@functools.lru_cache(maxsize=8)
+def _solve(n, step):
+    # plain floats, not two-element arrays: ~18 000 steps of four evaluations each (the same
+    # arithmetic in the same order as the array form, 10x faster)
     xi = step
-    y = np.array([1.0 - xi ** 2 / 6.0 + n * xi ** 4 / 120.0, -xi / 3.0 + n * xi ** 3 / 30.0])
-    xs, ys = [0.0, xi], [np.array([1.0, 0.0]), y.copy()]
-    while y[0] > 0.0:
-        k1 = _rhs(xi, y, n)
-        k2 = _rhs(xi + 0.5 * step, y + 0.5 * step * k1, n)
-        k3 = _rhs(xi + 0.5 * step, y + 0.5 * step * k2, n)
-        k4 = _rhs(xi + step, y + step * k3, n)
-        y = y + step / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    theta, dtheta = 1.0 - xi ** 2 / 6.0 + n * xi ** 4 / 120.0, -xi / 3.0 + n * xi ** 3 / 30.0
+    xs, ys = [0.0, xi], [(1.0, 0.0), (theta, dtheta)]
+    half = 0.5 * step
+    while theta > 0.0:
+        a1, b1 = _rhs(xi, theta, dtheta, n)
+        a2, b2 = _rhs(xi + half, theta + half * a1, dtheta + half * b1, n)
+        a3, b3 = _rhs(xi + half, theta + half * a2, dtheta + half * b2, n)
+        a4, b4 = _rhs(xi + step, theta + step * a3, dtheta + step * b3, n)
+        theta = theta + step / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+        dtheta = dtheta + step / 6.0 * (b1 + 2 * b2 + 2 * b3 + b4)
         xi += step
         xs.append(xi)
-        ys.append(y.copy())
+        ys.append((theta, dtheta))
         if xi > 50.0:
             raise ValueError(f"the Lane-Emden solution for n = {n} found no surface below xi = 50")
     # the zero of theta between the last two points: cubic Hermite in (theta, theta')
@@ -51,9 +54,17 @@ def solve(n, step=2e-4):
     s = 0.5 * (lo + hi)
     xi1 = x0 + s * h
     d_surface = d0 + s * (d1 - d0)
-    xs[-1], ys[-1] = xi1, np.array([0.0, d_surface])
+    xs[-1], ys[-1] = xi1, (0.0, d_surface)
     ys = np.array(ys)
     return np.array(xs), ys[:, 0], ys[:, 1]
+
+
+def solve(n, step=2e-4):
+    """(xi, theta, dtheta/dxi) on a grid from ~0 to the surface xi_1 (last point), n in [0, 5);
+    solved once per (n, step) in a process (a run builds its polytrope more than once)."""
+    if not (0.0 <= n < 5.0):
+        raise ValueError(f"polytropic index n = {n!r}: a finite polytrope needs 0 <= n < 5")
+    return tuple(column.copy() for column in _solve(float(n), float(step)))
 
 
 class Polytrope:
