@@ -2,7 +2,6 @@
 # Struct of arrays; particles are stored in key order and padded to three
 # components (unused axes are zero), so one walk serves 1, 2 and 3 dimensions.
 from libc.stdint cimport uint64_t, int64_t, uint8_t
-from treesph.tree.keys cimport key_level
 
 cdef struct HashSlot:
     uint64_t key        # 0 marks an empty slot (a real key has its place-holder bit)
@@ -26,6 +25,7 @@ cdef struct TreeData:
     int64_t* cell_start
     int64_t* cell_count
     uint8_t* cell_childmask   # bit o set if child o exists; 0 for a leaf
+    int64_t* cell_parent # index of each cell's parent (-1 for the root), looked up once per build
     double* cell_lo      # tight bounding box of the members, (n_cells, 3)
     double* cell_hi
     # hash table, open addressing with linear probing
@@ -80,36 +80,27 @@ cdef inline void cell_max_sweep(const TreeData* t, const double* value, double* 
                                 const uint8_t* active, int64_t* cell_active) noexcept nogil:
     """Largest per-particle `value` in every cell, and (cell_active not NULL) how many of its
     particles are active (active NULL: all): leaves from their particles, parents from their
-    children.  Cells are in pre-order, so the reverse sweep meets every child before its parent,
-    and all of a cell's children after the previous cell of its level: one running value per
-    level (`below`) collects the children of the next cell met at the level above, with no
-    hash lookup of parents (every search runs this over all cells)."""
-    cdef int64_t c, i, count
-    cdef int level
-    cdef double below[66]
-    cdef int64_t below_count[66]
-    cdef double m
-    for level in range(66):
-        below[level] = 0.0
-        below_count[level] = 0
+    children.  A parent precedes its children, so the reverse sweep meets every child before its
+    parent; the parents come from cell_parent (every search runs this over all cells: no hash
+    lookup per cell)."""
+    cdef int64_t c, i, p
+    for c in range(t.n_cells):
+        cell_max[c] = 0.0
+        if cell_active != NULL:
+            cell_active[c] = 0
     for c in range(t.n_cells - 1, -1, -1):
-        level = key_level(t.cell_key[c], t.dim)
-        m = below[level + 1]
-        count = below_count[level + 1]
-        below[level + 1] = 0.0
-        below_count[level + 1] = 0
         if t.cell_childmask[c] == 0:
             for i in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
-                if value[i] > m:
-                    m = value[i]
-                if active == NULL or active[i]:
-                    count += 1
-        cell_max[c] = m
-        if cell_active != NULL:
-            cell_active[c] = count
-        if m > below[level]:
-            below[level] = m
-        below_count[level] += count
+                if value[i] > cell_max[c]:
+                    cell_max[c] = value[i]
+                if cell_active != NULL and (active == NULL or active[i]):
+                    cell_active[c] += 1
+        if c > 0:
+            p = t.cell_parent[c] if t.cell_parent != NULL else parent_cell(t, c)
+            if cell_max[c] > cell_max[p]:
+                cell_max[p] = cell_max[c]
+            if cell_active != NULL:
+                cell_active[p] += cell_active[c]
 
 cdef inline double box_gap2(const TreeData* t, const double* alo, const double* ahi,
                             const double* blo, const double* bhi) noexcept nogil:
@@ -165,6 +156,7 @@ cdef class HashedOctTree:
     cdef readonly object cell_start
     cdef readonly object cell_count
     cdef readonly object cell_childmask
+    cdef readonly object cell_parent
     cdef readonly object cell_lo
     cdef readonly object cell_hi
     cdef readonly object table

@@ -142,39 +142,39 @@ cdef void _fill_table(HashSlot* table, uint64_t mask, int dim, int bits, const u
 cdef void _bounding_boxes(TreeData* t) noexcept nogil:
     """Tight bounding boxes: leaves from their particles, parents from their children.
 
-    Cells are in pre-order, so a reverse sweep meets every child before its parent, and all of
-    a cell's children after the previous cell of its level: one running box per level collects
-    the children of the next cell met at the level above (no hash lookup of parents; a refit
-    runs this every step).
+    A parent precedes its children, so a reverse sweep meets every child before its parent (the
+    parents from cell_parent: a refit runs this every step, and a hash lookup per cell was a third
+    of it).
     """
-    cdef int64_t c, i
-    cdef int a, level
-    cdef double lo[66 * 3]
-    cdef double hi[66 * 3]
-    cdef double x
-    for i in range(66 * 3):
-        lo[i] = 1e300
-        hi[i] = -1e300
+    cdef int64_t c, p, i
+    cdef int a
+    for c in range(3 * t.n_cells):
+        t.cell_lo[c] = 1e300
+        t.cell_hi[c] = -1e300
     for c in range(t.n_cells - 1, -1, -1):
-        level = key_level(t.cell_key[c], t.dim)
-        for a in range(3):
-            t.cell_lo[3 * c + a] = lo[3 * (level + 1) + a]
-            t.cell_hi[3 * c + a] = hi[3 * (level + 1) + a]
-            lo[3 * (level + 1) + a] = 1e300
-            hi[3 * (level + 1) + a] = -1e300
         if t.cell_childmask[c] == 0:
             for i in range(t.cell_start[c], t.cell_start[c] + t.cell_count[c]):
                 for a in range(3):
-                    x = t.pos[3 * i + a]
-                    if x < t.cell_lo[3 * c + a]:
-                        t.cell_lo[3 * c + a] = x
-                    if x > t.cell_hi[3 * c + a]:
-                        t.cell_hi[3 * c + a] = x
-        for a in range(3):
-            if t.cell_lo[3 * c + a] < lo[3 * level + a]:
-                lo[3 * level + a] = t.cell_lo[3 * c + a]
-            if t.cell_hi[3 * c + a] > hi[3 * level + a]:
-                hi[3 * level + a] = t.cell_hi[3 * c + a]
+                    if t.pos[3 * i + a] < t.cell_lo[3 * c + a]:
+                        t.cell_lo[3 * c + a] = t.pos[3 * i + a]
+                    if t.pos[3 * i + a] > t.cell_hi[3 * c + a]:
+                        t.cell_hi[3 * c + a] = t.pos[3 * i + a]
+        if c > 0:
+            p = t.cell_parent[c] if t.cell_parent != NULL else parent_cell(t, c)
+            for a in range(3):
+                if t.cell_lo[3 * c + a] < t.cell_lo[3 * p + a]:
+                    t.cell_lo[3 * p + a] = t.cell_lo[3 * c + a]
+                if t.cell_hi[3 * c + a] > t.cell_hi[3 * p + a]:
+                    t.cell_hi[3 * p + a] = t.cell_hi[3 * c + a]
+
+
+cdef void _find_parents(TreeData* t) noexcept nogil:
+    """cell_parent of every cell from the hash table (after _fill_table; once per tree)."""
+    cdef int64_t c
+    if t.n_cells > 0:
+        t.cell_parent[0] = -1
+    for c in range(1, t.n_cells):
+        t.cell_parent[c] = parent_cell(t, c)
 
 
 cdef void _moments(TreeData* t) noexcept nogil:
@@ -432,8 +432,11 @@ cdef class HashedOctTree:
         self.cell_hi = np.empty((nc, 3))
         t.cell_lo = _dptr(self.cell_lo)
         t.cell_hi = _dptr(self.cell_hi)
+        self.cell_parent = np.empty(nc, dtype=np.int64)
+        t.cell_parent = <int64_t*>cnp.PyArray_DATA(self.cell_parent)
         with nogil:
             _fill_table(t.table, t.table_mask, dim, t.table_bits, t.cell_key, t.n_cells)
+            _find_parents(t)
             _bounding_boxes(t)
         t.cell_mass = NULL
         t.cell_com = NULL
@@ -496,8 +499,11 @@ cdef class HashedOctTree:
         t.table = <HashSlot*>cnp.PyArray_DATA(self.table)
         t.table_mask = (1 << bits) - 1
         t.table_bits = bits
+        self.cell_parent = np.empty(nc, dtype=np.int64)
+        t.cell_parent = <int64_t*>cnp.PyArray_DATA(self.cell_parent)
         with nogil:
             _fill_table(t.table, t.table_mask, dim, t.table_bits, t.cell_key, t.n_cells)
+            _find_parents(t)
         def field(name, shape):
             arr = np.zeros(shape)
             if name in cells:
@@ -671,7 +677,7 @@ cdef class HashedOctTree:
         """Bytes held by the tree's arrays (particles in key order, cells, hash table, moments)."""
         total = 0
         for arr in (self.order, self.pos, self.mass, self.keys, self.cell_key,
-                    self.cell_start, self.cell_count, self.cell_childmask, self.cell_lo, self.cell_hi,
+                    self.cell_start, self.cell_count, self.cell_childmask, self.cell_parent, self.cell_lo, self.cell_hi,
                     self.table, self.cell_mass, self.cell_com, self.cell_quad, self.cell_bmax,
                     self.cell_b2, self.cell_b3, self.cell_b4, self.cell_delta):
             if arr is not None:
