@@ -86,8 +86,9 @@ cdef inline void c2_f(double q, double* f, double* df) noexcept nogil:
     df[0] = -5.0 * q * s * s * s
 
 cdef inline void kernel_f(int kind, int dim, double q, double* f, double* df) noexcept nogil:
-    """Dimensionless kernel f(q) and its derivative df/dq (zero outside the support).  Not
-    recursive (the tailored kernel calls m4_f), so the C compiler can inline it in the pair loops."""
+    """Dimensionless kernel f(q) and its derivative df/dq (zero outside the support), every kind.
+    Too long for the C compiler to inline: the pair loops call kernel_pair, which inlines the
+    common kernels and calls this for the others."""
     cdef double a, b, c, r, s, s2, s3, s4, s5, s6, s7
     f[0] = 0.0
     df[0] = 0.0

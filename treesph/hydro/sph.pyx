@@ -104,7 +104,8 @@ def ideal_gas_eos(const double[::1] rho, const double[::1] u, double[::1] pressu
         for i in range(n):
             if (mask[i] != 0) == where:
                 pressure[i] = gm1 * rho[i] * u[i]
-                sound_speed[i] = sqrt(gg * (u[i] if u[i] > 0.0 else 0.0))
+                # (as np.maximum: a NaN u stays NaN, for the run's NaN check to name)
+                sound_speed[i] = sqrt(gg * (0.0 if u[i] < 0.0 else u[i]))
 
 
 def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1] mass,
@@ -143,7 +144,8 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
         raise ValueError("the conductivity switch's density pass needs u, alpha, laplace_u and alpha_neighbour_max")
     # the separations of a list's pairs within its radius, computed once per particle: the h
     # iteration then evaluates kernels only, and the velocity gradients wait for the final h
-    # (the same operations in the same order as one pass per iteration: bit for bit the same sums)
+    # (the same sums as one pass per iteration, to round-off: the iteration also adds the exact
+    # zeros of pairs beyond the support, and the compiler may vectorise the buffer's loop)
     cdef int64_t longest = 0, nb, b
     for i in range(n):
         if active[i] and not converged[i] and offsets[i + 1] - offsets[i] > longest:
