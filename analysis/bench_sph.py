@@ -153,7 +153,9 @@ def docs(results):
         sections["Throughput"] = (
             f"`runs/sedov_3d.toml` at N = {r['n']:,} (M4, ~58 neighbours, individual time steps with the limiter) "
             f"to t = 0.05 on one core: {r['steps']} steps, {r['updates']:,} particle updates in {r['wall_s']:.1f} s, "
-            f"**{r['updates_per_s']:.3g} particle updates per second**.\n\n"
+            f"**{r['updates_per_s']:.3g} particle updates per second**.  A rate depends on the machine and its load "
+            "(the stamp says which): two versions are compared side by side on one machine by "
+            "`analysis/compare_checkouts.py`, never across stamps.\n\n"
             + table(split, [("stage", "stage"), ("s", "seconds"), ("share", "% of the run")],
                     {"s": ".2f", "share": ".1f"}))
     if "switch_cost" in results:
