@@ -113,7 +113,7 @@ def start_centre(outdir):
     star = Polytrope(ic["polytropic_index"], ic["mass"], ic["radius"], snap.scene["gravity"]["G"])
     u, rho = np.asarray(g["InternalEnergy"]), np.asarray(g["Density"])
     hottest = int(np.argmax(u))
-    u_c = star.K * star.rho_c ** (1.0 / star.n) / (hydro["gamma"] - 1.0)
+    u_c = star.internal_energy(star.rho_c, hydro["gamma"])
     return {"centre_u": float(u[hottest] / u_c - 1.0), "centre_rho": float(rho[hottest] / star.rho_c - 1.0)}
 
 

@@ -91,6 +91,11 @@ class Polytrope:
     def pressure(self, r):
         return self.K * self.density(r) ** self.gamma
 
+    def internal_energy(self, rho, gamma):
+        """u = P / ((gamma - 1) rho) = K rho^(1/n) / (gamma - 1) at density rho, for gas of its own
+        gamma (which need not be 1 + 1/n)."""
+        return self.K * np.asarray(rho, dtype=np.float64) ** (1.0 / self.n) / (gamma - 1.0)
+
     def enclosed_mass(self, r):
         return self.mass * np.interp(np.asarray(r, dtype=np.float64) / self.alpha, self.xi, self.mass_fraction,
                                      right=1.0)

@@ -57,9 +57,9 @@ class Relaxation:
         self.hydro.fixed_entropy = True
         if self.profile is not None:
             star, g = self.profile, self.gamma
-            # u(r) = P / ((gamma - 1) rho) of the polytrope, with the gas's own gamma (as the star's build)
-            self.hydro.scheme.target_energy = lambda pos: (
-                star.K * star.density(np.sqrt(np.einsum("ij,ij->i", pos, pos))) ** (1.0 / star.n) / (g - 1.0))
+            # the polytrope's u at the particle's radius, with the gas's own gamma (as the star's build)
+            self.hydro.scheme.target_energy = lambda pos: star.internal_energy(
+                star.density(np.sqrt(np.einsum("ij,ij->i", pos, pos))), g)
 
     def end_step(self, state, active, t_begin, t_end):
         """Damp the velocities of the particles whose steps just closed (shift: to rest)."""

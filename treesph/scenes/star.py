@@ -276,7 +276,7 @@ def build(scene, share=(0, 1)):
     pos, r = stretch_map(unit_sphere(ic["n_particles"], ic["start"], ic["seed"], glass_path), star.radius_of_mass)
     n = len(pos)
     rho = star.density(r)
-    u = star.K * rho ** (1.0 / star.n) / (scene["hydro"]["gamma"] - 1.0)
+    u = star.internal_energy(rho, scene["hydro"]["gamma"])
     particles = gas(pos, star.mass / n, rho, u, 3, scene["hydro"]["eta"])
     return rows_of(particles, share), np.full(3, np.inf), info
 
