@@ -21,6 +21,7 @@ import numpy as np
 cimport numpy as cnp
 from libc.stdint cimport int64_t, int32_t, uint8_t
 from libc.stdlib cimport free
+from cython.view cimport array as cvarray
 
 from treesph.tree.growable cimport grown, resize
 
@@ -470,6 +471,7 @@ def neighbor_search(HashedOctTree tree, radius, bint symmetric, Py_ssize_t group
     cdef int64_t gi
     cdef int64_t[::1] off
     cdef int32_t[::1] idx
+    cdef cvarray owner
     try:
         with nogil:
             cell_max_sweep(t, &r[0], &crm[0], s.active, &cav[0])
@@ -493,10 +495,17 @@ def neighbor_search(HashedOctTree tree, radius, bint symmetric, Py_ssize_t group
         offsets = np.zeros(n + 1, dtype=np.int64)
         if not input_order:
             np.cumsum(counts, out=offsets[1:])
-            index = np.empty(s.direct_n, dtype=np.int32)
-            if s.direct_n:
-                index[:] = np.asarray(<int32_t[:s.direct_n]>s.direct)
-            return offsets, index, int(s.tests)
+            if s.direct_n == 0:
+                return offsets, np.empty(0, dtype=np.int32), int(s.tests)
+            # the index array is the search's own buffer, trimmed to its length and handed to
+            # numpy (freed with it): a copy would hold the lists twice at the run's memory peak
+            resize(<void**>&s.direct, s.direct_n, sizeof(int32_t))   # a shrink; its failure keeps the block
+            owner = cvarray(shape=(s.direct_n,), itemsize=sizeof(int32_t), format="i", mode="c",
+                            allocate_buffer=False)
+            owner.data = <char*>s.direct
+            owner.callback_free_data = free
+            s.direct = NULL
+            return offsets, np.asarray(owner), int(s.tests)
         in_input_order = np.empty_like(counts)
         in_input_order[tree.order] = counts
         np.cumsum(in_input_order, out=offsets[1:])
