@@ -50,6 +50,9 @@ def parallel(scene, out, sets=(), restart=None):
     ("sod_3d.toml", ["initial_conditions.n_left=48"], 4),
     ("sedov_3d.toml", ["initial_conditions.n_per_axis=24", "run.output_interval=0.05"], 1),
     ("sedov_gravity_3d.toml", ["initial_conditions.n_per_axis=16", "run.output_interval=0.05"], 1),
+    # neighbour lists streamed by chunk (each rank's view well over the chunk): the limiter's rounds
+    # over the chunks inside its halo exchange of bins
+    ("sedov_3d.toml", ["initial_conditions.n_per_axis=16", "run.output_interval=0.05", "hydro.list_chunk=500"], 1),
     # ASPH's ellipsoids (halo radius by the longest axis), its shape fields and the suppressed viscosity
     # (32 per unit: the comparison is to round-off, whatever the resolution)
     ("sod_3d.toml", ["initial_conditions.n_left=32", "physics.hydro=asph", "viscosity.suppressed=true"], 4),

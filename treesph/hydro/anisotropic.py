@@ -24,15 +24,12 @@ eigen-decomposition gives `stretch`, the longest semi-axis over h, which sets
 the neighbour-list radius R h stretch (bound by the largest axis in the tree,
 exact ellipsoid test in the loops).
 """
-import time
 
 import numpy as np
 
 from treesph.hydro import asph
 from treesph.hydro.scheme import SPHScheme
 from treesph.particles import GAS, IDENTITY9
-from treesph.tree.api import DEFAULT_NEIGHBOR_GROUP
-from treesph.tree.neighbors import neighbor_search
 
 
 def _blocks(flat, dim):
@@ -151,30 +148,17 @@ class ASPHScheme(SPHScheme):
         list_radius[grow] = np.maximum(list_radius[grow],
                                        self.support * p.h[grow] * p.stretch[grow] * (1.0 + self.margin))
 
-    def density(self, p, tree, act, list_radius, converged):
-        t0 = time.perf_counter()
-        # the last round's lists go before the new ones are built (both at once: the memory peak)
-        self.offsets = self.index = None
-        self.offsets, self.index, _ = neighbor_search(tree, list_radius, True, DEFAULT_NEIGHBOR_GROUP, False, act,
-                                                      candidates=self.candidates)
-        t1 = time.perf_counter()
-        need = asph.density(p.pos, p.vel, p.mass, p.h, p.shape, p.stretch, act, self.offsets, self.index,
+    def density_pass(self, p, act, offsets, index, list_radius, converged):
+        return asph.density(p.pos, p.vel, p.mass, p.h, p.shape, p.stretch, act, offsets, index,
                             list_radius, self.box3, self.dim, self.kernel, self.eta, self.tolerance,
                             self.max_iterations, p.rho, p.omega, p.div_v, p.curl_v, p.neighbours, converged,
                             p.velocity_gradient, p.moment)
-        self.timings["neighbour search"] += t1 - t0
-        self.timings["density"] += time.perf_counter() - t1
-        return need
 
-    def forces(self, p, act):
-        t0 = time.perf_counter()
+    def force_pass(self, p, act, offsets, index):
         asph.forces(p.pos, p.vel, p.mass, p.h, p.shape, p.rho, p.omega, p.pressure, p.sound_speed, p.u, p.alpha,
-                    p.balsara, act, self.offsets, self.index, self.box3, self.dim, self.kernel, self.symmetrisation,
+                    p.balsara, act, offsets, index, self.box3, self.dim, self.kernel, self.symmetrisation,
                     self.alpha_u, p.acc, p.du_dt, p.v_signal, self.scale_factor, self.hubble, self.suppressed,
                     p.velocity_gradient if self.suppressed else None, self.closing_momentum, self.closing_energy)
-        self.timings["forces"] += time.perf_counter() - t0
-        if not self.eos.evolves_energy:
-            p.du_dt[act.astype(bool)] = 0.0
 
     def end_step(self, p, active, dt, drift):
         """Evolve the shapes of the gas particles whose steps just ended.

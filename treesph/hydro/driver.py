@@ -20,7 +20,6 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from treesph.integrate.timesteps import limit_bins
 from treesph.particles import GAS, OPTIONAL_FIELDS
 from treesph.tree.api import DEFAULT_LEAF_SIZE
 from treesph.tree.hot import HashedOctTree
@@ -32,10 +31,6 @@ SNAPSHOT_DATASETS = ("InternalEnergy", "Density", "Pressure", "SmoothingLengthH"
                      "SignalVelocity", "NumberOfNeighbours")
 #: what ASPH and tensor SPH add (the metric and the velocity gradient the suppressed viscosity reads)
 ANISOTROPIC_SNAPSHOT_DATASETS = ("SmoothingMetric", "VelocityGradient")
-
-#: the Saitoh & Makino (2009) limiter: neighbours' steps differ by at most 2**2
-LIMITER_LOG2_RATIO = 2
-
 
 def make_scheme(scene, box3):
     physics = scene["physics"]["hydro"]
@@ -78,8 +73,9 @@ class HydroDriver:
 
     @property
     def has_lists(self):
-        """Whether the last force evaluation left neighbour lists (the limiter needs them)."""
-        return self.offsets is not None
+        """Whether the last force evaluation left neighbour lists, kept or to be searched again
+        (the limiter needs them)."""
+        return self.scheme.offsets is not None or self.scheme._search_tree is not None
 
     def attach(self, p):
         """Switch on the optional particle fields the scheme needs (ASPH: the kernel shapes)."""
@@ -104,7 +100,7 @@ class HydroDriver:
 
     def invalidate(self):
         """The particle set changed (accretion): no lists until the next force evaluation."""
-        self.scheme.offsets = None
+        self.scheme.release_lists()
 
     # -- the force evaluation ---------------------------------------------------------------
     def compute(self, state, tree, active):
@@ -211,7 +207,7 @@ class LocalNeighbourhood:
 
     def limit(self, active, bins, scheme, comm):
         wake = np.empty(len(bins), dtype=np.int16)
-        limit_bins(active.view(np.uint8), bins, scheme.offsets, scheme.index, LIMITER_LOG2_RATIO, wake)
+        scheme.limit_bins(active.view(np.uint8), bins, wake)
         return wake
 
 
@@ -366,7 +362,7 @@ class HaloNeighbourhood:
         while True:
             combined[local_rows] = bins[self.local_index]
             combined[ghost_rows] = self.halo.fetch({"bin": bins})["bin"]
-            limit_bins(act, combined, scheme.offsets, scheme.index, LIMITER_LOG2_RATIO, wake_c)
+            scheme.limit_bins(act, combined, wake_c)
             raised = combined[local_rows]
             changed = bool(np.any(raised != bins[self.local_index]))
             bins[self.local_index] = raised

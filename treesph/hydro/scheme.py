@@ -14,12 +14,15 @@ from treesph.errors import RunError
 
 from treesph.hydro import sph
 from treesph.hydro.eos import IdealGas, make_eos
+from treesph.integrate.timesteps import limit_bins
 from treesph.tree.api import DEFAULT_NEIGHBOR_GROUP
 from treesph.tree.neighbors import neighbor_search
 
 
 #: conductivity.signal -> the mode of pair_terms.conduction_signal
 CONDUCTION_SIGNALS = {"pressure": 0, "velocity": 1, "sphenix": 2}
+#: the Saitoh & Makino (2009) limiter: neighbours' steps differ by at most 2**2
+LIMITER_LOG2_RATIO = 2
 
 
 class SPHScheme:
@@ -34,6 +37,8 @@ class SPHScheme:
         self.tolerance = hydro["h_tolerance"]
         self.max_iterations = hydro["h_max_iterations"]
         self.margin = hydro["list_margin"]
+        #: neighbour lists are held for at most this many particles at once (0: no limit)
+        self.list_chunk = hydro["list_chunk"]
         self.symmetrisation = hydro["symmetrisation"]
         self.fixed_h = hydro["smoothing"] == "fixed"
         self.eos = make_eos(hydro)
@@ -71,9 +76,11 @@ class SPHScheme:
         self.stress_exponent = scene["artificial_stress"]["exponent"]
         self.courant = scene["integrator"]["courant"]
         self.box3 = np.ascontiguousarray(box3, dtype=np.float64)
-        #: neighbour lists of the last compute (key order), for the time-step limiter
+        #: neighbour lists of the last compute (key order), for the time-step limiter; None when
+        #: they were streamed by chunk (then _search_tree and _search_radius search them again)
         self.offsets = None
         self.index = None
+        self._search_tree = self._search_radius = None
         #: comoving runs: the scale factor and Hubble rate of the current force evaluation
         self.scale_factor = 1.0
         self.hubble = 0.0
@@ -174,19 +181,62 @@ class SPHScheme:
     def density(self, p, tree, act, list_radius, converged):
         """One round of neighbour lists (radius list_radius, symmetric) and the h iteration of the
         active, unconverged particles; returns how many need longer lists."""
-        t0 = time.perf_counter()
         # the last round's lists go before the new ones are built (both at once: the memory peak)
         self.offsets = self.index = None
-        self.offsets, self.index, _ = neighbor_search(tree, list_radius, True, DEFAULT_NEIGHBOR_GROUP, False, act,
-                                                      candidates=self.candidates)
-        t1 = time.perf_counter()
-        need = sph.density(p.pos, p.vel, p.mass, p.h, act, self.offsets, self.index, list_radius, self.box3,
+        self._search_tree, self._search_radius = tree, list_radius
+        rows = act
+        if self.streams(act):
+            # a chunk's lists live only while its particles iterate; a new round searches only
+            # the particles still iterating (the force pass searches all of them again)
+            rows = (act.view(bool) & (converged == 0)).view(np.uint8)
+        need = 0
+        for chunk, offsets, index in self._lists(rows):
+            t0 = time.perf_counter()
+            need += self.density_pass(p, chunk, offsets, index, list_radius, converged)
+            self.timings["density"] += time.perf_counter() - t0
+            if not self.streams(act):
+                self.offsets, self.index = offsets, index     # kept for the force pass and the limiter
+        return need
+
+    def density_pass(self, p, act, offsets, index, list_radius, converged):
+        """The smoothing-length iteration of the active rows over their lists (offsets, index)."""
+        return sph.density(p.pos, p.vel, p.mass, p.h, act, offsets, index, list_radius, self.box3,
                            self.dim, self.kernel, self.eta, self.tolerance, self.max_iterations, p.rho, p.omega,
                            p.div_v, p.curl_v, p.neighbours, converged, self.fixed_h,
                            **self._switch_inputs(p))
-        self.timings["neighbour search"] += t1 - t0
-        self.timings["density"] += time.perf_counter() - t1
-        return need
+
+    def streams(self, act):
+        """Whether the lists of these active particles are streamed by chunk rather than held whole."""
+        return 0 < self.list_chunk < int(np.count_nonzero(act))
+
+    def _lists(self, act):
+        """(rows, offsets, index) over the active particles: the lists the density pass kept, or
+        -- streamed -- searched again (with the density pass's tree and final radii, so the same
+        lists in the same order) chunk by chunk, key-contiguous, at most list_chunk particles
+        each: memory for one chunk's lists against one more search per pass."""
+        if self.offsets is not None:
+            yield act, self.offsets, self.index
+            return
+        index = np.flatnonzero(act)
+        pieces = max(1, -(-index.size // self.list_chunk)) if self.list_chunk > 0 else 1
+        for part in (np.array_split(index, pieces) if pieces > 1 else (None,)):
+            if part is None:
+                rows = act
+            else:
+                rows = np.zeros(act.shape[0], dtype=np.uint8)
+                rows[part] = 1
+            t0 = time.perf_counter()
+            offsets, neighbours, _ = neighbor_search(self._search_tree, self._search_radius, True,
+                                                     DEFAULT_NEIGHBOR_GROUP, False, rows,
+                                                     candidates=self.candidates)
+            self.timings["neighbour search"] += time.perf_counter() - t0
+            yield rows, offsets, neighbours
+            offsets = neighbours = None
+
+    def release_lists(self):
+        """Drop the lists and what searches them again (the particle set or the tree changed)."""
+        self.offsets = self.index = None
+        self._search_tree = self._search_radius = None
 
     def _switch_inputs(self, p):
         """What the density pass reads and fills for the conductivity switch (nothing without it)."""
@@ -228,15 +278,35 @@ class SPHScheme:
 
     def forces(self, p, act):
         """Accelerations, du/dt and signal velocities of the active particles, over the last lists."""
-        t0 = time.perf_counter()
+        for chunk, offsets, index in self._lists(act):
+            t0 = time.perf_counter()
+            self.force_pass(p, chunk, offsets, index)
+            self.timings["forces"] += time.perf_counter() - t0
+        if not self.eos.evolves_energy:
+            p.du_dt[act.astype(bool)] = 0.0
+
+    def force_pass(self, p, act, offsets, index):
         sph.forces(p.pos, p.vel, p.mass, p.h, p.rho, p.omega, p.pressure, p.sound_speed, p.u, p.alpha,
-                   p.balsara, act, self.offsets, self.index, self.box3, self.dim, self.kernel, self.symmetrisation,
+                   p.balsara, act, offsets, index, self.box3, self.dim, self.kernel, self.symmetrisation,
                    self.alpha_u, p.acc, p.du_dt, p.v_signal, self.scale_factor, self.hubble,
                    self.smooth_momentum, self.smooth_energy, self.stress_epsilon, self.stress_exponent, self.eta,
                    p.alpha_u if self.conductivity_switch else None, self.conduction_mode)
-        self.timings["forces"] += time.perf_counter() - t0
-        if not self.eos.evolves_energy:
-            p.du_dt[act.astype(bool)] = 0.0
+
+    def limit_bins(self, act, bins, wake):
+        """Saitoh & Makino's limiter over the lists (kept, or streamed chunk by chunk: rounds over
+        the chunks until no active bin rises, the wake-ups those of the last round)."""
+        if self.offsets is not None:
+            limit_bins(act, bins, self.offsets, self.index, LIMITER_LOG2_RATIO, wake)
+            return
+        part = np.empty_like(wake)
+        while True:
+            before = bins.copy()
+            wake[:] = -1
+            for chunk, offsets, index in self._lists(act):
+                limit_bins(chunk, bins, offsets, index, LIMITER_LOG2_RATIO, part)
+                np.maximum(wake, part, out=wake)
+            if np.array_equal(before, bins):
+                return
 
     @property
     def needs_step_lengths(self):

@@ -57,6 +57,7 @@ cimport numpy as cnp
 from libc.stdint cimport int64_t, int32_t, uint8_t
 from libc.math cimport sqrt, fabs, pow
 from libc.stdlib cimport malloc, free
+from posix.stdlib cimport posix_memalign
 
 from treesph.hydro.kernels cimport kernel_f, kernel_norm, kernel_pair, kernel_support
 from treesph.hydro.pair_terms cimport conduction_signal, physical_approach, signal_velocity, viscous_pressure
@@ -150,17 +151,25 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
     for i in range(n):
         if active[i] and not converged[i] and offsets[i + 1] - offsets[i] > longest:
             longest = offsets[i + 1] - offsets[i]
-    cdef double* sep = <double*>malloc(5 * (longest + 1) * sizeof(double))
+    # each column 64-byte aligned (posix_memalign, a stride of whole cache lines): the vectorised
+    # sums over a column then start aligned whatever the list lengths, so their order of summation
+    # -- and the round-off -- does not depend on where malloc put the buffer or on how long the
+    # longest list of this call was (streamed chunks give the same results as whole lists)
+    cdef int64_t stride = (longest + 8) & ~(<int64_t>7)
+    cdef void* block = NULL
+    cdef double* sep = NULL
+    if posix_memalign(&block, 64, 5 * stride * sizeof(double)) == 0:
+        sep = <double*>block
     cdef int64_t* pair = <int64_t*>malloc((longest + 1) * sizeof(int64_t))
     if sep == NULL or pair == NULL:
         free(sep)
         free(pair)
         raise MemoryError("SPH density: out of memory for a neighbour list's separations")
     cdef double* sep_x = sep
-    cdef double* sep_y = sep + (longest + 1)
-    cdef double* sep_z = sep + 2 * (longest + 1)
-    cdef double* sep_r2 = sep + 3 * (longest + 1)
-    cdef double* sep_m = sep + 4 * (longest + 1)
+    cdef double* sep_y = sep + stride
+    cdef double* sep_z = sep + 2 * stride
+    cdef double* sep_r2 = sep + 3 * stride
+    cdef double* sep_m = sep + 4 * stride
     cdef double L2
     with nogil:
         for i in range(n):

@@ -223,6 +223,18 @@ cdef inline int64_t _test_min_image(int64_t i, double xi, double yi, double zi, 
     return nout
 
 
+cdef inline void _sort_cells(int64_t* cells, int64_t n) noexcept nogil:
+    """Ascending insertion sort: a group's few dozen leaves, nearly in order already."""
+    cdef int64_t i, j, c
+    for i in range(1, n):
+        c = cells[i]
+        j = i - 1
+        while j >= 0 and cells[j] > c:
+            cells[j + 1] = cells[j]
+            j -= 1
+        cells[j + 1] = c
+
+
 cdef int _record_group(Search* s, int64_t gstart, int64_t gcount, const double* glo, const double* ghi,
                        int64_t begin, int64_t end) noexcept nogil:
     """Store a group and the leaves (opened from lists[begin:end]) that can hold its neighbours."""
@@ -231,6 +243,7 @@ cdef int _record_group(Search* s, int64_t gstart, int64_t gcount, const double* 
     cdef int a
     cdef double rg = 0.0
     cdef bint any_active = False
+    cdef int64_t first
     cdef double lo[3]
     cdef double hi[3]
     cdef const double* x
@@ -260,8 +273,14 @@ cdef int _record_group(Search* s, int64_t gstart, int64_t gcount, const double* 
         ghi = hi
     if _reserve_groups(g, g.n + 1) != 0:
         return -1
+    first = g.leaves.n
     if _refine(s, glo, ghi, rg, 64, begin, end, &g.leaves) != 0:
         return -1
+    # the leaves in key order (the refinement's swaps leave them in an order that depends on the
+    # group's box, i.e. on which particles are active): every row then lists its neighbours in
+    # ascending index, so a particle's sums -- to the last bit -- do not depend on what else is
+    # active or on how the active set is split into chunks
+    _sort_cells(&g.leaves.data[first], g.leaves.n - first)
     k = g.n
     g.start[k] = gstart
     g.count[k] = gcount
