@@ -20,7 +20,6 @@ FIELDS = {
     "vel": (3, np.float64),          # velocity at the particle's last step boundary
     "vel_half": (3, np.float64),     # mid-step velocity: the drift velocity of the KDK step
     "acc": (3, np.float64),          # dv/dt from hydrodynamics (and gravity, outside cosmology)
-    "acc_grav": (3, np.float64),     # cosmology: -grad(phi), kicked by int dt / a
     "mass": (0, np.float64),
     "u": (0, np.float64),            # specific internal energy at the last step boundary
     "u_half": (0, np.float64),
@@ -47,6 +46,7 @@ FIELDS = {
 #: ASPH and tensor SPH's kernel shape, a unimodular metric M (3 x 3, row-major, identity on
 #: unused axes; q = sqrt(r^T M r) / h), and what its evolution reads from the density pass
 OPTIONAL_FIELDS = {
+    "acc_grav": (3, np.float64),            # comoving runs: -grad(phi), kicked by int dt / a
     "shape": (9, np.float64),
     "velocity_gradient": (9, np.float64),   # dv_a/dx_b, row-major
     "moment": (9, np.float64),              # the neighbour moment S of treesph/hydro/asph.pyx

@@ -61,6 +61,8 @@ class Simulation:
         self.timeline = make_timeline(scene)
         has_hydro = scene["physics"]["hydro"] != "none"
         self.stepper = BlockStepper(scene, self.timeline, time_ticks, hydro=has_hydro)
+        if self.stepper.split_gravity:
+            particles.enable("acc_grav")       # comoving runs kick gravity apart (24 B/particle)
         self.state = State(particles, self.comm, self.dim, self.periods, self.stepper, step_number)
         self.hydro = self.gravity = self.external = self.relaxation = None
         if has_hydro:

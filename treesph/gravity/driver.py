@@ -51,6 +51,8 @@ class SelfGravity:
     def begin(self, state, active):
         """Last step's accelerations: the scale of the relative Salmon-Warren tolerance."""
         p = state.particles
+        if self.settings["criterion"] != "sw":
+            return                              # only the relative criterion reads it (24 B/particle)
         self.reference = p.acc + p.acc_grav if self.split else p.acc.copy()
 
     def last_accelerations(self, state):
@@ -66,6 +68,11 @@ class SelfGravity:
         return p.potential[active]
 
     def _add(self, p, active, acc, pot):
+        if active.all():
+            # every particle (global steps): in place, without the copies a mask index makes
+            p.acc += acc
+            p.potential[...] = pot
+            return
         p.acc[active] += acc[active]
         p.potential[active] = pot[active]
 
@@ -104,6 +111,7 @@ class TreeGravity(SelfGravity):
         acc, pot, work, _ = tree_gravity(hot, support, g["G"], g["theta"], g["criterion"], g["tolerance"],
                                          ref if g["criterion"] == "sw" else None, DEFAULT_GRAVITY_GROUP,
                                          active=_subset(active))
+        self.reference = ref = None           # its memory goes before the next step's peak
         p.work += work
         self._add(p, active, acc, pot)
 
@@ -120,6 +128,7 @@ class DistributedGravity(SelfGravity):
                                             reference_acceleration=None if ref is None else ref[:, :dim],
                                             active=_subset(active))
         acc3[:, :dim] = acc
+        self.reference = ref = None
         p.work += tree.distributed.stats["work"]
         self._add(p, active, acc3, pot)
 
@@ -143,6 +152,7 @@ class MeshGravity(SelfGravity):
         previous = p.acc_grav if self.split else self.reference
         acc, pot = self.solver.accelerations(p.pos, p.mass, active=active, ids=p.ids,
                                              reference=previous if state.initialised else None)
+        self.reference = previous = None
         if self.solver.work is not None:
             p.work += self.solver.work
         if self.split:

@@ -139,7 +139,7 @@ class BlockStepper:
                        np.ascontiguousarray(self.cooling(mid, np.full(p.n, t_next)), dtype=np.float64))
         else:
             factors = (None, None, None)     # Newtonian: the kick factors are made in the drift's loop
-        drift_and_predict(p.pos, p.vel, p.vel_half, p.acc, p.acc_grav, p.u, p.u_half, p.du_dt, p.rho, p.h,
+        drift_and_predict(p.pos, p.vel, p.vel_half, p.acc, p.acc_grav if self.split_gravity else p.acc, p.u, p.u_half, p.du_dt, p.rho, p.h,
                           p.div_v, *factors, active.view(np.uint8), drift, state.box3, state.dim, self.hydro,
                           self.split_gravity, self.orbit is None, p.t_begin, p.t_end, t_next, self.tick)
         if self.momentum_hole is not None:
