@@ -3,7 +3,7 @@ import pytest
 
 from treesph import Tree
 from treesph.tree.keys import keys_to_coords, max_level
-from conftest import plummer
+from conftest import RUNS, plummer
 
 
 def _invariants(tree, pos, mass):
@@ -105,3 +105,41 @@ def test_memory_per_particle_is_bounded(rng):
     tree = Tree(plummer(n, rng), 1.0)
     tree.hot.build_moments()
     assert tree.memory_bytes() / n < 200
+
+
+def test_adopted_arrays_move_with_the_particles_and_refit_without_a_copy():
+    # the run's tree shares the particles' key-ordered positions and masses (no copies); after the
+    # particles move in place, a refit with that same array gives what a fresh tree gives
+    from treesph.tree.hot import HashedOctTree
+    from treesph.tree.neighbors import neighbor_search
+
+    rng = np.random.default_rng(5)
+    n = 3000
+    pos = rng.random((n, 3))
+    mass = rng.uniform(0.5, 1.5, n)
+    tree = HashedOctTree(pos, mass, 3, np.zeros(3), np.ones(3), np.zeros(3), 16)
+    own_pos, own_mass = pos[tree.order].copy(), mass[tree.order].copy()
+    with pytest.raises(ValueError, match="own positions"):
+        tree.adopt(own_pos + 1e-12, own_mass)
+    with pytest.raises(ValueError, match="C-contiguous float64"):
+        tree.adopt(own_pos[:, :2].copy(), own_mass)
+    tree.adopt(own_pos, own_mass)
+    assert tree.pos is own_pos and tree.mass is own_mass
+    own_pos += 0.02 * rng.standard_normal((n, 3))       # a drift, in place
+    own_pos.clip(0.0, 1.0, out=own_pos)
+    tree.refit(own_pos)
+    radius = np.full(n, 0.06)
+    offsets, index, _ = neighbor_search(tree, radius, False, 32, False)
+    d = np.sqrt(((own_pos[:, None, :] - own_pos[None, :, :]) ** 2).sum(axis=2))
+    for i in range(0, n, 97):
+        expected = np.flatnonzero((d[i] < 0.06) & (np.arange(n) != i))
+        assert index[offsets[i]:offsets[i + 1]].tolist() == expected.tolist()
+
+
+def test_a_run_tree_shares_the_particle_arrays(tmp_path):
+    from treesph.simulation import Simulation
+
+    sim = Simulation.from_scene(RUNS / "sedov_3d.toml", quiet=True, initial_conditions={"n_per_axis": 10},
+                                run={"output_dir": str(tmp_path)})
+    sim.step()
+    assert sim.tree.hot.pos is sim.particles.pos and sim.tree.hot.mass is sim.particles.mass

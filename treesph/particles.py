@@ -100,10 +100,13 @@ class ParticleSet:
             self.names.remove(name)
             delattr(self, name)
 
-    def reorder(self, order):
-        """Permute every field by `order` (new position k holds old particle order[k])."""
+    def reorder(self, order, permuted=None):
+        """Permute every field by `order` (new position k holds old particle order[k]); `permuted`:
+        fields already permuted (a tree build's copies), taken as they are instead of permuted again."""
+        permuted = permuted or {}
         for name in self.names:
-            setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
+            values = permuted.get(name)
+            setattr(self, name, values if values is not None else np.ascontiguousarray(getattr(self, name)[order]))
 
     def fields(self):
         return {name: getattr(self, name) for name in self.names}

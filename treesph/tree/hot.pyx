@@ -583,13 +583,32 @@ cdef class HashedOctTree:
         cdef double[:, ::1] dst = self.pos
         if src.shape[0] != dst.shape[0] or src.shape[1] != 3:
             raise ValueError(f"refit needs positions of shape ({dst.shape[0]}, 3), got {tuple(pos3.shape)}")
-        dst[...] = src
+        if pos3 is not self.pos:                # an adopted array has moved with the particles already
+            dst[...] = src
         with nogil:
             _bounding_boxes(&self.data)
         if self.data.cell_mass != NULL:
             with nogil:
                 _moments(&self.data)
             self.moment_builds += 1
+
+    def adopt(self, pos3, mass):
+        """Take the caller's arrays -- the particles' own, in the tree's key order and equal to its
+        copies -- as the tree's positions and masses, and free the copies (32 B/particle).  The
+        tree then reads the particles as they drift: the caller must refit it (with this same
+        array: no copy) before any walk after a drift, as TreeBuilder.update does every step."""
+        if not (isinstance(pos3, np.ndarray) and isinstance(mass, np.ndarray)
+                and pos3.dtype == np.float64 and mass.dtype == np.float64
+                and pos3.shape == self.pos.shape and mass.shape == self.mass.shape
+                and pos3.flags.c_contiguous and mass.flags.c_contiguous):
+            raise ValueError(f"adopt needs C-contiguous float64 arrays of shapes {self.pos.shape} and "
+                             f"{self.mass.shape}")
+        if not (np.array_equal(pos3, self.pos) and np.array_equal(mass, self.mass)):
+            raise ValueError("adopt needs the tree's own positions and masses (the particles in key order)")
+        self.pos = pos3
+        self.mass = mass
+        self.data.pos = _dptr(pos3) if pos3.shape[0] else NULL
+        self.data.mass = _dptr(mass) if mass.shape[0] else NULL
 
     @property
     def n_cells(self):

@@ -82,12 +82,19 @@ class TreeBuilder:
             self.root_size = np.asarray(h["treesph_tree_root_size"], dtype=np.float64)
             tree = HashedOctTree(p.pos, p.mass, self.dim, self.root_lo, self.root_size, self.box3, DEFAULT_LEAF_SIZE,
                                  tiebreak=p.ids, keys=build_keys)
-            if not np.array_equal(tree.order, np.arange(p.n)):
-                p.reorder(tree.order)
+            self._adopt(p, tree)
             self.hot = tree
             self.built_at_step = int(h["treesph_tree_built_at"])
             self.stale = False
         state.particles.disable("tree_key")
+
+    @staticmethod
+    def _adopt(p, tree):
+        """Put the particles in the new tree's key order, taking its permuted positions and masses as
+        theirs, and let the tree share them: one copy of each instead of two (32 B/particle)."""
+        if not np.array_equal(tree.order, np.arange(p.n)):
+            p.reorder(tree.order, permuted={"pos": tree.pos, "mass": tree.mass})
+        tree.adopt(p.pos, p.mass)
 
     def update(self, state, active_fraction):
         """Rebuild or refit the tree for this step; True if rebuilt (particles then reordered,
@@ -111,9 +118,7 @@ class TreeBuilder:
         lo, size = _root_box(pos, self.periods)
         self.root_lo, self.root_size = lo, size
         tree = HashedOctTree(p.pos, p.mass, self.dim, lo, size, self.box3, DEFAULT_LEAF_SIZE, tiebreak=p.ids)
-        order = tree.order
-        if not np.array_equal(order, np.arange(p.n)):
-            p.reorder(order)
+        self._adopt(p, tree)
         self.hot = tree
         return True
 
