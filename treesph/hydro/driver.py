@@ -274,6 +274,10 @@ class HaloNeighbourhood:
         scheme.candidates = (view.ptype == GAS).view(np.uint8) if self.mixed else None
         tree = HashedOctTree(view.pos, view.mass, self.dim, dtree.root_lo, dtree.root_size, self.box3,
                              DEFAULT_LEAF_SIZE, tiebreak=view.ids)
+        # the view is in the tree's key order already (the same keys and ID tie-break): the tree
+        # reads the view's own positions and masses instead of copies (32 B per view particle)
+        if np.array_equal(tree.order, np.arange(view.n)):
+            tree.adopt(view.pos, view.mass)
         self.view = view                      # the force pass refreshes this view (force_view)
         return view, tree, act, radius, conv
 

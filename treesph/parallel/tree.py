@@ -100,18 +100,24 @@ class DistributedTree:
                 out[row[n_stay:]] = arrived[k]
                 self.fields[k] = out
         self.keys = self.fields.pop("key")
-        self.pos = self.fields["pos"]
         self.mass = self.fields["mass"]
         self.ids = self.fields["ids"]
         self.n = len(self.ids)
         self.group_range = (int(starts[comm.rank]), int(starts[comm.rank + 1]))
-        pos3 = np.zeros((self.n, 3))
-        pos3[:, :dim] = self.pos
+        # the particles' positions are 3-component already (unused axes zero): one array is the
+        # particles', this tree's and the local tree's, instead of three copies
+        pos3 = self.fields["pos"]
+        if pos3.ndim != 2 or pos3.shape[1] != 3 or pos3.dtype != np.float64 or not pos3.flags.c_contiguous:
+            padded = np.zeros((self.n, 3))
+            padded[:, :pos3.shape[1] if pos3.ndim == 2 else 1] = pos3.reshape(self.n, -1)
+            pos3 = self.fields["pos"] = padded
         self.pos3 = pos3
+        self.pos = pos3[:, :dim]
         self.hot = HashedOctTree(pos3, self.mass, dim, self.root_lo, self.root_size, self.box3, self.leaf_size,
                                  tiebreak=self.ids, split_keys=self.top.top_keys)
         if not np.array_equal(self.hot.order, np.arange(self.n)):
             raise AssertionError("the local tree reordered particles already in key order")
+        self.hot.adopt(pos3, np.ascontiguousarray(self.mass, dtype=np.float64))
         self._groups()
 
     def moved(self, pos3):
