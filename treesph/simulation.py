@@ -209,6 +209,8 @@ class Simulation:
 
     def _new_bins(self, active):
         self.stepper.assign_bins(self.state, active, self.criteria(self.state, active), self.hydro)
+        if self.hydro is not None:
+            self.hydro.bins_assigned()
 
     def _end_steps(self, active):
         p = self.state.particles

@@ -164,6 +164,10 @@ class HydroDriver:
         bins each inactive particle must be woken to (-1: none)."""
         return self.neighbourhood.limit(active, bins, self.scheme, self.comm)
 
+    def bins_assigned(self):
+        """The step's bins are set (the limiter, if any, has run): what only it needed goes."""
+        self.scheme.release_search()
+
     def end_step(self, state, active, t_begin, t_end):
         """Switches and kernel shapes of the particles whose steps ended (t_begin, t_end in ticks)."""
         timeline = state.clock.timeline

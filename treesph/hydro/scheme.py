@@ -196,6 +196,9 @@ class SPHScheme:
             self.timings["density"] += time.perf_counter() - t0
             if not self.streams(act):
                 self.offsets, self.index = offsets, index     # kept for the force pass and the limiter
+        if self.offsets is not None:
+            # held lists need no tree to search them again (under MPI the view's tree goes with the view)
+            self._search_tree = self._search_radius = None
         return need
 
     def density_pass(self, p, act, offsets, index, list_radius, converged):
@@ -236,6 +239,12 @@ class SPHScheme:
     def release_lists(self):
         """Drop the lists and what searches them again (the particle set or the tree changed)."""
         self.offsets = self.index = None
+        self._search_tree = self._search_radius = None
+
+    def release_search(self):
+        """After the limiter: streamed lists are not searched again this step, so the tree they were
+        searched in (under MPI the SPH view's, with the view's positions and masses) goes now rather
+        than living into the next step's peak.  Lists held whole stay until the next density pass."""
         self._search_tree = self._search_radius = None
 
     def _switch_inputs(self, p):
