@@ -47,10 +47,10 @@ def test_rows_do_not_depend_on_the_active_set(arrangement):
         assert _rows(o, i, part) == [whole[k] for k in np.searchsorted(members, part)]
 
 
-def _run(chunk, overrides, steps):
+def _run(chunk, overrides, steps, scene="sedov_3d.toml"):
     kw = {section: dict(values) for section, values in overrides.items()}
     kw.setdefault("hydro", {})["list_chunk"] = chunk
-    sim = Simulation.from_scene(RUNS / "sedov_3d.toml", quiet=True, **kw)
+    sim = Simulation.from_scene(RUNS / scene, quiet=True, **kw)
     sim.initialise()
     held = sim.hydro.scheme.offsets is not None
     for _ in range(steps):
@@ -75,3 +75,31 @@ def test_streamed_run_equals_held_lists(tmp_path, overrides):
     for name in whole:
         assert np.array_equal(whole[name], streamed[name]), name
     assert np.unique(whole["bin"]).size > 1          # individual steps: the limiter had work
+
+
+def test_streamed_limiter_leaves_dark_matter_alone(tmp_path):
+    # gas and dark matter in one tree (the 2D hot-dark-matter scene): held lists have no rows for
+    # dark matter, and the streamed limiter must not give it any.  Bins set by hand so that the
+    # limiter has work: dark matter on long steps next to gas on short ones
+    from treesph.particles import GAS
+
+    out = []
+    for k, chunk in enumerate((0, 50)):
+        sim = Simulation.from_scene(RUNS / "hdm_2d.toml", quiet=True, initial_conditions={"n_per_axis": 24},
+                                    hydro={"list_chunk": chunk}, run={"output_dir": str(tmp_path / str(k))})
+        sim.initialise()
+        active = sim.compute(None)
+        p = sim.particles
+        gas = np.flatnonzero(p.ptype == GAS)
+        bins = np.where(p.ptype == GAS, 6, 2).astype(np.int16)
+        bins[gas[::7]] = 10
+        active[gas[1::3]] = False                  # inactive gas to wake
+        wake = sim.hydro.limit_bins(active, bins)
+        order = np.argsort(p.ids)
+        out.append((sim.hydro.offsets is not None, bins[order], wake[order], p.ptype[order]))
+    (held, bins_whole, wake_whole, ptype), (held_s, bins_streamed, wake_streamed, _) = out
+    assert held and not held_s
+    assert np.array_equal(bins_whole, bins_streamed)
+    assert np.array_equal(wake_whole, wake_streamed)
+    assert np.all(bins_whole[ptype != GAS] == 2)        # dark matter is no SPH neighbour
+    assert np.any(wake_whole >= 0) and np.any(bins_whole[ptype == GAS] == 8)   # the limiter did act

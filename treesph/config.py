@@ -91,9 +91,9 @@ SCHEMA = {
         "list_chunk": Field("int", 131072, minimum=0,
                             doc="neighbour lists are held for at most this many active particles at once; a "
                                 "larger active set is processed in key-ordered chunks whose lists are searched "
-                                "again for the force pass and the limiter (the same lists, so the same "
-                                "results): about 340 B per particle in 3D held against one or two more "
-                                "searches per step; 0 = always hold them whole"),
+                                "again for the force pass and each round of the limiter (the same lists, so "
+                                "the same results): about 340 B per particle in 3D held against two or more "
+                                "searches more per step; 0 = always hold them whole"),
     },
     "asph": {
         "axis_ratio_min": Field("float", 0.01, above=0.0, maximum=1.0,

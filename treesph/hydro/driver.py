@@ -75,7 +75,7 @@ class HydroDriver:
     def has_lists(self):
         """Whether the last force evaluation left neighbour lists, kept or to be searched again
         (the limiter needs them)."""
-        return self.scheme.offsets is not None or self.scheme._search_tree is not None
+        return self.scheme.has_lists
 
     def attach(self, p):
         """Switch on the optional particle fields the scheme needs (ASPH: the kernel shapes)."""
@@ -128,6 +128,7 @@ class HydroDriver:
             # lists for those, then iterate them again from where they stopped
             scheme.grow_lists(p, act, list_radius, converged)
             view = view_tree = view_act = radius = conv = None     # not alive while the next view is made
+            scheme.release_search()
         else:
             scheme.not_converged(p, act, converged)
         scheme.finish_density(p, hydro_active)

@@ -241,6 +241,11 @@ class SPHScheme:
         self.offsets = self.index = None
         self._search_tree = self._search_radius = None
 
+    @property
+    def has_lists(self):
+        """Lists of the last compute, held or to be searched again (the limiter needs them)."""
+        return self.offsets is not None or self._search_tree is not None
+
     def release_search(self):
         """After the limiter: streamed lists are not searched again this step, so the tree they were
         searched in (under MPI the SPH view's, with the view's positions and masses) goes now rather
@@ -307,6 +312,10 @@ class SPHScheme:
         if self.offsets is not None:
             limit_bins(act, bins, self.offsets, self.index, LIMITER_LOG2_RATIO, wake)
             return
+        if self.candidates is not None:
+            # rows for the active gas only, as the density pass had them (held lists leave dark
+            # matter's rows empty; a new search would give an active dark-matter particle a row)
+            act = (act.view(bool) & self.candidates.view(bool)).view(np.uint8)
         part = np.empty_like(wake)
         while True:
             before = bins.copy()
