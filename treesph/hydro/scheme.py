@@ -184,8 +184,9 @@ class SPHScheme:
         # the last round's lists go before the new ones are built (both at once: the memory peak)
         self.offsets = self.index = None
         self._search_tree, self._search_radius = tree, list_radius
+        streamed = self.streams(act)
         rows = act
-        if self.streams(act):
+        if streamed:
             # a chunk's lists live only while its particles iterate; a new round searches only
             # the particles still iterating (the force pass searches all of them again)
             rows = (act.view(bool) & (converged == 0)).view(np.uint8)
@@ -194,7 +195,7 @@ class SPHScheme:
             t0 = time.perf_counter()
             need += self.density_pass(p, chunk, offsets, index, list_radius, converged)
             self.timings["density"] += time.perf_counter() - t0
-            if not self.streams(act):
+            if not streamed:
                 self.offsets, self.index = offsets, index     # kept for the force pass and the limiter
         if self.offsets is not None:
             # held lists need no tree to search them again (under MPI the view's tree goes with the view)
@@ -228,13 +229,18 @@ class SPHScheme:
             else:
                 rows = np.zeros(act.shape[0], dtype=np.uint8)
                 rows[part] = 1
-            t0 = time.perf_counter()
-            offsets, neighbours, _ = neighbor_search(self._search_tree, self._search_radius, True,
-                                                     DEFAULT_NEIGHBOR_GROUP, False, rows,
-                                                     candidates=self.candidates)
-            self.timings["neighbour search"] += time.perf_counter() - t0
+            offsets, neighbours = self.search(self._search_tree, self._search_radius, rows)
             yield rows, offsets, neighbours
             offsets = neighbours = None
+
+    def search(self, tree, radius, rows=None):
+        """Symmetric SPH neighbour lists (CSR, key order) of `rows` (uint8 mask; None: all) within
+        `radius`, among the gas (`candidates`), timed as the neighbour search."""
+        t0 = time.perf_counter()
+        offsets, index, _ = neighbor_search(tree, radius, True, DEFAULT_NEIGHBOR_GROUP, False, rows,
+                                            candidates=self.candidates)
+        self.timings["neighbour search"] += time.perf_counter() - t0
+        return offsets, index
 
     def release_lists(self):
         """Drop the lists and what searches them again (the particle set or the tree changed)."""

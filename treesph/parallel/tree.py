@@ -104,13 +104,12 @@ class DistributedTree:
         self.ids = self.fields["ids"]
         self.n = len(self.ids)
         self.group_range = (int(starts[comm.rank]), int(starts[comm.rank + 1]))
-        # the particles' positions are 3-component already (unused axes zero): one array is the
-        # particles', this tree's and the local tree's, instead of three copies
-        pos3 = self.fields["pos"]
-        if pos3.ndim != 2 or pos3.shape[1] != 3 or pos3.dtype != np.float64 or not pos3.flags.c_contiguous:
-            padded = np.zeros((self.n, 3))
-            padded[:, :pos3.shape[1] if pos3.ndim == 2 else 1] = pos3.reshape(self.n, -1)
-            pos3 = self.fields["pos"] = padded
+        # 3D positions (a 3D run's) are already 3-component: one array is then the particles',
+        # this tree's and the local tree's, instead of three copies; (n, d < 3) ones are padded
+        pos3 = np.ascontiguousarray(self.fields["pos"], dtype=np.float64)
+        if pos3.shape[1] != 3:
+            pos3 = np.zeros((self.n, 3))
+            pos3[:, :dim] = self.fields["pos"]
         self.pos3 = pos3
         self.pos = pos3[:, :dim]
         self.hot = HashedOctTree(pos3, self.mass, dim, self.root_lo, self.root_size, self.box3, self.leaf_size,

@@ -22,11 +22,8 @@ def nearest_neighbour_distances(sim):
     offsets, index = sim.hydro.offsets, sim.hydro.index
     if offsets is None:
         # the lists were streamed (more active particles than hydro.list_chunk): search them again
-        from treesph.tree.api import DEFAULT_NEIGHBOR_GROUP
-        from treesph.tree.neighbors import neighbor_search
-
-        offsets, index, _ = neighbor_search(sim.tree.hot, sim.hydro.scheme.list_radius(p), True,
-                                            DEFAULT_NEIGHBOR_GROUP, False)
+        scheme = sim.hydro.scheme
+        offsets, index = scheme.search(sim.tree.hot, scheme.list_radius(p))
     counts = np.diff(offsets)
     owner = np.repeat(np.arange(p.n), counts)
     d = p.pos[index] - p.pos[owner]
