@@ -211,8 +211,13 @@ def memory_docs(rows, slopes, steps):
             "largest rank (`ru_maxrss`), and its slope: the difference between the two sizes over the difference in "
             "particles per rank, so the interpreter's and the libraries' fixed cost drops out.  Target (issue 17): "
             "serial slope <= 400 B/particle, 2-rank slope <= 0.6 x the serial one.\n\n" + markdown(rows, columns, fmt)
-            + f"\n\n**Slope**: serial {slopes[1]:.0f} B/particle; 2 ranks {slopes[2]:.0f} B per particle per rank "
-            f"({slopes[2] / slopes[1]:.2f} x serial).")
+            + f"\n\n**Slope**: serial {slopes[1]:.0f} B/particle; 2 ranks {slopes[2]:.0f} B per particle per rank, "
+            f"i.e. the largest rank grows by {slopes[2] / 2:.0f} B per particle of the whole run: "
+            f"**{slopes[2] / 2 / slopes[1]:.2f} x the serial slope** (the target's measure: 0.5 would be a perfect split, "
+            "the rest is what a rank holds beyond its share -- halo copies, the SPH view, the essential tree).  "
+            "Per phase, a rank's largest transients (numpy's, traced) are now the SPH view of the active particles' "
+            "reach (local copies and ghosts with their own tree) and the gravity walk's merged local + essential tree; "
+            "a tree rebuild moves the particles one field at a time.")
     write_page("scaling", "MPI scaling", INTRO, {"Memory per particle": body})
 
 

@@ -35,7 +35,8 @@ def by_id(sim, names=("rho", "h", "omega", "acc", "du_dt", "div_v", "curl_v")):
 def test_isotropic_asph_is_sph_to_round_off(tmp_path, dim):
     # tubes wide enough for minimum-image pairs on the dilute side (2D: 16, 3D: 12 across)
     sets = [f"scene.dimension={dim}", "initial_conditions.n_left=40",
-            f"initial_conditions.transverse_left={16 if dim == 2 else 12}"]
+            f"initial_conditions.transverse_left={16 if dim == 2 else 12}",
+            "viscosity.balsara=true"]         # the curl and the Balsara factor in the loops too
     states = {}
     for hydro in ("sph", "asph", "tensor"):
         sim = sim_of("sod_3d.toml", tmp_path / hydro, sets + [f"physics.hydro={hydro}"])

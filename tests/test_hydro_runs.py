@@ -171,6 +171,7 @@ def test_balsara_factor_separates_shear_from_compression():
         p.h[:] = 1.2 / n
         p.rho[:] = 1.0
         scheme = SPHScheme(scene, np.array([1.0, 1.0, 0.0]))
+        scheme.attach(p)                   # the fields the Balsara factor needs (curl v, the factor)
         scheme.initialise(p)
         tree = HashedOctTree(p.pos, p.mass, 2, np.zeros(3), np.array([1.0, 1.0, 1.0]), np.array([1.0, 1.0, 0.0]), 12)
         p.reorder(tree.order)

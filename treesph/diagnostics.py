@@ -241,7 +241,9 @@ class Health:
         message = None
         rows = np.flatnonzero(active)
         for name in self.QUANTITIES:
-            values = getattr(p, name)
+            values = getattr(p, name, None)
+            if values is None:
+                continue        # an optional field this scene does not model (balsara)
             # u and v are predicted for every particle, the rest computed for the active ones only
             # (indices, not a mask: a step with individual time steps touches few of the N)
             if np.isfinite(values if name in ("u", "vel") else values[rows]).all():

@@ -30,9 +30,7 @@ FIELDS = {
     "pressure": (0, np.float64),
     "sound_speed": (0, np.float64),
     "div_v": (0, np.float64),
-    "curl_v": (3, np.float64),
     "alpha": (0, np.float64),        # artificial viscosity coefficient
-    "balsara": (0, np.float64),
     "v_signal": (0, np.float64),
     "neighbours": (0, np.float64),
     "potential": (0, np.float64),
@@ -47,6 +45,8 @@ FIELDS = {
 #: unused axes; q = sqrt(r^T M r) / h), and what its evolution reads from the density pass
 OPTIONAL_FIELDS = {
     "acc_grav": (3, np.float64),            # comoving runs: -grad(phi), kicked by int dt / a
+    "curl_v": (3, np.float64),              # the Balsara factor's input (Balsara or Cullen-Dehnen viscosity)
+    "balsara": (0, np.float64),             # Balsara (1995) |div v| / (|div v| + |curl v| + ...), else 1
     "shape": (9, np.float64),
     "velocity_gradient": (9, np.float64),   # dv_a/dx_b, row-major
     "moment": (9, np.float64),              # the neighbour moment S of treesph/hydro/asph.pyx
@@ -70,14 +70,23 @@ class ParticleSet:
         self.n = int(n)
         self.dim = int(dim)
         self.names = list(FIELDS)
-        for name, (comp, dtype) in FIELDS.items():
-            shape = (self.n, comp) if comp else (self.n,)
-            setattr(self, name, np.zeros(shape, dtype=dtype))
-        self.ids[:] = np.arange(self.n)
-        self.balsara[:] = 1.0
-        self.omega[:] = 1.0
+        for name in FIELDS:
+            setattr(self, name, self._blank(name))
         for name in optional:
             self.enable(name)
+
+    def _blank(self, name):
+        """A field's starting values: zero, except the identities (IDs 0..n-1, Balsara factor and
+        grad-h correction 1, the shape the identity, i.e. SPH, its stretch 1)."""
+        comp, dtype = FIELDS[name] if name in FIELDS else OPTIONAL_FIELDS[name]
+        values = np.zeros((self.n, comp) if comp else (self.n,), dtype=dtype)
+        if name == "ids":
+            values[:] = np.arange(self.n)
+        elif name in ("balsara", "omega", "stretch"):
+            values[:] = 1.0
+        elif name == "shape":
+            values[:] = IDENTITY9
+        return values
 
     def enable(self, name):
         """Switch an optional field on (zero; the shape starts as the identity, i.e. SPH)."""
@@ -85,13 +94,7 @@ class ParticleSet:
             raise ValueError(f"unknown optional field {name!r}; allowed: {sorted(OPTIONAL_FIELDS)}")
         if name in self.names:
             return
-        comp, dtype = OPTIONAL_FIELDS[name]
-        values = np.zeros((self.n, comp) if comp else (self.n,), dtype=dtype)
-        if name == "shape":
-            values[:] = IDENTITY9
-        elif name == "stretch":
-            values[:] = 1.0
-        setattr(self, name, values)
+        setattr(self, name, self._blank(name))
         self.names.append(name)
 
     def disable(self, name):
@@ -111,22 +114,41 @@ class ParticleSet:
     def fields(self):
         return {name: getattr(self, name) for name in self.names}
 
+    def release(self):
+        """Hand every field over (a dict) and hold none: a tree build that moves particles between
+        ranks frees each old field as soon as its new one is made, instead of holding both sets.
+        The set is empty until `replace` gives it the new particles."""
+        out = self.fields()
+        for name in self.names:
+            delattr(self, name)
+        self.names = []
+        self.n = 0
+        return out
+
     @classmethod
     def from_fields(cls, fields, dim, adopt=False):
-        """A ParticleSet holding the given arrays (any field not given is zero; optional
-        fields are on when given).  adopt: use the given arrays themselves where their shape and
-        dtype fit, instead of copies (the caller hands them over: a tree build's reordered fields)."""
-        n = len(fields["ids"])
-        p = cls(n, dim, optional=[name for name in fields if name in OPTIONAL_FIELDS])
-        for name, values in fields.items():
-            if name in p.names:
-                target = getattr(p, name)
+        """A ParticleSet holding the given arrays (any field not given starts as in a new set;
+        optional fields are on when given).  adopt: use the given arrays themselves where their
+        shape and dtype fit, instead of copies (the caller hands them over: a tree build's
+        reordered fields); nothing is allocated for them."""
+        if dim not in (1, 2, 3):
+            raise ValueError(f"dimension must be 1, 2 or 3, got {dim!r}")
+        p = cls.__new__(cls)
+        p.n, p.dim = len(fields["ids"]), int(dim)
+        p.names = list(FIELDS) + [name for name in fields if name in OPTIONAL_FIELDS]
+        for name in p.names:
+            comp, dtype = FIELDS[name] if name in FIELDS else OPTIONAL_FIELDS[name]
+            shape = (p.n, comp) if comp else (p.n,)
+            values = fields.get(name)
+            if values is not None:
                 values = np.asarray(values)
-                if (adopt and values.shape == target.shape and values.dtype == target.dtype
-                        and values.flags.c_contiguous):
+                if adopt and values.shape == shape and values.dtype == dtype and values.flags.c_contiguous:
                     setattr(p, name, values)
-                else:
-                    target[...] = values.reshape(target.shape)
+                    continue
+            target = p._blank(name)
+            if values is not None:
+                target[...] = values.reshape(shape)
+            setattr(p, name, target)
         return p
 
     def replace(self, other):

@@ -84,7 +84,10 @@ class Simulation:
             from treesph.integrate.relaxation import Relaxation
 
             self.relaxation = Relaxation(scene, self.info, self.hydro)
-        self.components = [c for c in (self.hydro, self.gravity, self.external, self.relaxation) if c is not None]
+        # gravity before hydrodynamics: the walk's merged essential tree is then not alive beside the
+        # SPH view's tree, which the limiter needs after both (each pass adds to acc, so the order
+        # changes no bit: a + b = b + a)
+        self.components = [c for c in (self.gravity, self.hydro, self.external, self.relaxation) if c is not None]
         self.tree = TreeBuilder(self.comm, self.dim, self.periods, self.state.box3)
         self.criteria = TimestepCriteria(scene, self.components, self.stepper, self.periods, self.dim, has_hydro)
         self.output = SnapshotOutput(scene, output_number, self.comm)

@@ -108,12 +108,11 @@ class TreeGravity(SelfGravity):
         ref = self.last_accelerations(state)
         if g["criterion"] == "sw" and ref is None:
             ref, _, _, _ = tree_gravity(hot, support, g["G"], 0.7, "bh", 0.0, None, DEFAULT_GRAVITY_GROUP)
-        acc, pot, work, _ = tree_gravity(hot, support, g["G"], g["theta"], g["criterion"], g["tolerance"],
-                                         ref if g["criterion"] == "sw" else None, DEFAULT_GRAVITY_GROUP,
-                                         active=_subset(active))
+        # straight into the particles' arrays (the walk adds acc and work, sets phi of the active)
+        tree_gravity(hot, support, g["G"], g["theta"], g["criterion"], g["tolerance"],
+                     ref if g["criterion"] == "sw" else None, DEFAULT_GRAVITY_GROUP,
+                     active=_subset(active), out=(p.acc, p.potential, p.work))
         self.reference = ref = None           # its memory goes before the next step's peak
-        p.work += work
-        self._add(p, active, acc, pot)
 
 
 class DistributedGravity(SelfGravity):
@@ -122,15 +121,11 @@ class DistributedGravity(SelfGravity):
         p = state.particles
         dim = state.dim
         ref = self.last_accelerations(state)
-        acc3 = np.zeros((p.n, 3))
-        acc, pot = tree.distributed.gravity(theta=g["theta"], softening=g["softening"], criterion=g["criterion"],
-                                            tolerance=g["tolerance"], G=g["G"],
-                                            reference_acceleration=None if ref is None else ref[:, :dim],
-                                            active=_subset(active))
-        acc3[:, :dim] = acc
+        tree.distributed.gravity(theta=g["theta"], softening=g["softening"], criterion=g["criterion"],
+                                 tolerance=g["tolerance"], G=g["G"],
+                                 reference_acceleration=None if ref is None else ref[:, :dim],
+                                 active=_subset(active), out=(p.acc, p.potential, p.work))
         self.reference = ref = None
-        p.work += tree.distributed.stats["work"]
-        self._add(p, active, acc3, pot)
 
 
 class MeshGravity(SelfGravity):

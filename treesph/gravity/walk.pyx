@@ -248,16 +248,17 @@ cdef void _evaluate_group(const TreeData* t, int64_t gstart, int64_t gcount, con
             out[1] += sm[j] * f * dy
             out[2] += sm[j] * f * dz
             out[3] += sm[j] * p
-        acc[3 * i] = G * out[0]
-        acc[3 * i + 1] = G * out[1]
-        acc[3 * i + 2] = G * out[2]
+        # added, so a caller's own arrays can take them (gravity first, hydrodynamics after)
+        acc[3 * i] += G * out[0]
+        acc[3 * i + 1] += G * out[1]
+        acc[3 * i + 2] += G * out[2]
         pot[i] = G * out[3]
-        work[i] = <double>(P.n + S.n + C.n)
+        work[i] += <double>(P.n + S.n + C.n)
 
 
 def tree_gravity(HashedOctTree tree, support, double G, double theta, str criterion,
                  double tolerance, reference_acc, Py_ssize_t group_size, groups=None, cell_hmax=None,
-                 group_tolerance=None, active=None):
+                 group_tolerance=None, active=None, n_targets=None, out=None):
     """Accelerations (N, 3), potentials (N,) and interactions per particle (N,), all in key order.
 
     support: (N,) spline softening support per particle in key order.
@@ -271,7 +272,12 @@ def tree_gravity(HashedOctTree tree, support, double G, double theta, str criter
     active particle's force does not depend on the others' activity, as the
     group and its tolerance are the same).  Also returns (particle-particle,
     particle-cell) interaction totals and the number of closed cells a walk
-    wanted to open (0 unless a distributed tree is inconsistent).
+    wanted to open (0 unless a distributed tree is inconsistent).  n_targets: only the first
+    n_targets particles are in the groups (a distributed tree's own, before the essential ones):
+    the outputs and `active` have that many rows.  out: (acc (n, 3), pot (n,), work (n,)) of the
+    caller (C-contiguous float64, e.g. the particles' own): the walk adds to acc and work and sets
+    pot, for the walked particles only, instead of returning new arrays (40 B/particle less at
+    the walk's peak); then returns them.
     """
     if criterion not in CRITERIA:
         raise ValueError(f"criterion must be one of {sorted(CRITERIA)}, got {criterion!r}")
@@ -289,14 +295,20 @@ def tree_gravity(HashedOctTree tree, support, double G, double theta, str criter
     cdef double[:, ::1] gl = np.ascontiguousarray(glo, dtype=np.float64).reshape(-1, 3)
     cdef double[:, ::1] gh = np.ascontiguousarray(ghi, dtype=np.float64).reshape(-1, 3)
     cdef int64_t ng = gs.shape[0]
-    acc = np.zeros((n, 3))
-    pot = np.zeros(n)
-    work = np.zeros(n)
+    cdef int64_t n_out = n if n_targets is None else int(n_targets)
+    if n_out > n or (ng and int(np.max(np.asarray(gs) + np.asarray(gc))) > n_out):
+        raise ValueError(f"the groups reach past the {n_out} target particles (of {n})")
+    if out is None:
+        acc, pot, work = np.zeros((n_out, 3)), np.zeros(n_out), np.zeros(n_out)
+    else:
+        acc, pot, work = out
+        if not (acc.shape == (n_out, 3) and pot.shape == (n_out,) and work.shape == (n_out,)):
+            raise ValueError(f"out must be arrays of shapes ({n_out}, 3), ({n_out},), ({n_out},)")
     rcrit2 = _acceptance_radius2(tree, crit, theta)
     cdef double[::1] rc2 = rcrit2
-    cdef double[:, ::1] a = acc if n else np.zeros((1, 3))
-    cdef double[::1] ph = pot if n else np.zeros(1)
-    cdef double[::1] wk = work if n else np.zeros(1)
+    cdef double[:, ::1] a = acc if n_out else np.zeros((1, 3))
+    cdef double[::1] ph = pot if n_out else np.zeros(1)
+    cdef double[::1] wk = work if n_out else np.zeros(1)
     cdef bint given_hmax = cell_hmax is not None
     cell_hmax = np.empty(t.n_cells) if cell_hmax is None else np.ascontiguousarray(cell_hmax, dtype=np.float64)
     cdef double[::1] chm = cell_hmax
@@ -306,9 +318,9 @@ def tree_gravity(HashedOctTree tree, support, double G, double theta, str criter
     cdef bint per_group_tol = group_tolerance is not None
     cdef double[::1] gtol = (np.ascontiguousarray(group_tolerance, dtype=np.float64) if per_group_tol
                              else np.zeros(1))
-    if active is not None and len(active) != n:
-        raise ValueError(f"active has {len(active)} entries for {n} particles")
-    cdef bint some = active is not None and n > 0
+    if active is not None and len(active) != n_out:
+        raise ValueError(f"active has {len(active)} entries for {n_out} particles")
+    cdef bint some = active is not None and n_out > 0
     cdef uint8_t[::1] act = (np.ascontiguousarray(active, dtype=np.uint8) if some else np.zeros(1, dtype=np.uint8))
     cdef const uint8_t* act_ptr = &act[0] if some else NULL
     cdef int64_t nact

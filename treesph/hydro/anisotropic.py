@@ -124,6 +124,7 @@ class ASPHScheme(SPHScheme):
         self.density_fields = ("shape", "stretch")
         self.density_results = ("velocity_gradient", "moment")
         self.force_fields = ("shape", "velocity_gradient") if self.suppressed else ("shape",)
+        self._balsara_fields()
 
     def attach(self, p):
         super().attach(p)
@@ -151,12 +152,12 @@ class ASPHScheme(SPHScheme):
     def density_pass(self, p, act, offsets, index, list_radius, converged):
         return asph.density(p.pos, p.vel, p.mass, p.h, p.shape, p.stretch, act, offsets, index,
                             list_radius, self.box3, self.dim, self.kernel, self.eta, self.tolerance,
-                            self.max_iterations, p.rho, p.omega, p.div_v, p.curl_v, p.neighbours, converged,
+                            self.max_iterations, p.rho, p.omega, p.div_v, self._curl(p), p.neighbours, converged,
                             p.velocity_gradient, p.moment)
 
     def force_pass(self, p, act, offsets, index):
         asph.forces(p.pos, p.vel, p.mass, p.h, p.shape, p.rho, p.omega, p.pressure, p.sound_speed, p.u, p.alpha,
-                    p.balsara, act, offsets, index, self.box3, self.dim, self.kernel, self.symmetrisation,
+                    self._balsara(p), act, offsets, index, self.box3, self.dim, self.kernel, self.symmetrisation,
                     self.alpha_u, p.acc, p.du_dt, p.v_signal, self.scale_factor, self.hubble, self.suppressed,
                     p.velocity_gradient if self.suppressed else None, self.closing_momentum, self.closing_energy)
 

@@ -127,6 +127,7 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
     unused axes); stretch (n,): the ellipsoid's longest semi-axis over h (1/sqrt of M's
     smallest eigenvalue), so the support R h stretch must fit in the list.  Also the corrected
     velocity gradient (n, 9) and the neighbour moment S (n, 9) of the active particles.  Returns how many need longer lists."""
+    cdef bint want_curl = curl_v is not None
     cdef int kind = KERNELS[kernel]
     cdef double R = kernel_support(kind)
     cdef double sigma = kernel_norm(kind, dim)
@@ -231,9 +232,10 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
             rho[i] = rs
             omega[i] = 1.0 + hh / (dim * rs) * drs
             div_v[i] = -dv / (omega[i] * rs)
-            curl_v[i, 0] = cx / (omega[i] * rs)
-            curl_v[i, 1] = cy / (omega[i] * rs)
-            curl_v[i, 2] = cz / (omega[i] * rs)
+            if want_curl:              # only the Balsara factor reads it
+                curl_v[i, 0] = cx / (omega[i] * rs)
+                curl_v[i, 1] = cy / (omega[i] * rs)
+                curl_v[i, 2] = cz / (omega[i] * rs)
             neighbours[i] = count
             _solve_gradient(D, K, dim, -rs * omega[i], V)
             for a in range(9):
@@ -251,8 +253,10 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
            double scale_factor=1.0, double hubble=0.0, bint suppressed=False,
            const double[:, ::1] velocity_gradient=None, double closing_momentum=1.5, double closing_energy=3.0):
     """sph.forces with the ellipsoidal kernel (see the module docstring); pairs inside either
-    particle's ellipsoid contribute.  suppressed: Owen's pair-wise viscosity criterion, which
+    particle's ellipsoid contribute; the acceleration is added to acc, as there.  suppressed: Owen's pair-wise viscosity criterion, which
     needs every particle's velocity_gradient (n, 9) (from the density pass)."""
+    # no Balsara factor (no switch reads it): 1 for every pair
+    cdef const double* bal = &balsara[0] if balsara is not None and balsara.shape[0] > 0 else NULL
     cdef int kind = KERNELS[kernel]
     cdef int form = SYMMETRISATIONS[symmetrisation]
     cdef double R = kernel_support(kind)
@@ -372,7 +376,8 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
                         visc_momentum = w_phys < closing_momentum * w_lin_phys
                         visc_energy = w_phys < closing_energy * w_lin_phys
                     if visc_momentum:
-                        visc = viscous_pressure(alpha[i], alpha[j], balsara[i], balsara[j], sound_speed[i],
+                        visc = viscous_pressure(alpha[i], alpha[j], bal[i] if bal != NULL else 1.0,
+                                            bal[j] if bal != NULL else 1.0, sound_speed[i],
                                                 sound_speed[j], w_phys, rho_bar)
                         for a in range(3):
                             fvec[a] += visc * gbar[a]
@@ -389,9 +394,10 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
                 ay -= mass[j] * fvec[1]
                 az -= mass[j] * fvec[2]
                 du += mass[j] * de
-            acc[i, 0] = ax
-            acc[i, 1] = ay
-            acc[i, 2] = az
+            # added: the caller zeroes acc, and gravity may have added its part already
+            acc[i, 0] += ax
+            acc[i, 1] += ay
+            acc[i, 2] += az
             du_dt[i] = du
             if vsig_max == 0.0:
                 vsig_max = 2.0 * sound_speed[i]

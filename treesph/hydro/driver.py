@@ -27,8 +27,7 @@ from treesph.tree.hot import HashedOctTree
 #: the PartType0 datasets the hydrodynamics owns in a snapshot (all schemes; names and fields in
 #: treesph/io/snapshot.py's DATASETS)
 SNAPSHOT_DATASETS = ("InternalEnergy", "Density", "Pressure", "SmoothingLengthH", "InternalEnergyRate", "GradHTerm",
-                     "SoundSpeed", "VelocityDivergence", "VelocityCurl", "ViscosityAlpha", "BalsaraFactor",
-                     "SignalVelocity", "NumberOfNeighbours")
+                     "SoundSpeed", "VelocityDivergence", "ViscosityAlpha", "SignalVelocity", "NumberOfNeighbours")
 #: what ASPH and tensor SPH add (the metric and the velocity gradient the suppressed viscosity reads)
 ANISOTROPIC_SNAPSHOT_DATASETS = ("SmoothingMetric", "VelocityGradient")
 
@@ -168,6 +167,7 @@ class HydroDriver:
     def bins_assigned(self):
         """The step's bins are set (the limiter, if any, has run): what only it needed goes."""
         self.scheme.release_search()
+        self.neighbourhood.release(self.scheme)
 
     def end_step(self, state, active, t_begin, t_end):
         """Switches and kernel shapes of the particles whose steps ended (t_begin, t_end in ticks)."""
@@ -210,6 +210,11 @@ class LocalNeighbourhood:
     def keep_forces(self, p, view, active):
         pass
 
+    def release(self, scheme):
+        # the tree may be rebuilt before the next compute: hold no reference to it (the lists
+        # index the particles and stay, for analysis of the step)
+        self.tree = None
+
     def limit(self, active, bins, scheme, comm):
         wake = np.empty(len(bins), dtype=np.int16)
         scheme.limit_bins(active.view(np.uint8), bins, wake)
@@ -220,11 +225,11 @@ class LocalNeighbourhood:
 DENSITY_FIELDS = ("pos", "vel", "mass", "h", "ids", "ptype")
 #: the view's fields no pass of a step changes (the force pass reuses them from the density view)
 VIEW_FIXED = ("pos", "vel", "mass", "ids", "ptype")
-FORCE_FIELDS = ("pos", "vel", "mass", "h", "rho", "omega", "pressure", "sound_speed", "u", "alpha", "balsara", "ids",
-                "ptype")
-_VIEW_OUTPUTS = (("rho", ()), ("omega", ()), ("div_v", ()), ("neighbours", ()), ("pressure", ()),
-                 ("sound_speed", ()), ("u", ()), ("alpha", ()), ("balsara", ()), ("v_signal", ()), ("du_dt", ()),
-                 ("curl_v", (3,)), ("acc", (3,)))
+FORCE_FIELDS = ("pos", "vel", "mass", "h", "rho", "omega", "pressure", "sound_speed", "u", "alpha", "ids", "ptype")
+#: what the density pass fills in a view, and what the force pass fills (each pass's view holds
+#: only its own: the force pass drops the density outputs it does not read, 56 B per view particle)
+DENSITY_OUTPUTS = (("rho", ()), ("omega", ()), ("div_v", ()), ("neighbours", ()))
+FORCE_OUTPUTS = (("acc", (3,)), ("du_dt", ()), ("v_signal", ()))
 
 
 class HaloNeighbourhood:
@@ -277,12 +282,10 @@ class HaloNeighbourhood:
         conv = self._merge(converged, np.ones(self.halo.n_ghost, dtype=np.uint8))
         # dark matter (local or ghost) is never an SPH neighbour
         scheme.candidates = (view.ptype == GAS).view(np.uint8) if self.mixed else None
-        tree = HashedOctTree(view.pos, view.mass, self.dim, dtree.root_lo, dtree.root_size, self.box3,
-                             DEFAULT_LEAF_SIZE, tiebreak=view.ids)
         # the view is in the tree's key order already (the same keys and ID tie-break): the tree
         # reads the view's own positions and masses instead of copies (32 B per view particle)
-        if np.array_equal(tree.order, np.arange(view.n)):
-            tree.adopt(view.pos, view.mass)
+        tree = HashedOctTree(view.pos, view.mass, self.dim, dtree.root_lo, dtree.root_size, self.box3,
+                             DEFAULT_LEAF_SIZE, tiebreak=view.ids, share=True)
         self.view = view                      # the force pass refreshes this view (force_view)
         return view, tree, act, radius, conv
 
@@ -293,7 +296,7 @@ class HaloNeighbourhood:
     def keep_density(self, p, scheme, view, active, converged, conv):
         done = np.flatnonzero(active & (converged == 0))   # the particles this round iterated
         rows = self.row_of[done]
-        for name in ("h", "rho", "omega", "div_v", "neighbours", "curl_v") + tuple(scheme.density_results):
+        for name in ("h", "rho", "omega", "div_v", "neighbours") + tuple(scheme.density_results):
             getattr(p, name)[done] = getattr(view, name)[rows]
         out = converged.copy()
         out[self.local_index] = conv[self.local_rows]
@@ -317,9 +320,11 @@ class HaloNeighbourhood:
             values[self.local_rows] = local
             values[self.ghost_rows] = ghosts[name]
         inputs = set(FORCE_FIELDS + scheme.force_fields)
-        for name in [name for name, _ in _VIEW_OUTPUTS] + list(scheme.density_results):
-            if name not in inputs:
-                getattr(view, name)[...] = 0.0
+        for name in [name for name, _ in DENSITY_OUTPUTS] + list(scheme.density_results):
+            if name not in inputs and hasattr(view, name):
+                delattr(view, name)       # back in the particles already; the force pass does not read it
+        for name, shape in FORCE_OUTPUTS:
+            setattr(view, name, np.zeros((view.n,) + shape))
         act = np.zeros(view.n, dtype=np.uint8)
         act[self.local_rows] = active[self.local_index]
         self.view = None                  # the caller holds it now: freed with the step
@@ -328,7 +333,7 @@ class HaloNeighbourhood:
     def keep_forces(self, p, view, active):
         index = np.flatnonzero(active)
         rows = self.row_of[index]
-        p.acc[index] = view.acc[rows]
+        p.acc[index] += view.acc[rows]      # the loops add (gravity may be in acc already)
         p.du_dt[index] = view.du_dt[rows]
         p.v_signal[index] = view.v_signal[rows]
 
@@ -339,13 +344,24 @@ class HaloNeighbourhood:
 
         n_ghost = len(ghosts["ids"])
         n_all = self.local_index.size + n_ghost
-        arrays = {name: np.concatenate([getattr(p, name)[self.local_index], ghosts[name]]) for name in names}
+
+        def joined(name):
+            return np.concatenate([getattr(p, name)[self.local_index], ghosts.pop(name)])
+
         if order is None:
             dtree = self.trees.distributed
-            keys = positions_to_keys(arrays["pos"], dtree.root_lo, dtree.root_size, self.dim)
-            order = np.lexsort((arrays["ids"], keys))
-        view = SimpleNamespace(n=n_all, **{name: v[order] for name, v in arrays.items()})
-        for name, shape in _VIEW_OUTPUTS:
+            pos = joined("pos")
+            ids = joined("ids")
+            order = np.lexsort((ids, positions_to_keys(pos, dtree.root_lo, dtree.root_size, self.dim)))
+            view = SimpleNamespace(n=n_all, pos=pos[order], ids=ids[order])
+            del pos, ids
+        else:
+            view = SimpleNamespace(n=n_all)
+        # field by field (one joined copy at a time), each ghost array freed once placed
+        for name in names:
+            if not hasattr(view, name):
+                setattr(view, name, joined(name)[order])
+        for name, shape in DENSITY_OUTPUTS:
             if not hasattr(view, name):
                 setattr(view, name, np.zeros((n_all,) + shape))
         for name in scheme.density_results:
@@ -357,6 +373,14 @@ class HaloNeighbourhood:
             view.rho[:] = np.concatenate([p.rho[self.local_index], np.ones(n_ghost)])[order]
         act = np.concatenate([active[self.local_index], np.zeros(n_ghost, dtype=bool)])[order].view(np.uint8)
         return view, order, act
+
+    def release(self, scheme):
+        """After the limiter: the view's rows, the halo and lists that index the view's rows go, so
+        they do not live through the next tree build and gravity walk (~300 B per view particle
+        with lists held whole)."""
+        scheme.release_lists()
+        self.halo = self.order = self.view = None
+        self.local_rows = self.ghost_rows = self.row_of = self.local_index = None
 
     def limit(self, active, bins, scheme, comm):
         """The limiter over local and ghost particles, exchanging ghost bins to the global fixed

@@ -62,9 +62,11 @@ class SPHScheme:
         #: the fields the switches evolve (and a restart needs), and what their halos carry
         self.optional_fields = ((("div_v_previous",) if self.cullen_dehnen else ())
                                 + (("alpha_u", "laplace_u", "alpha_neighbour_max") if self.conductivity_switch
-                                   else ()))
+                                   else ())
+                                + (("curl_v", "balsara") if self.use_balsara else ()))
         self.snapshot_datasets = ((("TreesphVelocityDivergencePrevious",) if self.cullen_dehnen else ())
-                                  + (("ConductivityAlpha",) if self.conductivity_switch else ()))
+                                  + (("ConductivityAlpha",) if self.conductivity_switch else ())
+                                  + (("VelocityCurl", "BalsaraFactor") if self.use_balsara else ()))
         if self.conductivity_switch:
             # the Laplacian of u and the neighbours' largest alpha come from the density pass
             self.density_fields = ("u", "alpha")
@@ -92,6 +94,20 @@ class SPHScheme:
         #: a relaxation's target u(pos) (relaxation.entropy = 'profile'), or None
         self.target_energy = None
         self.timings = {"neighbour search": 0.0, "density": 0.0, "forces": 0.0}
+        self._balsara_fields()
+
+    def _balsara_fields(self):
+        """Balsara's factor (and the curl v it reads) only where a switch uses it: 32 B/particle
+        and the curl's share of the density pass otherwise (the factor is then 1)."""
+        if self.use_balsara:
+            self.density_results = tuple(self.density_results) + ("curl_v",)
+            self.force_fields = tuple(self.force_fields) + ("balsara",)
+
+    def _balsara(self, p):
+        return p.balsara if self.use_balsara else None
+
+    def _curl(self, p):
+        return p.curl_v if self.use_balsara else None
 
     #: fields beyond SPH's that the scheme's halos carry (density, force pass) and returns
     density_fields = ()
@@ -176,6 +192,7 @@ class SPHScheme:
         self.finish_density(p, active)
         # alone (no integrator): no step behind the particles, so no time derivative for a switch
         self.update_switches(p, active, np.zeros(int(np.count_nonzero(active))))
+        p.acc[act.view(bool)] = 0.0          # the force loops add to acc
         self.forces(p, act)
 
     def density(self, p, tree, act, list_radius, converged):
@@ -206,7 +223,7 @@ class SPHScheme:
         """The smoothing-length iteration of the active rows over their lists (offsets, index)."""
         return sph.density(p.pos, p.vel, p.mass, p.h, act, offsets, index, list_radius, self.box3,
                            self.dim, self.kernel, self.eta, self.tolerance, self.max_iterations, p.rho, p.omega,
-                           p.div_v, p.curl_v, p.neighbours, converged, self.fixed_h,
+                           p.div_v, self._curl(p), p.neighbours, converged, self.fixed_h,
                            **self._switch_inputs(p))
 
     def streams(self, act):
@@ -307,7 +324,7 @@ class SPHScheme:
 
     def force_pass(self, p, act, offsets, index):
         sph.forces(p.pos, p.vel, p.mass, p.h, p.rho, p.omega, p.pressure, p.sound_speed, p.u, p.alpha,
-                   p.balsara, act, offsets, index, self.box3, self.dim, self.kernel, self.symmetrisation,
+                   self._balsara(p), act, offsets, index, self.box3, self.dim, self.kernel, self.symmetrisation,
                    self.alpha_u, p.acc, p.du_dt, p.v_signal, self.scale_factor, self.hubble,
                    self.smooth_momentum, self.smooth_energy, self.stress_epsilon, self.stress_exponent, self.eta,
                    p.alpha_u if self.conductivity_switch else None, self.conduction_mode)

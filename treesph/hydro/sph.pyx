@@ -123,11 +123,13 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
     the bracket whenever a Newton step leaves it.  A particle whose support
     R h outgrows its neighbour list (`list_radius`) stops with converged = 0
     and is handed back for a longer list; converged = 1 when |dh|/h < tolerance.
-    Then rho, Omega, div v, curl v and the neighbour count at the final h, and, when
+    Then rho, Omega, div v, curl v (when curl_v is given: the Balsara factor's input)
+    and the neighbour count at the final h, and, when
     laplace_u is given (the conductivity switch), the Laplacian of u and the largest alpha
     among the neighbours and itself (the switch's viscous limiter).
     Returns the number of particles that need a longer list.
     """
+    cdef bint want_curl = curl_v is not None
     cdef int kind = KERNELS[kernel]
     cdef double R = kernel_support(kind)
     cdef double sigma = kernel_norm(kind, dim)
@@ -273,9 +275,10 @@ def density(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1
             div_v[i] = -dv / (omega[i] * rs)
             # curl v = +1/(Omega rho) sum m_j v_ij x grad_i W_ij(h_i): the antisymmetric
             # part of the same gradient estimate, d_a v_b = -1/(Omega rho) sum m_j v_ij,b d_a W
-            curl_v[i, 0] = cx / (omega[i] * rs)
-            curl_v[i, 1] = cy / (omega[i] * rs)
-            curl_v[i, 2] = cz / (omega[i] * rs)
+            if want_curl:              # only the Balsara factor reads it
+                curl_v[i, 0] = cx / (omega[i] * rs)
+                curl_v[i, 1] = cy / (omega[i] * rs)
+                curl_v[i, 2] = cz / (omega[i] * rs)
             neighbours[i] = count
             if switches:
                 laplace_u[i] = 2.0 * lap / rs
@@ -297,8 +300,10 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
     """Hydrodynamic accelerations, du/dt and the largest signal velocity of each active particle.
 
     Pairs with |r_ij| < max(R h_i, R h_j) contribute; the neighbour lists must
-    hold them (symmetric search).  acc, du_dt, v_signal are overwritten for
-    active particles only.
+    hold them (symmetric search).  balsara None: no Balsara factor (1 for every
+    pair).  The hydrodynamic acceleration is added to acc
+    (zero it first; gravity may be there already); du_dt and v_signal are
+    overwritten.  Active particles only.
 
     Comoving runs (scale_factor a, hubble H): positions and densities comoving,
     `vel` the canonical momenta p = a^2 dx/dt, pressures P = (gamma-1) rho u
@@ -312,6 +317,8 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
     Conductivity: alpha_u constant, or alpha_u_particle (each particle's, the conductivity
     switch); conduction_mode picks the signal speed (pair_terms.conduction_signal).
     """
+    # no Balsara factor (no switch reads it): 1 for every pair
+    cdef const double* bal = &balsara[0] if balsara is not None and balsara.shape[0] > 0 else NULL
     cdef int kind = KERNELS[kernel]
     cdef int form = SYMMETRISATIONS[symmetrisation]
     cdef double R = kernel_support(kind)
@@ -416,7 +423,8 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
                     vsig_max = vs
                 rho_bar = 0.5 * (rho[i] + rho[j])
                 if w_phys < 0.0:
-                    visc = viscous_pressure(alpha[i], alpha[j], balsara[i], balsara[j], sound_speed[i],
+                    visc = viscous_pressure(alpha[i], alpha[j], bal[i] if bal != NULL else 1.0,
+                                            bal[j] if bal != NULL else 1.0, sound_speed[i],
                                             sound_speed[j], w_phys, rho_bar)
                     fpair += visc * dWbar
                     de += 0.5 * visc * w_phys * dWbar * inv_a
@@ -437,9 +445,10 @@ def forces(const double[:, ::1] pos, const double[:, ::1] vel, const double[::1]
                 ay -= mass[j] * fpair * ey
                 az -= mass[j] * fpair * ez
                 du += mass[j] * de
-            acc[i, 0] = ax + smooth_x
-            acc[i, 1] = ay + smooth_y
-            acc[i, 2] = az + smooth_z
+            # added: the caller zeroes acc, and gravity may have added its part already
+            acc[i, 0] += ax + smooth_x
+            acc[i, 1] += ay + smooth_y
+            acc[i, 2] += az + smooth_z
             du_dt[i] = du
             if vsig_max == 0.0:
                 vsig_max = 2.0 * sound_speed[i]

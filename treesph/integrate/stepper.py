@@ -28,6 +28,15 @@ def _rows(active):
     return np.flatnonzero(active) if active.dtype == bool else active
 
 
+#: the kicks index, multiply and add in blocks of this many particles: their temporaries (the
+#: active rows' velocities, accelerations, kick factors: ~100 B each) then never scale with N
+KICK_BLOCK = 1 << 16
+
+
+def _blocks(rows):
+    return (slice(start, start + KICK_BLOCK) for start in range(0, rows.size, KICK_BLOCK))
+
+
 class BlockStepper:
     """The timeline and the leapfrog of a run; `time_ticks` is where the run is."""
 
@@ -150,27 +159,30 @@ class BlockStepper:
 
     def kick_open(self, p, active):
         """First half kick of the steps starting now."""
-        active = _rows(active)
-        steps = self.dt_ticks(p.bin[active])
-        p.t_begin[active] = self.time_ticks
-        p.t_end[active] = self.time_ticks + steps
-        kh, kg = self.kicks(np.full(steps.shape, self.time_ticks), self.time_ticks + 0.5 * steps)
-        p.vel_half[active] = self._kicked(p, active, p.vel[active], kh, kg)
-        p.u_half[active] = (p.u[active] * self.cooling(np.full(steps.shape, self.time_ticks),
-                                                       self.time_ticks + 0.5 * steps) + p.du_dt[active] * kh)
-        if self.conserve_momentum:
-            self._count_impulse(p, active, kh, kg)
+        for block in _blocks(rows := _rows(active)):
+            active = rows[block]
+            steps = self.dt_ticks(p.bin[active])
+            p.t_begin[active] = self.time_ticks
+            p.t_end[active] = self.time_ticks + steps
+            kh, kg = self.kicks(np.full(steps.shape, self.time_ticks), self.time_ticks + 0.5 * steps)
+            p.vel_half[active] = self._kicked(p, active, p.vel[active], kh, kg)
+            p.u_half[active] = (p.u[active] * self.cooling(np.full(steps.shape, self.time_ticks),
+                                                           self.time_ticks + 0.5 * steps) + p.du_dt[active] * kh)
+            if self.conserve_momentum:
+                self._count_impulse(p, active, kh, kg)
 
     def kick_close(self, p, active):
         """Second half kick of the steps ending now; returns their (t_begin, t_end) in ticks."""
-        active = _rows(active)
-        t_b, t_e = p.t_begin[active], p.t_end[active]
-        kh, kg = self.kicks(0.5 * (t_b + t_e), t_e)
-        p.vel[active] = self._kicked(p, active, p.vel_half[active], kh, kg)
-        p.u[active] = p.u_half[active] * self.cooling(0.5 * (t_b + t_e), t_e) + p.du_dt[active] * kh
-        if self.conserve_momentum:
-            self._count_impulse(p, active, kh, kg)
-        return t_b, t_e
+        rows = _rows(active)
+        t_begin, t_end = p.t_begin[rows], p.t_end[rows]
+        for block in _blocks(rows):
+            active, t_b, t_e = rows[block], t_begin[block], t_end[block]
+            kh, kg = self.kicks(0.5 * (t_b + t_e), t_e)
+            p.vel[active] = self._kicked(p, active, p.vel_half[active], kh, kg)
+            p.u[active] = p.u_half[active] * self.cooling(0.5 * (t_b + t_e), t_e) + p.du_dt[active] * kh
+            if self.conserve_momentum:
+                self._count_impulse(p, active, kh, kg)
+        return t_begin, t_end
 
     def _kicked(self, p, active, vel, kh, kg):
         """Velocities `vel` of the particles in `active` after their kicks: dv = a kh (+ a_grav kg),

@@ -40,12 +40,18 @@ class DistributedTree:
     """
 
     def __init__(self, comm, pos, mass, ids, box=None, leaf_size=None, group_size=DEFAULT_GRAVITY_GROUP,
-                 fields=None, work=None, domains=None):
+                 fields=None, work=None, domains=None, consume=False, dim=None):
+        """consume: take `fields` (the particles' own arrays, released by their set) and free each
+        as soon as its moved copy is made, so a rebuild holds one extra field at a time, not a
+        second copy of the particles; pos, mass and ids may then be None (taken from `fields`,
+        whose "pos" is (n, 3)); dim: the dimension when the positions carry padding columns."""
         self.comm = comm
+        fields = fields if consume else dict(fields or {})
+        pos = fields["pos"] if pos is None else pos
         pos = np.ascontiguousarray(pos, dtype=np.float64)
         if pos.ndim != 2:
             raise ValueError(f"pos must have shape (N, d), got {pos.shape}")
-        dim = int(comm.allreduce(pos.shape[1], op=_max_op()))
+        dim = int(comm.allreduce(pos.shape[1] if dim is None else dim, op=_max_op()))
         self.dim = dim
         self.periods = validate.box_lengths(box, dim)
         self.leaf_size = leaf_size or DEFAULT_LEAF_SIZE
@@ -53,52 +59,88 @@ class DistributedTree:
         self.domains = domains or Domains(comm.size)
         n = len(pos)
         work = np.ones(n) if work is None else np.asarray(work, dtype=np.float64)
-        fields = dict(fields or {})
         # `work` balances the domains; the particles' own "work" field (if given) travels unchanged
         fields.setdefault("work", work)
-        fields.update({"pos": pos, "mass": np.asarray(mass, dtype=np.float64), "ids": np.asarray(ids, dtype=np.int64),
-                       BALANCE: work})
-        # the global root box and every particle's key
+        fields.update({"pos": pos, BALANCE: work})
+        if mass is not None:
+            fields["mass"] = np.asarray(mass, dtype=np.float64)
+        if ids is not None:
+            fields["ids"] = np.asarray(ids, dtype=np.int64)
+        del mass, ids, work
+        # the global root box and every particle's key (a 3D run's positions are read, not copied)
         big = np.full(dim, np.inf)
-        pmin = mpi.allreduce(comm, pos.min(axis=0) if n else big, "min")
-        pmax = mpi.allreduce(comm, pos.max(axis=0) if n else -big, "max")
+        pmin = mpi.allreduce(comm, pos[:, :dim].min(axis=0) if n else big, "min")
+        pmax = mpi.allreduce(comm, pos[:, :dim].max(axis=0) if n else -big, "max")
         self.root_lo, self.root_size = root_box_from_extent(pmin, pmax, self.periods)
         self.box3 = np.zeros(3)
         self.box3[:dim] = np.where(np.isfinite(self.periods), self.periods, 0.0)
-        pos3 = np.zeros((n, 3))
-        pos3[:, :dim] = pos
+        pos3 = pos
+        if pos.shape[1] != 3:
+            pos3 = np.zeros((n, 3))
+            pos3[:, :dim] = pos[:, :dim]
         keys = positions_to_keys(pos3, self.root_lo, self.root_size, dim)
+        del pos, pos3
         order = np.lexsort((fields["ids"], keys))
         keys = keys[order]
         # the global top, the serial groups, and who owns them
         self.top = TopTree(comm, keys, fields.pop(BALANCE)[order], dim, group_size)
         starts = self.domains.assign(self.top)
         owner = self.domains.owner(keys)
-        # only the particles changing rank travel; the others stay where they are.  Every field is
-        # gathered once (a rebuild every few steps moves ~30 arrays: copies, not the tree, dominate)
+        # only the particles changing rank travel; the others stay where they are.  One field at a
+        # time (a message each: ~30 per rebuild, every few steps), each old field freed once moved
         stay = owner == comm.rank
         kept = order[stay]
-        leaving = order[~stay]
-        arrived = mpi.exchange_fields(comm, {k: v[leaving] for k, v in fields.items()} | {"key": keys[~stay]},
-                                      owner[~stay])
-        n_stay, n_arrived = kept.size, arrived["key"].size
-        if n_arrived == 0:
-            self.fields = {k: v[kept] for k, v in fields.items()}
-            self.fields["key"] = keys[stay]
-        else:
+        send = np.argsort(owner[~stay], kind="stable")     # by destination, each in key order
+        send_counts = np.bincount(owner[~stay], minlength=comm.size).astype(np.int64)
+        recv_counts = np.empty_like(send_counts)
+        comm.Alltoall(send_counts, recv_counts)
+        leaving = order[~stay][send]
+        del order, owner
+
+        def moved(values, mine):
+            return mpi.alltoallv_fields(comm, {"v": values[send] if mine else values[leaving]}, send_counts,
+                                        recv_counts)["v"]
+
+        # every rank takes part in every field's exchange whenever any rank sends (collectives)
+        exchanging = bool(comm.allreduce(int(leaving.size)))
+        keys_kept = keys[stay]
+        arrived_keys = moved(keys[~stay], True) if exchanging else keys_kept[:0]
+        arrived_ids = moved(fields["ids"], False) if exchanging else None
+        n_stay, n_arrived = kept.size, arrived_keys.size
+        row = None
+        if n_arrived:
             # the kept rows are in key order already, the arrivals too: one merge, then a scatter
-            merged_keys = np.concatenate([keys[stay], arrived["key"]])
-            merged_ids = np.concatenate([fields["ids"][kept], arrived["ids"]])
+            merged_keys = np.concatenate([keys_kept, arrived_keys])
+            merged_ids = np.concatenate([fields["ids"][kept], arrived_ids])
             final = np.lexsort((merged_ids, merged_keys))
+            del merged_keys, merged_ids
             row = np.empty_like(final)
             row[final] = np.arange(final.size)
-            self.fields = {}
-            for k, v in dict(fields, key=None).items():
-                src_kept = keys[stay] if k == "key" else v[kept]
-                out = np.empty((n_stay + n_arrived,) + src_kept.shape[1:], dtype=src_kept.dtype)
-                out[row[:n_stay]] = src_kept
-                out[row[n_stay:]] = arrived[k]
-                self.fields[k] = out
+            del final
+        identity = n_arrived == 0 and n_stay == n and np.array_equal(kept, np.arange(n))
+        self.fields = {}
+        for name in sorted(fields):           # the same order on every rank: one exchange per field
+            values = fields.pop(name)
+            arrived = moved(values, False) if exchanging else None
+            if identity:
+                out = values                   # nothing moved, nothing reordered: no copy
+            elif row is None:
+                out = values[kept]
+            else:
+                out = np.empty((n_stay + n_arrived,) + values.shape[1:], dtype=values.dtype)
+                out[row[:n_stay]] = values[kept]
+                out[row[n_stay:]] = arrived
+            del arrived
+            del values
+            self.fields[name] = out
+        if row is None:
+            self.fields["key"] = keys_kept
+        else:
+            out = np.empty(n_stay + n_arrived, dtype=keys.dtype)
+            out[row[:n_stay]] = keys_kept
+            out[row[n_stay:]] = arrived_keys
+            self.fields["key"] = out
+        del keys, keys_kept, arrived_keys, arrived_ids, row
         self.keys = self.fields.pop("key")
         self.mass = self.fields["mass"]
         self.ids = self.fields["ids"]
@@ -112,11 +154,12 @@ class DistributedTree:
             pos3[:, :dim] = self.fields["pos"]
         self.pos3 = pos3
         self.pos = pos3[:, :dim]
+        # the particles are in key order with these keys: the local tree takes their keys,
+        # positions and masses as they are (no copies) -- unless that order is broken
         self.hot = HashedOctTree(pos3, self.mass, dim, self.root_lo, self.root_size, self.box3, self.leaf_size,
-                                 tiebreak=self.ids, split_keys=self.top.top_keys)
-        if not np.array_equal(self.hot.order, np.arange(self.n)):
-            raise AssertionError("the local tree reordered particles already in key order")
-        self.hot.adopt(pos3, np.ascontiguousarray(self.mass, dtype=np.float64))
+                                 tiebreak=self.ids, split_keys=self.top.top_keys, keys=self.keys, share=True)
+        if self.hot.pos is not pos3:
+            raise AssertionError("the local tree did not take the particles' arrays (reordered, or not float64)")
         self._groups()
 
     def moved(self, pos3):
@@ -145,18 +188,20 @@ class DistributedTree:
 
     # -- gravity -------------------------------------------------------------------------
     def gravity(self, theta=0.5, softening=0.0, *, criterion="bh", tolerance=None, relative=True,
-                reference_acceleration=None, G=1.0, active=None):
+                reference_acceleration=None, G=1.0, active=None, out=None):
         """Accelerations (n, d) and potentials (n,) of this rank's particles (same rules as Tree.gravity).
 
         active: (n,) bool or None (all).  Only the groups holding an active particle are walked, and
         only they are sent to the other ranks to mark what they need, so the essential trees and
         the walks shrink with the active set (individual time steps); rows of inactive particles
-        are zero."""
+        are zero.  out: (acc (n, 3), pot, work) to add the accelerations and work to and set the
+        potentials of the walked particles in (tree_gravity's `out`), instead of new arrays."""
         from treesph.gravity.walk import cell_support_max, group_parameters, mark_walks, tree_gravity
 
         comm = self.comm
         eps = validate.per_particle(softening, self.n, "softening", minimum=0.0) if self.n else np.zeros(0)
         support = SPLINE_SUPPORT_PER_EPS * eps
+        del eps
         tol = 0.0
         ref = None
         if criterion == "sw":
@@ -168,8 +213,10 @@ class DistributedTree:
                     ref3, _ = self.gravity(theta=0.7, softening=softening, criterion="bh", G=G)
                 else:
                     ref3 = np.asarray(reference_acceleration, dtype=np.float64)
-                ref = np.zeros((self.n, 3))
-                ref[:, :self.dim] = ref3
+                ref = np.ascontiguousarray(ref3)
+                if ref.shape[1] != 3:
+                    ref = np.zeros((self.n, 3))
+                    ref[:, :self.dim] = ref3
             theta = 0.0
         self.hot.build_moments()
         local_hmax = cell_support_max(self.hot, support) if self.n else np.zeros(self.hot.n_cells)
@@ -179,6 +226,7 @@ class DistributedTree:
             live = np.add.reduceat(np.asarray(active, dtype=np.int64), gstart) > 0
             gstart, gcount, glo, ghi = gstart[live], gcount[live], glo[live], ghi[live]
         hs, gtol = group_parameters(support if self.n else np.zeros(1), ref, tol, gstart, gcount)
+        del ref      # the groups' tolerances carry the reference acceleration from here on
         # locally essential trees: everyone walks everyone else's groups over its own cells
         all_lo = mpi.allgather(comm, glo)
         all_hi = mpi.allgather(comm, ghi)
@@ -196,26 +244,22 @@ class DistributedTree:
             visited, opened = mark_walks(base_tree, all_lo[sl], all_hi[sl], all_hs[sl], all_tol[sl],
                                          base["hmax"], G, theta, criterion)
             parts_out.append(self._essential(base, own_mask, visited, opened, support))
+        n_base_cells = base_tree.n_cells
+        base_tree = visited = opened = None   # shares the base's cells; the merged tree replaces both
         received = self._send_essential(parts_out)
+        del parts_out
         tree, support_all, hmax_all = self._with_essential(base, received, support)
-        ref_all = None
-        if ref is not None:
-            ref_all = np.zeros((len(support_all), 3))
-            ref_all[:self.n] = ref
-        active_all = None
-        if active is not None:
-            active_all = np.zeros(len(support_all), dtype=bool)
-            active_all[:self.n] = active
-        acc, pot, work, (npp, npc, closed) = tree_gravity(tree, support_all, G, theta, criterion, tol, ref_all,
+        # only this rank's particles get forces: outputs and the active mask cover just them
+        acc, pot, work, (npp, npc, closed) = tree_gravity(tree, support_all, G, theta, criterion, tol, None,
                                                           self.group_size, groups=(gstart, gcount, glo, ghi),
                                                           cell_hmax=hmax_all, group_tolerance=gtol,
-                                                          active=active_all)
+                                                          active=active, n_targets=self.n, out=out)
         if closed:
             raise AssertionError(f"rank {comm.rank}: {closed} walk(s) needed cells no rank sent")
-        self.stats = {"particle_particle": npp, "particle_cell": npc, "work": work[:self.n],
-                      "essential_cells": tree.n_cells - base_tree.n_cells,
+        self.stats = {"particle_particle": npp, "particle_cell": npc, "work": work,
+                      "essential_cells": tree.n_cells - n_base_cells,
                       "essential_particles": len(support_all) - self.n}
-        return acc[:self.n, :self.dim].copy(), pot[:self.n].copy()
+        return acc[:, :self.dim], pot
 
     def _assemble_base(self, support, local_hmax):
         """The global top (moments computed identically on every rank) + every cell just below
@@ -284,7 +328,8 @@ class DistributedTree:
         local = np.flatnonzero(~np.isin(hot.cell_key, np.concatenate([top_keys, below_keys[mine]])))
         sub = self._pack(local, local_hmax, with_start=True)
         for k in base:
-            base[k] = np.concatenate([base[k], sub[k]])
+            # field by field, each part freed as it is appended: one copy of the cells at a time
+            base[k] = np.concatenate([base[k], sub.pop(k)])
         base["closed"] = np.concatenate([closed, np.zeros(local.size, dtype=np.uint8)])
         own = np.concatenate([own_below, np.ones(local.size, dtype=bool)])
         return base, own
@@ -343,6 +388,8 @@ class DistributedTree:
         return received[0], received[1]
 
     def _with_essential(self, base, received, support):
+        """The merged tree: the base's cells with the received ones in place of their closed
+        placeholders.  Consumes `base` (its fields go as the merged ones are made)."""
         cells, particles = received
         n0 = self.n
         # leaves that came with particles point into the appended particle block
@@ -352,13 +399,17 @@ class DistributedTree:
         incoming["start"] = pstart.astype(np.int64)
         incoming["closed"] = cells["closed"]
         # a received cell replaces the closed placeholder of the same key in the base
-        replace = np.isin(base["key"], incoming["key"])
-        keep = ~replace
-        merged = {k: np.concatenate([base[k][keep], incoming[k]]) for k in list(CELL_FIELDS) + ["start", "closed"]}
+        keep = ~np.isin(base["key"], incoming["key"])
         # the root first and every parent before its children: sort by (first key, level)
-        lo, _ = cell_key_range(merged["key"], self.dim)
-        order = np.lexsort((key_levels(merged["key"], self.dim), lo))
-        merged = {k: v[order] for k, v in merged.items()}
+        keys = np.concatenate([base["key"][keep], incoming["key"]])
+        lo, _ = cell_key_range(keys, self.dim)
+        order = np.lexsort((key_levels(keys, self.dim), lo))
+        del keys, lo
+        # field by field, each base field freed once merged: the cells are held once, not three times
+        merged = {}
+        for k in list(CELL_FIELDS) + ["start", "closed"]:
+            merged[k] = np.concatenate([base.pop(k)[keep], incoming.pop(k)])[order]
+        base.clear()
         pos3 = np.concatenate([self.pos3, particles["pos"]])
         mass = np.concatenate([self.mass, particles["mass"]])
         support_all = np.concatenate([support, particles["support"]])

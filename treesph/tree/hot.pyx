@@ -321,6 +321,24 @@ cdef void _pull_boxes(TreeData* t, double* hmax) noexcept nogil:
                 hmax[c] = hmax[ch]
 
 
+def _is_identity(order):
+    """Whether a permutation leaves every element in place (no temporary array)."""
+    cdef const int64_t[::1] o = np.ascontiguousarray(order, dtype=np.int64)
+    cdef Py_ssize_t i
+    cdef bint same = True
+    with nogil:
+        for i in range(o.shape[0]):
+            if o[i] != i:
+                same = False
+                break
+    return same
+
+
+def _shareable(values, shape):
+    return (isinstance(values, np.ndarray) and values.dtype == np.float64 and values.shape == shape
+            and values.flags.c_contiguous)
+
+
 cdef void _set_geometry(TreeData* t, int dim, int64_t n, object root_lo, object root_size, object box):
     """The root box, the periods and the particle count (a built and an assembled tree alike)."""
     cdef int a
@@ -359,7 +377,10 @@ cdef class HashedOctTree:
     """
 
     def __init__(self, pos3, mass, int dim, root_lo, root_size, box, Py_ssize_t leaf_size, tiebreak=None,
-                 split_keys=None, keys=None, _empty=False):
+                 split_keys=None, keys=None, share=False, _empty=False):
+        """share: when the particles come in key order already, the tree reads the caller's
+        positions and masses (C-contiguous float64) instead of copies, as after `adopt`: the
+        caller must then refit before a walk after any change to them."""
         if _empty:  # HashedOctTree.assemble fills the object
             return
         cdef Py_ssize_t n = pos3.shape[0]
@@ -373,9 +394,16 @@ cdef class HashedOctTree:
         # `tiebreak` (particle IDs in a simulation) when given, else by input position
         order = np.argsort(keys, kind="stable") if tiebreak is None else np.lexsort((tiebreak, keys))
         self.order = order
-        self.keys = np.ascontiguousarray(keys[order])
-        self.pos = np.ascontiguousarray(pos3[order])
-        self.mass = np.ascontiguousarray(np.asarray(mass, dtype=np.float64)[order])
+        mass = np.asarray(mass, dtype=np.float64)
+        if share and _is_identity(order) and _shareable(pos3, (n, 3)) and _shareable(mass, (n,)):
+            # in key order already (a distributed tree's moved particles, an SPH view): no copies
+            self.keys = np.ascontiguousarray(keys)
+            self.pos = pos3
+            self.mass = mass
+        else:
+            self.keys = np.ascontiguousarray(keys[order])
+            self.pos = np.ascontiguousarray(pos3[order])
+            self.mass = np.ascontiguousarray(mass[order])
 
         t = &self.data
         _set_geometry(t, dim, n, root_lo, root_size, box)
@@ -458,7 +486,9 @@ cdef class HashedOctTree:
         """A tree from explicit cells (a distributed tree's view on one rank).
 
         cells: dict of arrays key, start, count, childmask, lo, hi and, for cells
-        flagged `given`, mass, com, quad, bmax, b2, b3, b4, delta.  Cell 0 is the root
+        flagged `given`, mass, com, quad, bmax, b2, b3, b4, delta, hmax (contiguous float64
+        arrays are shared with the tree, not copied; the tree writes the moments of the cells
+        not given into them).  Cell 0 is the root
         and a parent precedes its children.  `closed` cells have children
         elsewhere that a walk must never need.  Moments of the other cells are
         computed from their children or particles.
@@ -505,9 +535,15 @@ cdef class HashedOctTree:
             _fill_table(t.table, t.table_mask, dim, t.table_bits, t.cell_key, t.n_cells)
             _find_parents(t)
         def field(name, shape):
+            # the caller's contiguous float64 arrays are shared, not copied (a distributed walk's
+            # merged tree holds ~200 B per cell): given cells are only read, the others written
+            if name not in cells:
+                return np.zeros(shape)
+            values = np.asarray(cells[name])
+            if values.dtype == np.float64 and values.flags.c_contiguous and values.size == int(np.prod(shape)):
+                return values.reshape(shape)
             arr = np.zeros(shape)
-            if name in cells:
-                arr[...] = np.asarray(cells[name]).reshape(shape)
+            arr[...] = values.reshape(shape)
             return arr
 
         self.cell_mass = field("mass", (nc,))
@@ -531,9 +567,7 @@ cdef class HashedOctTree:
         t.cell_given = <uint8_t*>cnp.PyArray_DATA(self.cell_given)
         t.cell_closed = <uint8_t*>cnp.PyArray_DATA(self.cell_closed)
         self.moment_builds = 0
-        self.cell_hmax = np.zeros(nc)
-        if "hmax" in cells:
-            self.cell_hmax[:] = cells["hmax"]
+        self.cell_hmax = field("hmax", (nc,))
         cdef double[::1] hm = self.cell_hmax
         with nogil:
             _pull_boxes(t, &hm[0])

@@ -109,12 +109,13 @@ class TreeBuilder:
         self.built_at_step = state.step_number
         self.builds += 1
         self.stale = False
-        pos = p.pos[:, :self.dim]
         if self.comm.parallel:
             # the old tree goes first: its cells and copies would otherwise add to the build's peak
             self.distributed = self.hot = None
-            self._build_distributed(p, pos)
+            self._build_distributed(p)
             return True
+        pos = p.pos[:, :self.dim]
+        self.hot = None                # the old tree's cells go before the new tree's are made
         lo, size = _root_box(pos, self.periods)
         self.root_lo, self.root_size = lo, size
         tree = HashedOctTree(p.pos, p.mass, self.dim, lo, size, self.box3, DEFAULT_LEAF_SIZE, tiebreak=p.ids)
@@ -122,7 +123,7 @@ class TreeBuilder:
         self.hot = tree
         return True
 
-    def _build_distributed(self, p, pos):
+    def _build_distributed(self, p):
         from treesph.parallel.tree import DistributedTree
         from treesph.particles import ParticleSet
 
@@ -131,12 +132,14 @@ class TreeBuilder:
         # evaluated 2^b times per longest step (the weighting of GADGET-2's domain decomposition);
         # with global steps every weight is the same power of two, so the split is unchanged
         weight = np.ldexp(p.work, p.bin.astype(np.int64))
-        dtree = DistributedTree(self.comm.raw, pos, p.mass, p.ids, box=list(periods), leaf_size=DEFAULT_LEAF_SIZE,
-                                fields=p.fields(), work=weight, domains=self.domains)
-        fields = dict(dtree.fields)
+        # the particles hand their arrays over: each old field goes as soon as its moved copy exists
+        # (a rebuild then holds one field twice, not the whole set: ~250 B/particle less at its peak)
+        dtree = DistributedTree(self.comm.raw, None, None, None, box=list(periods), leaf_size=DEFAULT_LEAF_SIZE,
+                                fields=p.release(), work=weight, domains=self.domains, consume=True, dim=self.dim)
+        fields = dtree.fields
         fields["pos"] = dtree.pos3
-        p.replace(ParticleSet.from_fields(fields, self.dim, adopt=True))
         dtree.fields = None        # the particle set holds the arrays now; nothing else may keep old ones alive
+        p.replace(ParticleSet.from_fields(fields, self.dim, adopt=True))
         del fields
         self.distributed = dtree
         self.hot = dtree.hot
