@@ -3,7 +3,7 @@
     python analysis/scaling.py                     # N ~ 1e5 and 1e6, strong and weak, ~5 minutes
     python analysis/scaling.py --sizes 46 --steps 3   # quick
     python analysis/scaling.py --individual 3         # whole runs with individual time steps
-    python analysis/scaling.py --memory               # peak memory slope per particle, 50^3 -> 100^3
+    python analysis/scaling.py --memory               # peak memory slope per particle, 50^3 -> 100^3 (~10 min)
     python analysis/scaling.py --large 216 --steps 3  # one 2-rank run of 216^3 ~ 1e7 particles, per stage
 
 Workload: runs/sedov_gravity_3d.toml (3D Sedov blast with self-gravity in an
@@ -84,10 +84,10 @@ def worker(args):
         print("RESULT " + json.dumps(out), flush=True)
 
 
-def launch(ranks, n, steps):
+def launch(ranks, n, steps, extra_env=None):
     here = pathlib.Path(sys.executable).parent / "mpiexec"
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", OMPI_ALLOW_RUN_AS_ROOT="1",
-               OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+               OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", **(extra_env or {}))
     cmd = [str(here) if here.exists() else "mpiexec", "-n", str(ranks), sys.executable, __file__, "--worker",
            "--n", str(n), "--steps", str(steps)]
     res = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
@@ -182,42 +182,63 @@ def individual(repeats, out):
 MEMORY_SIZES = (50, 100)
 
 
+#: glibc's allocator with a fixed mmap threshold: arrays above 1 MB go back to the system when freed
+MMAP_ENV = {"MALLOC_MMAP_THRESHOLD_": "1048576"}
+
+
 def memory(steps):
     """Peak resident memory of the largest rank at 50^3 and 100^3 (the scaling workload, global steps),
-    serial and on 2 ranks; the slope (difference over the particle difference, per rank) is what a
-    particle costs.  Returns the rows and the slopes."""
+    serial and on 2 ranks, with glibc's default allocator settings and with MMAP_ENV; the slope
+    (difference over the particle difference, per rank) is what a particle costs.  Returns the rows
+    and the slopes {(allocator, ranks): B per particle per rank}."""
     rows, slopes = [], {}
-    for ranks in (1, 2):
-        peaks = []
-        for n in MEMORY_SIZES:
-            r = launch(ranks, n, steps)
-            peak = max(r["peak_rss_mb_per_rank"]) * 2 ** 20
-            peaks.append((r["n"], peak))
-            rows.append({"ranks": ranks, "n": r["n"], "peak": peak / 2 ** 20, "per_particle": peak / (r["n"] / ranks)})
-            print(f"{ranks} rank(s), N = {r['n']}: peak {peak / 2 ** 20:.0f} MB on the largest rank", flush=True)
-        (n0, p0), (n1, p1) = peaks
-        slopes[ranks] = (p1 - p0) / ((n1 - n0) / ranks)
-        print(f"{ranks} rank(s): {slopes[ranks]:.0f} B per particle per rank (slope)", flush=True)
+    for allocator, extra in (("default", None), ("mmap 1 MB", MMAP_ENV)):
+        for ranks in (1, 2):
+            peaks = []
+            for n in MEMORY_SIZES:
+                r = launch(ranks, n, steps, extra)
+                peak = max(r["peak_rss_mb_per_rank"]) * 2 ** 20
+                peaks.append((r["n"], peak))
+                rows.append({"allocator": allocator, "ranks": ranks, "n": r["n"], "peak": peak / 2 ** 20,
+                             "per_particle": peak / (r["n"] / ranks)})
+                print(f"{allocator}, {ranks} rank(s), N = {r['n']}: peak {peak / 2 ** 20:.0f} MB on the largest rank",
+                      flush=True)
+            (n0, p0), (n1, p1) = peaks
+            slopes[allocator, ranks] = (p1 - p0) / ((n1 - n0) / ranks)
+            print(f"{allocator}, {ranks} rank(s): {slopes[allocator, ranks]:.0f} B per particle per rank (slope)",
+                  flush=True)
     return rows, slopes
 
 
 def memory_docs(rows, slopes, steps):
     from report import table as markdown, write_page
 
-    columns = [("ranks", "ranks"), ("n", "N"), ("peak", "peak MB (largest rank)"), ("per_particle", "B/particle")]
+    columns = [("allocator", "allocator"), ("ranks", "ranks"), ("n", "N"), ("peak", "peak MB (largest rank)"),
+               ("per_particle", "B/particle")]
     fmt = {"n": ",", "peak": ".0f", "per_particle": ".0f"}
+
+    def slope_line(allocator):
+        serial, two = slopes[allocator, 1], slopes[allocator, 2]
+        return (f"serial {serial:.0f} B/particle; 2 ranks {two:.0f} B per particle per rank, i.e. the largest rank "
+                f"grows by {two / 2:.0f} B per particle of the whole run: **{two / 2 / serial:.2f} x the serial slope**")
+
     body = (f"The scaling workload (`runs/sedov_gravity_3d.toml`, global steps, {steps} steps after the first force "
             f"evaluation) at {MEMORY_SIZES[0]}^3 and {MEMORY_SIZES[1]}^3 particles; the peak resident memory of the "
             "largest rank (`ru_maxrss`), and its slope: the difference between the two sizes over the difference in "
             "particles per rank, so the interpreter's and the libraries' fixed cost drops out.  Target (issue 17): "
-            "serial slope <= 400 B/particle, 2-rank slope <= 0.6 x the serial one.\n\n" + markdown(rows, columns, fmt)
-            + f"\n\n**Slope**: serial {slopes[1]:.0f} B/particle; 2 ranks {slopes[2]:.0f} B per particle per rank, "
-            f"i.e. the largest rank grows by {slopes[2] / 2:.0f} B per particle of the whole run: "
-            f"**{slopes[2] / 2 / slopes[1]:.2f} x the serial slope** (the target's measure: 0.5 would be a perfect split, "
-            "the rest is what a rank holds beyond its share -- halo copies, the SPH view, the essential tree).  "
-            "Per phase, a rank's largest transients (numpy's, traced) are now the SPH view of the active particles' "
-            "reach (local copies and ghosts with their own tree) and the gravity walk's merged local + essential tree; "
-            "a tree rebuild moves the particles one field at a time.")
+            "serial slope <= 400 B/particle, 2-rank slope <= 0.6 x the serial one.  Each size is run twice: with "
+            "glibc's allocator as it comes, and with `MALLOC_MMAP_THRESHOLD_=1048576` exported (every array above "
+            "1 MB from mmap, given back when freed; by default glibc raises that threshold as big blocks are freed, "
+            "and a step's freed temporaries then stay resident behind a live block).\n\n"
+            + markdown(rows, columns, fmt)
+            + f"\n\n**Slope**, default allocator: {slope_line('default')} (the target's measure: 0.5 would be a "
+            "perfect split; the rest is what a rank holds beyond its share -- halo copies, the SPH view, the "
+            "essential tree).  With the fixed mmap threshold: " + slope_line("mmap 1 MB") + ".  Per phase, a rank's "
+            "largest transients (numpy's, traced) are the SPH view of the active particles' reach (local copies and "
+            "ghosts with their own tree) and the gravity walk's merged local + essential tree; a tree rebuild moves "
+            "the particles one field at a time.  On 2 ranks the 50^3 run's 62 500 particles per rank hold their "
+            "neighbour lists whole (fewer than `hydro.list_chunk`), the 100^3 run's hold 131 072 rows at a time: "
+            "part of the 2-rank slope is that fixed cost.")
     write_page("scaling", "MPI scaling", INTRO, {"Memory per particle": body})
 
 
