@@ -16,7 +16,7 @@ def test_distributed_gravity_and_neighbours_equal_serial():
     results = json_lines(res.stdout)
     gravity = [r for r in results if r["check"].startswith("gravity")]
     neighbours = [r for r in results if r["check"].startswith("neighbours")]
-    assert len(gravity) == 4 and len(neighbours) == 3
+    assert len(gravity) == 5 and len(neighbours) == 3
     for r in gravity:
         # the same opening decisions on the same numbers: equal to the last bit (asked: 1e-12)
         assert r["max_rel_acc"] <= 1e-12 and r["max_rel_pot"] <= 1e-12, r

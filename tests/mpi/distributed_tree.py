@@ -60,6 +60,24 @@ for criterion, kwargs in (("bh", {"theta": 0.6}), ("sw", {"tolerance": 1e-3}), (
         if rel.max() > 1e-12 or prel.max() > 1e-12:
             failures.append(result["check"])
 
+# a rebuild from particles already owned and in key order (nothing moves): the caller's arrays --
+# here a strided mass -- are copied, not shared, and the forces are the first build's to the bit
+dt = DistributedTree(comm, pos[mine], mass[mine], ids[mine], fields={"eps": eps[mine]})
+acc_first, _ = dt.gravity(softening=dt.fields["eps"], criterion="bh", theta=0.6)
+pos_owned = dt.pos.copy()
+strided_mass = np.stack([dt.mass, dt.mass], axis=1)[:, 0]
+again = DistributedTree(comm, pos_owned, strided_mass, dt.ids.copy(), fields={"eps": dt.fields["eps"]})
+pos_owned += 1.0                          # the caller's array changes; the tree's copy must not
+acc_again, _ = again.gravity(softening=again.fields["eps"], criterion="bh", theta=0.6)
+same = bool(np.array_equal(again.ids, dt.ids) and np.array_equal(acc_again, acc_first))
+same = comm.allreduce(same, op=MPI.LAND)
+if comm.rank == 0:
+    result = {"check": "gravity rebuild of owned particles", "ranks": comm.size, "bitwise": same,
+              "max_rel_acc": 0.0, "max_rel_pot": 0.0, "essential_particles_rank0": int(again.stats["essential_particles"])}
+    print(json.dumps(result), flush=True)
+    if not same:
+        failures.append(result["check"])
+
 # individual time steps: only the active particles' groups walk (and mark essential cells); their
 # forces stay those of everyone's walk, bit for bit
 dt = DistributedTree(comm, pos[mine], mass[mine], ids[mine], fields={"eps": eps[mine]})

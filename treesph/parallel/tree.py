@@ -63,7 +63,7 @@ class DistributedTree:
         fields.setdefault("work", work)
         fields.update({"pos": pos, BALANCE: work})
         if mass is not None:
-            fields["mass"] = np.asarray(mass, dtype=np.float64)
+            fields["mass"] = np.ascontiguousarray(mass, dtype=np.float64)
         if ids is not None:
             fields["ids"] = np.asarray(ids, dtype=np.int64)
         del mass, ids, work
@@ -117,7 +117,9 @@ class DistributedTree:
             row = np.empty_like(final)
             row[final] = np.arange(final.size)
             del final
-        identity = n_arrived == 0 and n_stay == n and np.array_equal(kept, np.arange(n))
+        # nothing moved or reordered: the handed-over arrays are kept as they are (a caller that did
+        # not hand them over gets copies, as a tree must not read arrays its caller may change)
+        identity = consume and n_arrived == 0 and n_stay == n and np.array_equal(kept, np.arange(n))
         self.fields = {}
         for name in sorted(fields):           # the same order on every rank: one exchange per field
             values = fields.pop(name)
