@@ -180,6 +180,27 @@ def test_balsara_factor_separates_shear_from_compression():
         assert np.allclose(p.balsara[moving], expect, atol=0.05), flow
 
 
+def test_balsara_fields_exist_only_where_a_switch_reads_them():
+    # 32 B/particle: a scene without the factor carries neither it nor curl v, even when restarted
+    # from a snapshot that has them; a scene with it gets both
+    from treesph.config import validate_scene
+    from treesph.hydro.scheme import SPHScheme
+    from treesph.particles import ParticleSet
+
+    def scene(viscosity):
+        return validate_scene({"scene": {"dimension": 3, "initial_conditions": "sedov"}, "viscosity": viscosity,
+                               "run": {"end_time": 1.0}})
+
+    restored = ParticleSet.from_fields({"ids": np.arange(10), "curl_v": np.ones((10, 3)), "balsara": np.ones(10)}, 3)
+    assert {"curl_v", "balsara"} <= set(restored.names)
+    SPHScheme(scene({}), np.zeros(3)).attach(restored)
+    assert not {"curl_v", "balsara"} & set(restored.names)
+    for viscosity in ({"balsara": True}, {"switch": "balsara"}, {"switch": "cullen_dehnen"}):
+        p = ParticleSet(10, 3)
+        SPHScheme(scene(viscosity), np.zeros(3)).attach(p)
+        assert {"curl_v", "balsara"} <= set(p.names) and np.all(p.balsara == 1.0), viscosity
+
+
 def test_pure_nbody_run_does_no_neighbour_search(tmp_path, monkeypatch):
     import treesph.hydro.scheme as scheme
     import treesph.tree.neighbors as neighbors

@@ -118,6 +118,10 @@ class SPHScheme:
         """Switch on the optional particle fields the scheme needs (SPH: only the switches')."""
         for name in self.optional_fields:
             p.enable(name)
+        if not self.use_balsara:
+            # a snapshot written with the Balsara factor (or by an older version) brings these
+            for name in ("curl_v", "balsara"):
+                p.disable(name)
 
     def list_radius(self, p):
         """Neighbour-list radius of every particle: the support R h plus the margin."""
