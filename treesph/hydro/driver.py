@@ -337,9 +337,8 @@ class HaloNeighbourhood:
         p.du_dt[index] = view.du_dt[rows]
         p.v_signal[index] = view.v_signal[rows]
 
-    def _combined(self, p, scheme, ghosts, active, names, order=None):
-        """The selected local and the ghost particles in one key-ordered view for the SPH loops
-        (the order of a previous view of the same particles may be given)."""
+    def _combined(self, p, scheme, ghosts, active, names):
+        """The selected local and the ghost particles in one key-ordered view for the SPH loops."""
         from treesph.tree.keys import positions_to_keys
 
         n_ghost = len(ghosts["ids"])
@@ -348,15 +347,12 @@ class HaloNeighbourhood:
         def joined(name):
             return np.concatenate([getattr(p, name)[self.local_index], ghosts.pop(name)])
 
-        if order is None:
-            dtree = self.trees.distributed
-            pos = joined("pos")
-            ids = joined("ids")
-            order = np.lexsort((ids, positions_to_keys(pos, dtree.root_lo, dtree.root_size, self.dim)))
-            view = SimpleNamespace(n=n_all, pos=pos[order], ids=ids[order])
-            del pos, ids
-        else:
-            view = SimpleNamespace(n=n_all)
+        dtree = self.trees.distributed
+        pos = joined("pos")
+        ids = joined("ids")
+        order = np.lexsort((ids, positions_to_keys(pos, dtree.root_lo, dtree.root_size, self.dim)))
+        view = SimpleNamespace(n=n_all, pos=pos[order], ids=ids[order])
+        del pos, ids
         # field by field (one joined copy at a time), each ghost array freed once placed
         for name in names:
             if not hasattr(view, name):

@@ -97,15 +97,15 @@ class DistributedTree:
         leaving = order[~stay][send]
         del order, owner
 
-        def moved(values, mine):
-            return mpi.alltoallv_fields(comm, {"v": values[send] if mine else values[leaving]}, send_counts,
-                                        recv_counts)["v"]
+        def moved(rows):
+            """This rank's leaving rows (by destination) sent, the arrivals returned."""
+            return mpi.alltoallv_fields(comm, {"v": rows}, send_counts, recv_counts)["v"]
 
         # every rank takes part in every field's exchange whenever any rank sends (collectives)
         exchanging = bool(comm.allreduce(int(leaving.size)))
         keys_kept = keys[stay]
-        arrived_keys = moved(keys[~stay], True) if exchanging else keys_kept[:0]
-        arrived_ids = moved(fields["ids"], False) if exchanging else None
+        arrived_keys = moved(keys[~stay][send]) if exchanging else keys_kept[:0]
+        arrived_ids = moved(fields["ids"][leaving]) if exchanging else None
         n_stay, n_arrived = kept.size, arrived_keys.size
         row = None
         if n_arrived:
@@ -120,29 +120,26 @@ class DistributedTree:
         # nothing moved or reordered: the handed-over arrays are kept as they are (a caller that did
         # not hand them over gets copies, as a tree must not read arrays its caller may change)
         identity = consume and n_arrived == 0 and n_stay == n and np.array_equal(kept, np.arange(n))
+
+        def placed(kept_values, arrived):
+            """The kept and the arrived rows of one field in the new key order."""
+            if row is None:
+                return kept_values
+            out = np.empty((n_stay + n_arrived,) + kept_values.shape[1:], dtype=kept_values.dtype)
+            out[row[:n_stay]] = kept_values
+            out[row[n_stay:]] = arrived
+            return out
+
         self.fields = {}
         for name in sorted(fields):           # the same order on every rank: one exchange per field
             values = fields.pop(name)
-            arrived = moved(values, False) if exchanging else None
-            if identity:
-                out = values                   # nothing moved, nothing reordered: no copy
-            elif row is None:
-                out = values[kept]
-            else:
-                out = np.empty((n_stay + n_arrived,) + values.shape[1:], dtype=values.dtype)
-                out[row[:n_stay]] = values[kept]
-                out[row[n_stay:]] = arrived
-            del arrived
-            del values
-            self.fields[name] = out
-        if row is None:
-            self.fields["key"] = keys_kept
-        else:
-            out = np.empty(n_stay + n_arrived, dtype=keys.dtype)
-            out[row[:n_stay]] = keys_kept
-            out[row[n_stay:]] = arrived_keys
-            self.fields["key"] = out
-        del keys, keys_kept, arrived_keys, arrived_ids, row
+            arrived = moved(values[leaving]) if exchanging else None
+            # nothing moved, nothing reordered: the handed-over array itself, no copy
+            self.fields[name] = values if identity else placed(values[kept], arrived)
+            del values, arrived
+        self.fields["key"] = placed(keys_kept, arrived_keys)
+        del keys, keys_kept, arrived_keys, arrived_ids
+        row = None                            # its memory goes before the local tree is built
         self.keys = self.fields.pop("key")
         self.mass = self.fields["mass"]
         self.ids = self.fields["ids"]
