@@ -111,3 +111,61 @@ def test_neighbour_search_builds_no_multipoles(rng):
     tree.gravity()
     tree.gravity()
     assert tree.hot.moment_builds == 1
+
+
+@pytest.mark.parametrize("dim,periodic", [(1, True), (2, False), (3, False), (3, True)])
+def test_cross_search_appends_the_other_trees_particles_as_brute_force_finds_them(dim, periodic, rng):
+    """The MPI halo's search (treesph.hydro.driver.HaloTrees): a rank's active particles find their
+    ghosts in the ghosts' own tree; each row keeps its own list first, then the ghosts within
+    max(h_i, h_j) (minimum image), ascending, as rows after the rank's; dark-matter ghosts excluded."""
+    from treesph.tree.hot import HashedOctTree
+    from treesph.tree.neighbors import cross_neighbor_search, neighbor_search
+
+    box = np.where(np.arange(3) < dim, 1.0, 0.0) if periodic else np.zeros(3)
+    n_own, n_ghost = 1200, 500
+    own, ghosts = (np.hstack([rng.random((m, dim)), np.zeros((m, 3 - dim))]) for m in (n_own, n_ghost))
+    radius = {1: 0.01, 2: 0.08, 3: 0.15}[dim]
+    r_own, r_ghost = (rng.uniform(0.5, 1.5, m) * radius for m in (n_own, n_ghost))
+    trees = [HashedOctTree(x, np.ones(len(x)), dim, np.zeros(3), np.ones(3), box, 8) for x in (own, ghosts)]
+    own, ghosts = trees[0].pos, trees[1].pos              # key order, as the particles are kept
+    r_own, r_ghost = r_own[trees[0].order], r_ghost[trees[1].order]
+    active = (rng.random(n_own) < 0.4).astype(np.uint8)
+    gas = (rng.random(n_ghost) < 0.8).astype(np.uint8)
+    offsets, index, _ = neighbor_search(trees[0], r_own, True, 32, False, active)
+    n_rows = n_own + n_ghost + 7                           # rows beyond the ghosts stay empty too
+    out_offsets, out_index = cross_neighbor_search(trees[0], r_own, active, trees[1], r_ghost, offsets, index,
+                                                   n_own, n_rows, gas)
+    assert out_offsets.shape == (n_rows + 1,) and out_offsets[-1] == len(out_index)
+    assert np.all(np.diff(out_offsets[n_own:]) == 0)
+    periods = np.where(box > 0, box, np.inf)
+    found = 0
+    for i in range(n_own):
+        row = out_index[out_offsets[i]:out_offsets[i + 1]]
+        first = index[offsets[i]:offsets[i + 1]]
+        assert np.array_equal(row[:len(first)], first)
+        d = ghosts - own[i]
+        wrap = np.isfinite(periods)
+        d[:, wrap] -= periods[wrap] * np.round(d[:, wrap] / periods[wrap])
+        within = np.sqrt((d ** 2).sum(1)) < np.maximum(r_own[i], r_ghost)
+        expected = n_own + np.flatnonzero(within & gas.astype(bool)) if active[i] else np.zeros(0, dtype=int)
+        assert np.array_equal(row[len(first):], expected), i
+        found += len(expected)
+    assert found > 3 * n_own * active.mean()           # the test has ghosts to find
+
+
+def test_cross_search_refuses_mismatched_arrays(rng):
+    from treesph.tree.hot import HashedOctTree
+    from treesph.tree.neighbors import cross_neighbor_search
+
+    x = rng.random((50, 3))
+    tree = HashedOctTree(x, np.ones(50), 3, np.zeros(3), np.ones(3), np.zeros(3), 8)
+    offsets, index = np.zeros(51, dtype=np.int64), np.zeros(0, dtype=np.int32)
+    r, act = np.full(50, 0.1), np.ones(50, dtype=np.uint8)
+    with pytest.raises(ValueError, match="50 queries"):
+        cross_neighbor_search(tree, r[:49], act, tree, r, offsets, index, 50, 100)
+    with pytest.raises(ValueError, match="50 sources need 50 radii"):
+        cross_neighbor_search(tree, r, act, tree, r[:10], offsets, index, 50, 100)
+    with pytest.raises(ValueError, match="do not hold"):
+        cross_neighbor_search(tree, r, act, tree, r, offsets, index, 50, 60)
+    with pytest.raises(ValueError, match="source_candidates"):
+        cross_neighbor_search(tree, r, act, tree, r, offsets, index, 50, 100, np.ones(3, dtype=np.uint8))

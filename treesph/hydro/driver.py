@@ -8,19 +8,21 @@ over a *neighbourhood*, the particles whose kernels can reach this rank's:
 * `LocalNeighbourhood` (one rank): the rank's own particles and tree, nothing
   copied;
 * `HaloNeighbourhood` (MPI): the rank's particles plus halo copies of the
-  other ranks' within reach (`treesph/parallel/halos.py`), merged in key order
-  into one view with its own tree; results are copied back to the owners,
-  and the limiter exchanges time bins over the same halo.
+  other ranks' within reach (`treesph/parallel/halos.py`), written into spare
+  rows after the rank's own in the particles' arrays, with a tree of the
+  ghosts alone beside the rank's (`HaloTrees`); the loops write the results
+  into the particles themselves, and the limiter exchanges time bins over the
+  same halo.
 
 The driver's loop is the same for both -- a serial run is the parallel one
-with zero ghosts and no copies -- and the neighbourhood is chosen once, when
-the driver is built.
+with zero ghosts -- and the neighbourhood is chosen once, when the driver is
+built.
 """
 from types import SimpleNamespace
 
 import numpy as np
 
-from treesph.particles import GAS, OPTIONAL_FIELDS
+from treesph.particles import GAS
 from treesph.tree.api import DEFAULT_LEAF_SIZE
 from treesph.tree.hot import HashedOctTree
 
@@ -221,32 +223,56 @@ class LocalNeighbourhood:
         return wake
 
 
-#: fields every view of local + ghost particles carries, and those the loops fill in
-DENSITY_FIELDS = ("pos", "vel", "mass", "h", "ids", "ptype")
-#: the view's fields no pass of a step changes (the force pass reuses them from the density view)
-VIEW_FIXED = ("pos", "vel", "mass", "ids", "ptype")
-FORCE_FIELDS = ("pos", "vel", "mass", "h", "rho", "omega", "pressure", "sound_speed", "u", "alpha", "ids", "ptype")
-#: what the density pass fills in a view, and what the force pass fills (each pass's view holds
-#: only its own: the force pass drops the density outputs it does not read, 56 B per view particle)
-DENSITY_OUTPUTS = (("rho", ()), ("omega", ()), ("div_v", ()), ("neighbours", ()))
-FORCE_OUTPUTS = (("acc", (3,)), ("du_dt", ()), ("v_signal", ()))
+#: what the SPH loops read of every particle in a pass (their own and their neighbours'), and what
+#: they fill in for the active ones; the scheme adds its own (kernel shapes, switches)
+DENSITY_INPUTS = ("pos", "vel", "mass", "h")
+DENSITY_OUTPUTS = ("rho", "omega", "div_v", "neighbours")
+FORCE_INPUTS = ("pos", "vel", "mass", "h", "rho", "omega", "pressure", "sound_speed", "u", "alpha")
+FORCE_OUTPUTS = ("acc", "du_dt", "v_signal")
+#: the inputs no pass of a step changes: the force pass reads the ghosts' from the density pass
+VIEW_FIXED = ("pos", "vel", "mass")
+
+
+class HaloTrees:
+    """Under MPI, where the SPH loops find neighbours: the rank's own tree over rows 0..n-1 of the
+    particles' arrays and a tree of the ghosts, which the halo writes into rows n.. of the same
+    arrays (in that tree's key order).  A search lists a row's own neighbours, then its ghosts
+    (treesph.tree.neighbors.cross_neighbor_search): no tree over both, no copy of the rank's
+    particles."""
+
+    def __init__(self, local, ghosts, n):
+        self.local, self.ghosts, self.n = local, ghosts, n
+
+    def search(self, radius, rows, candidates, group_size):
+        from treesph.tree.neighbors import cross_neighbor_search, neighbor_search
+
+        n = self.n
+        own_rows = rows[:n] if rows is not None else np.ones(n, dtype=np.uint8)
+        own_candidates = candidates[:n] if candidates is not None else None
+        offsets, index, _ = neighbor_search(self.local, radius[:n], True, group_size, False, own_rows,
+                                            candidates=own_candidates)
+        return cross_neighbor_search(self.local, radius[:n], own_rows, self.ghosts, radius[n:], offsets, index, n,
+                                     len(radius), None if candidates is None else candidates[n:])
 
 
 class HaloNeighbourhood:
-    """MPI: the rank's particles that can interact with its active ones, and halo copies of the
-    other ranks' within reach, in one key-ordered view with its own tree (collective).
-
-    The view holds only what the step's active particles can touch -- the active themselves,
-    the local particles within their reach (or whose own kernels reach them), and the ghosts --
-    so with individual time steps its cost (copies, the view's tree, the argsorts of the
-    keep-back) follows the active set, not the rank's particle count."""
+    """MPI: the rank's particles and halo copies of the other ranks' within reach of its active ones
+    (collective).  The ghosts are written into rows after the rank's own in the particles' arrays
+    (each field given room for them: its first n rows stay the particles' own memory), so the SPH
+    loops run on the particles themselves exactly as on one rank -- they write the active particles'
+    results in place -- with the ghosts as extra neighbours, found in a tree of the ghosts alone
+    (`HaloTrees`).  What a step costs beyond one rank's is the halo: its exchange, the ghosts' tree,
+    the search among them; nothing sized by the rank's particle count but the search masks."""
 
     def __init__(self, comm, dim, box3):
         self.comm = comm
         self.dim = dim
         self.box3 = box3
         self.halo = None
-        self.order = None
+        self.view = None
+        #: field -> weak reference to the particles' array that is the head of a buffer with room
+        #: for ghosts (a field replaced since -- a tree build, accretion -- gets a new buffer)
+        self._heads = {}
 
     def begin(self, p, tree):
         self.trees = tree
@@ -257,147 +283,116 @@ class HaloNeighbourhood:
             self.mixed = self.comm.any(np.any(p.ptype != GAS))
             self._mixed_for = built
 
+    def _room(self, p, names, total):
+        """Each field of `names` with `total` rows: rows 0..n-1 are the particles' own array (the
+        same memory), the rest free for ghosts.  A field without a large enough buffer gets one
+        (its values copied once, with room for half as many ghosts again, so a growing halo
+        reallocates rarely); returns (name -> rows, the names given new buffers)."""
+        import weakref
+
+        rows, renewed = {}, []
+        for name in names:
+            values = getattr(p, name)
+            ref = self._heads.get(name)
+            head = ref() if ref is not None else None
+            if head is not values or values.base.shape[0] < total:
+                capacity = total + (total - p.n) // 2 + 64
+                buffer = np.empty((capacity,) + values.shape[1:], dtype=values.dtype)
+                buffer[:p.n] = values
+                values = buffer[:p.n]
+                setattr(p, name, values)
+                self._heads[name] = weakref.ref(values)
+                renewed.append(name)
+            rows[name] = values.base[:total]
+        if "pos" in renewed or "mass" in renewed:
+            self.trees.share(p)        # the trees read the particles' new arrays, not the old ones
+        return rows, renewed
+
+    def _place(self, rows, ghosts, n):
+        """Write the fetched ghost values (arrival order) into their rows (the ghost tree's order)."""
+        for name, values in ghosts.items():
+            if name in rows:
+                rows[name][n:] = values[self.ghost_order]
+
     def density_view(self, p, scheme, active, list_radius, converged):
         from treesph.parallel.halos import Halo
-        from treesph.tree.neighbors import particles_near_boxes
+        from treesph.tree.keys import positions_to_keys
 
         dtree = self.trees.distributed
-        self.view = None                  # a retry's old view goes before the new one is made
+        self.view = None
         self.halo = Halo(self.comm.raw, self.trees.hot, dtree.groups, list_radius, active)
-        # the local particles the active ones can reach, and those whose kernels reach the active
-        # (the symmetric search of the halo, applied to this rank's own active groups)
-        box_lo, box_hi, reach = self.halo.own_boxes
-        near = particles_near_boxes(self.trees.hot, list_radius, box_lo, box_hi, reach, True).view(bool)
-        self.local_index = np.flatnonzero(near | active)
-        ghosts = self.halo.fetch({name: getattr(p, name) for name in DENSITY_FIELDS + scheme.density_fields}
+        n, n_ghost = p.n, self.halo.n_ghost
+        total = n + n_ghost
+        inputs = DENSITY_INPUTS + tuple(scheme.density_fields)
+        ghosts = self.halo.fetch({name: getattr(p, name) for name in inputs + ("ids", "ptype")}
                                  | {"radius": list_radius})
-        view, self.order, act = self._combined(p, scheme, ghosts, active, DENSITY_FIELDS + scheme.density_fields)
-        # where each of the view's particles sits in it: the local ones (in the order of local_index),
-        # then the ghosts; and each local particle's row (-1: not in the view)
-        rows = np.argsort(self.order)
-        self.local_rows, self.ghost_rows = rows[:self.local_index.size], rows[self.local_index.size:]
-        self.row_of = np.full(p.n, -1, dtype=np.int64)
-        self.row_of[self.local_index] = self.local_rows
-        radius = self._merge(list_radius, ghosts["radius"])
-        conv = self._merge(converged, np.ones(self.halo.n_ghost, dtype=np.uint8))
+        # the ghosts in their own tree's key order (the same keys and ID tie-break as the owner's)
+        keys = positions_to_keys(ghosts["pos"], dtree.root_lo, dtree.root_size, self.dim)
+        self.ghost_order = np.lexsort((ghosts["ids"], keys))
+        rows, _ = self._room(p, inputs + DENSITY_OUTPUTS + tuple(scheme.density_results), total)
+        self._place(rows, ghosts, n)
+        for name in DENSITY_OUTPUTS + tuple(scheme.density_results):
+            rows[name][n:] = 0.0                         # never read: the loops fill active rows only
+        view = SimpleNamespace(n=total, **rows)
+        radius = np.concatenate([list_radius, ghosts["radius"][self.ghost_order]])
+        conv = np.concatenate([converged, np.ones(n_ghost, dtype=np.uint8)])
+        act = np.concatenate([active, np.zeros(n_ghost, dtype=bool)]).view(np.uint8)
         # dark matter (local or ghost) is never an SPH neighbour
-        scheme.candidates = (view.ptype == GAS).view(np.uint8) if self.mixed else None
-        # the view is in the tree's key order already (the same keys and ID tie-break): the tree
-        # reads the view's own positions and masses instead of copies (32 B per view particle)
-        tree = HashedOctTree(view.pos, view.mass, self.dim, dtree.root_lo, dtree.root_size, self.box3,
-                             DEFAULT_LEAF_SIZE, tiebreak=view.ids, share=True)
-        self.view = view                      # the force pass refreshes this view (force_view)
-        return view, tree, act, radius, conv
-
-    def _merge(self, local_values, ghost_values):
-        """A per-particle array of the view: the selected local rows, then the ghosts, in view order."""
-        return np.concatenate([local_values[self.local_index], ghost_values])[self.order]
+        scheme.candidates = (np.concatenate([p.ptype, ghosts["ptype"][self.ghost_order]]) == GAS).view(np.uint8) \
+            if self.mixed else None
+        ghost_tree = HashedOctTree(view.pos[n:], view.mass[n:], self.dim, dtree.root_lo, dtree.root_size, self.box3,
+                                   DEFAULT_LEAF_SIZE, keys=keys[self.ghost_order], share=True)
+        self.view = view                      # the force pass adds to this view (force_view)
+        return view, HaloTrees(self.trees.hot, ghost_tree, n), act, radius, conv
 
     def keep_density(self, p, scheme, view, active, converged, conv):
-        done = np.flatnonzero(active & (converged == 0))   # the particles this round iterated
-        rows = self.row_of[done]
-        for name in ("h", "rho", "omega", "div_v", "neighbours") + tuple(scheme.density_results):
-            getattr(p, name)[done] = getattr(view, name)[rows]
-        out = converged.copy()
-        out[self.local_index] = conv[self.local_rows]
-        return out
+        return conv[:p.n].copy()       # the loops wrote into the particles themselves
 
     def force_view(self, p, scheme, active):
-        """The density pass's view, its particles in the same rows, with what that pass changed
-        refreshed: the local rows from the particles, the ghosts by a second exchange of those
-        fields only (positions, velocities, masses, IDs and types are the density view's).  The
-        outputs start from zero, as in a new view.  Refreshing in place instead of building a
-        second view halves the copies and the exchange's volume."""
+        """The density pass's view with what that pass changed: the rank's rows are the particles'
+        own, the ghosts' by a second exchange of those fields only (their positions, velocities and
+        masses are the density view's, unless a field had to move to a larger buffer)."""
+        n = p.n
         view = self.view
-        names = tuple(name for name in FORCE_FIELDS + scheme.force_fields if name not in VIEW_FIXED)
-        ghosts = self.halo.fetch({name: getattr(p, name) for name in names})
-        for name in names:
-            local = getattr(p, name)[self.local_index]
-            values = getattr(view, name, None)
-            if values is None or values.shape[1:] != local.shape[1:] or values.dtype != local.dtype:
-                values = np.empty((view.n,) + local.shape[1:], dtype=local.dtype)
-                setattr(view, name, values)
-            values[self.local_rows] = local
-            values[self.ghost_rows] = ghosts[name]
-        inputs = set(FORCE_FIELDS + scheme.force_fields)
-        for name in [name for name, _ in DENSITY_OUTPUTS] + list(scheme.density_results):
-            if name not in inputs and hasattr(view, name):
-                delattr(view, name)       # back in the particles already; the force pass does not read it
-        for name, shape in FORCE_OUTPUTS:
-            setattr(view, name, np.zeros((view.n,) + shape))
-        act = np.zeros(view.n, dtype=np.uint8)
-        act[self.local_rows] = active[self.local_index]
+        total = view.n
+        inputs = FORCE_INPUTS + tuple(scheme.force_fields)
+        rows, renewed = self._room(p, inputs + FORCE_OUTPUTS, total)
+        fetch = [name for name in inputs if name not in VIEW_FIXED or name in renewed]
+        self._place(rows, self.halo.fetch({name: getattr(p, name) for name in fetch}), n)
+        for name in FORCE_OUTPUTS:
+            rows[name][n:] = 0.0
+        for name, values in rows.items():
+            setattr(view, name, values)
+        act = np.concatenate([active, np.zeros(total - n, dtype=bool)]).view(np.uint8)
         self.view = None                  # the caller holds it now: freed with the step
         return view, act
 
     def keep_forces(self, p, view, active):
-        index = np.flatnonzero(active)
-        rows = self.row_of[index]
-        p.acc[index] += view.acc[rows]      # the loops add (gravity may be in acc already)
-        p.du_dt[index] = view.du_dt[rows]
-        p.v_signal[index] = view.v_signal[rows]
-
-    def _combined(self, p, scheme, ghosts, active, names):
-        """The selected local and the ghost particles in one key-ordered view for the SPH loops."""
-        from treesph.tree.keys import positions_to_keys
-
-        n_ghost = len(ghosts["ids"])
-        n_all = self.local_index.size + n_ghost
-
-        def joined(name):
-            return np.concatenate([getattr(p, name)[self.local_index], ghosts.pop(name)])
-
-        dtree = self.trees.distributed
-        pos = joined("pos")
-        ids = joined("ids")
-        order = np.lexsort((ids, positions_to_keys(pos, dtree.root_lo, dtree.root_size, self.dim)))
-        view = SimpleNamespace(n=n_all, pos=pos[order], ids=ids[order])
-        del pos, ids
-        # field by field (one joined copy at a time), each ghost array freed once placed
-        for name in names:
-            if not hasattr(view, name):
-                setattr(view, name, joined(name)[order])
-        for name, shape in DENSITY_OUTPUTS:
-            if not hasattr(view, name):
-                setattr(view, name, np.zeros((n_all,) + shape))
-        for name in scheme.density_results:
-            if not hasattr(view, name):
-                components = OPTIONAL_FIELDS[name][0]
-                setattr(view, name, np.zeros((n_all, components) if components else n_all))
-        if "rho" not in names:
-            # the density pass starts from the last density (it is only a guess for h)
-            view.rho[:] = np.concatenate([p.rho[self.local_index], np.ones(n_ghost)])[order]
-        act = np.concatenate([active[self.local_index], np.zeros(n_ghost, dtype=bool)])[order].view(np.uint8)
-        return view, order, act
+        pass                           # the loops added into the particles' own rows
 
     def release(self, scheme):
-        """After the limiter: the view's rows, the halo and lists that index the view's rows go, so
-        they do not live through the next tree build and gravity walk (~300 B per view particle
-        with lists held whole)."""
+        """After the limiter: the lists (which index the ghosts' rows) and the halo go, so they do
+        not live through the next tree build and gravity walk."""
         scheme.release_lists()
-        self.halo = self.order = self.view = None
-        self.local_rows = self.ghost_rows = self.row_of = self.local_index = None
+        self.halo = self.view = self.ghost_order = None
 
     def limit(self, active, bins, scheme, comm):
         """The limiter over local and ghost particles, exchanging ghost bins to the global fixed
         point (the same least fixed point the serial sweep reaches); wake-ups of ghosts go back
         to their owners.  Returns this rank's wake requests."""
-        n_view = len(self.order)
-        local_rows, ghost_rows = self.local_rows, self.ghost_rows
-        act = np.zeros(n_view, dtype=np.uint8)
-        act[local_rows] = active[self.local_index]
-        combined = np.empty(n_view, dtype=np.int16)
-        wake_c = np.empty(n_view, dtype=np.int16)
+        n = len(bins)
+        n_ghost = self.halo.n_ghost
+        act = np.concatenate([active, np.zeros(n_ghost, dtype=bool)]).view(np.uint8)
+        combined = np.empty(n + n_ghost, dtype=np.int16)
+        wake_c = np.empty(n + n_ghost, dtype=np.int16)
         while True:
-            combined[local_rows] = bins[self.local_index]
-            combined[ghost_rows] = self.halo.fetch({"bin": bins})["bin"]
+            combined[:n] = bins
+            combined[n:] = self.halo.fetch({"bin": bins})["bin"][self.ghost_order]
             scheme.limit_bins(act, combined, wake_c)
-            raised = combined[local_rows]
-            changed = bool(np.any(raised != bins[self.local_index]))
-            bins[self.local_index] = raised
+            changed = bool(np.any(combined[:n] != bins))
+            bins[:] = combined[:n]
             if not comm.any(changed):
                 break
-        # local particles outside the view are no active particle's neighbours: nothing wakes them
-        wake = np.full(len(bins), -1, dtype=np.int16)
-        wake[self.local_index] = wake_c[local_rows]
-        return self.halo.send_back_max(wake_c[ghost_rows], wake)
+        ghost_wake = np.empty(n_ghost, dtype=np.int16)
+        ghost_wake[self.ghost_order] = wake_c[n:]
+        return self.halo.send_back_max(ghost_wake, wake_c[:n].copy())

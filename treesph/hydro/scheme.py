@@ -16,6 +16,7 @@ from treesph.hydro import sph
 from treesph.hydro.eos import IdealGas, make_eos
 from treesph.integrate.timesteps import limit_bins
 from treesph.tree.api import DEFAULT_NEIGHBOR_GROUP
+from treesph.tree.hot import HashedOctTree
 from treesph.tree.neighbors import neighbor_search
 
 
@@ -258,8 +259,11 @@ class SPHScheme:
         """Symmetric SPH neighbour lists (CSR, key order) of `rows` (uint8 mask; None: all) within
         `radius`, among the gas (`candidates`), timed as the neighbour search."""
         t0 = time.perf_counter()
-        offsets, index, _ = neighbor_search(tree, radius, True, DEFAULT_NEIGHBOR_GROUP, False, rows,
-                                            candidates=self.candidates)
+        if isinstance(tree, HashedOctTree):
+            offsets, index, _ = neighbor_search(tree, radius, True, DEFAULT_NEIGHBOR_GROUP, False, rows,
+                                                candidates=self.candidates)
+        else:        # MPI: the rank's tree and its ghosts' (treesph.hydro.driver.HaloTrees)
+            offsets, index = tree.search(radius, rows, self.candidates, DEFAULT_NEIGHBOR_GROUP)
         self.timings["neighbour search"] += time.perf_counter() - t0
         return offsets, index
 

@@ -31,10 +31,10 @@ class Halo:
             reach = np.zeros(0)
         # this rank's own active groups, for the view of its local particles (hydro/driver.py)
         self.own_boxes = (glo[has_active], ghi[has_active], reach[has_active])
-        boxes_lo = mpi.allgather(comm, glo[has_active])
-        boxes_hi = mpi.allgather(comm, ghi[has_active])
-        boxes_reach = mpi.allgather(comm, reach[has_active])
-        per_rank = np.array(comm.allgather(int(has_active.sum())), dtype=np.int64)
+        # every rank's active boxes and reaches in one message (lo, hi, reach: 7 numbers a group)
+        boxes, per_rank = mpi.allgather(comm, np.hstack([glo[has_active], ghi[has_active], reach[has_active, None]]),
+                                        with_counts=True)
+        boxes_lo, boxes_hi, boxes_reach = boxes[:, :3], boxes[:, 3:6], boxes[:, 6]
         offsets = np.concatenate([[0], np.cumsum(per_rank)])
         send, counts = [], np.zeros(comm.size, dtype=np.int64)
         for r in range(comm.size):

@@ -68,16 +68,18 @@ def allreduce(comm, array, op="sum"):
 
 
 @_timed
-def allgather(comm, array):
-    """Concatenation over ranks (in rank order) of each rank's array (same trailing shape)."""
+def allgather(comm, array, with_counts=False):
+    """Concatenation over ranks (in rank order) of each rank's array (same trailing shape);
+    with_counts: also each rank's number of rows."""
     a = np.ascontiguousarray(array)
     row = int(np.prod(a.shape[1:], dtype=np.int64)) if a.ndim > 1 else 1
-    counts = np.array(comm.allgather(a.shape[0]), dtype=np.int64)
+    counts = np.empty(comm.size, dtype=np.int64)
+    comm.Allgather(np.array([a.shape[0]], dtype=np.int64), counts)
     out = np.empty((counts.sum(),) + a.shape[1:], dtype=a.dtype)
     sizes = counts * row * a.dtype.itemsize
     displ = np.concatenate([[0], np.cumsum(sizes)[:-1]])
     comm.Allgatherv(a.view(np.uint8).reshape(-1), [out.view(np.uint8).reshape(-1), sizes, displ, _mpi().BYTE])
-    return out
+    return (out, counts) if with_counts else out
 
 
 @_timed

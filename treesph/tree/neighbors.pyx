@@ -610,3 +610,171 @@ def particles_near_boxes(HashedOctTree tree, radius, box_lo, box_hi, box_reach, 
                             stack[top] = child_cell(t, c, o)
                             top += 1
     return mask
+
+
+def cross_neighbor_search(HashedOctTree queries, query_radius, active, HashedOctTree sources, source_radius,
+                          first_offsets, first_index, int64_t base, Py_ssize_t n_rows, source_candidates=None):
+    """Symmetric neighbour lists of a tree's active particles among another tree's particles,
+    appended to the lists they already have (CSR over the queries' key order).
+
+    Under MPI the queries are a rank's own particles (their tree, their key order) and the sources
+    the other ranks' ghosts, held in rows base, base + 1, ... after them in the same arrays: row i
+    of the result lists first_index[first_offsets[i]:first_offsets[i + 1]] (its own neighbours),
+    then every source j (key order of `sources`) with |r_ij| < max(query_radius_i,
+    source_radius_j) as base + j, ascending (minimum image on periodic axes).  Rows from the
+    queries' count up to n_rows (the ghosts' own rows) are empty.  source_candidates: optional
+    uint8 mask of the sources that may be neighbours (gas, in a run with dark matter).
+    Returns (offsets (n_rows + 1,) int64, index int32): the SPH loops then read local and ghost
+    particles from one set of arrays without a tree over both."""
+    cdef const TreeData* q = queries.ptr()
+    cdef const TreeData* src = sources.ptr()
+    cdef int64_t nq = q.n_particles, ns = src.n_particles
+    cdef const double[::1] rq = np.ascontiguousarray(query_radius, dtype=np.float64)
+    cdef const double[::1] rs = np.ascontiguousarray(source_radius, dtype=np.float64)
+    cdef const uint8_t[::1] act = np.ascontiguousarray(active, dtype=np.uint8)
+    cdef const int64_t[::1] off1 = np.ascontiguousarray(first_offsets, dtype=np.int64)
+    cdef const int32_t[::1] idx1 = np.ascontiguousarray(first_index, dtype=np.int32)
+    if rq.shape[0] != nq or act.shape[0] != nq or off1.shape[0] != nq + 1:
+        raise ValueError(f"cross_neighbor_search: {nq} queries need radius and active of {nq} and offsets of "
+                         f"{nq + 1} entries, got {rq.shape[0]}, {act.shape[0]} and {off1.shape[0]}")
+    if rs.shape[0] != ns:
+        raise ValueError(f"cross_neighbor_search: {ns} sources need {ns} radii, got {rs.shape[0]}")
+    if n_rows < nq or base < nq or base + ns > n_rows or base + ns >= 2**31 - 1:
+        raise ValueError(f"cross_neighbor_search: rows {n_rows} and base {base} do not hold {nq} queries and "
+                         f"{ns} sources")
+    cdef const uint8_t[::1] cand
+    cdef bint use_cand = source_candidates is not None
+    if use_cand:
+        cand = np.ascontiguousarray(source_candidates, dtype=np.uint8)
+        if cand.shape[0] != ns:
+            raise ValueError(f"cross_neighbor_search: source_candidates must have {ns} entries, got {cand.shape[0]}")
+    counts = np.zeros(nq, dtype=np.int64)
+    starts = np.zeros(nq, dtype=np.int64)
+    cdef int64_t[::1] cnt = counts
+    cdef int64_t[::1] seg = starts
+    cell_rmax = np.zeros(max(src.n_cells, 1))
+    cdef double[::1] crm = cell_rmax
+    cdef int64_t stack[1100]
+    cdef IndexBuffer leaves
+    leaves.n = leaves.cap = 0
+    leaves.data = NULL
+    cdef int32_t* hits = NULL
+    cdef int64_t n_hits = 0, cap_hits = 0, cap
+    cdef int64_t c, i, j, b, li, k, top
+    cdef int o, a, nchild = 1 << src.dim
+    cdef double lo[3]
+    cdef double hi[3]
+    cdef double rg, reach, dx, dy, dz, rij
+    cdef bint any_active, failed = False
+    cdef const double* x
+    with nogil:
+        if ns > 0:
+            cell_max_sweep(src, &rs[0], &crm[0], NULL, NULL)
+        for c in range(q.n_cells if ns > 0 else 0):
+            if q.cell_childmask[c] != 0:
+                continue
+            # the leaf's active particles: their box and largest radius
+            any_active = False
+            rg = 0.0
+            for a in range(3):
+                lo[a] = 1e300
+                hi[a] = -1e300
+            for i in range(q.cell_start[c], q.cell_start[c] + q.cell_count[c]):
+                if not act[i]:
+                    continue
+                any_active = True
+                if rq[i] > rg:
+                    rg = rq[i]
+                x = &q.pos[3 * i]
+                for a in range(3):
+                    if x[a] < lo[a]:
+                        lo[a] = x[a]
+                    if x[a] > hi[a]:
+                        hi[a] = x[a]
+            if not any_active:
+                continue
+            # the source leaves within reach of the box (symmetric: the sources' radii too)
+            leaves.n = 0
+            stack[0] = 0
+            top = 1
+            while top > 0:
+                top -= 1
+                b = stack[top]
+                reach = rg if rg > crm[b] else crm[b]
+                if box_gap2(src, lo, hi, &src.cell_lo[3 * b], &src.cell_hi[3 * b]) >= reach * reach:
+                    continue
+                if src.cell_childmask[b] == 0:
+                    if _reserve_index(&leaves, leaves.n + 1) != 0:
+                        failed = True
+                        break
+                    leaves.data[leaves.n] = b
+                    leaves.n += 1
+                else:
+                    for o in range(nchild - 1, -1, -1):
+                        if src.cell_childmask[b] & (1 << o):
+                            stack[top] = child_cell(src, b, o)
+                            top += 1
+            if failed:
+                break
+            # the leaves by their first particle: each row lists its ghosts in ascending index, whatever
+            # else is active (a row's sums, to the last bit, do not depend on the active set)
+            for li in range(1, leaves.n):
+                b = leaves.data[li]
+                k = li - 1
+                while k >= 0 and src.cell_start[leaves.data[k]] > src.cell_start[b]:
+                    leaves.data[k + 1] = leaves.data[k]
+                    k -= 1
+                leaves.data[k + 1] = b
+            for i in range(q.cell_start[c], q.cell_start[c] + q.cell_count[c]):
+                if not act[i]:
+                    continue
+                seg[i] = n_hits
+                x = &q.pos[3 * i]
+                for li in range(leaves.n):
+                    b = leaves.data[li]
+                    for j in range(src.cell_start[b], src.cell_start[b] + src.cell_count[b]):
+                        if use_cand and not cand[j]:
+                            continue
+                        dx = min_image(src.pos[3 * j] - x[0], src.box[0])
+                        dy = min_image(src.pos[3 * j + 1] - x[1], src.box[1])
+                        dz = min_image(src.pos[3 * j + 2] - x[2], src.box[2])
+                        rij = rq[i] if rq[i] > rs[j] else rs[j]
+                        if dx * dx + dy * dy + dz * dz < rij * rij:
+                            if n_hits == cap_hits:
+                                cap = grown(cap_hits, n_hits + 1)
+                                if resize(<void**>&hits, cap, sizeof(int32_t)) != 0:
+                                    failed = True
+                                    break
+                                cap_hits = cap
+                            hits[n_hits] = <int32_t>(base + j)
+                            n_hits += 1
+                    if failed:
+                        break
+                if failed:
+                    break
+                cnt[i] = n_hits - seg[i]
+            if failed:
+                break
+    free(leaves.data)
+    if failed:
+        free(hits)
+        raise MemoryError("cross_neighbor_search: out of memory for the ghost neighbour lists")
+    offsets = np.zeros(n_rows + 1, dtype=np.int64)
+    cdef int64_t[::1] off = offsets
+    cdef int64_t total = off1[nq] - off1[0] + n_hits
+    index = np.empty(total, dtype=np.int32)
+    cdef int32_t[::1] out = index
+    cdef int64_t dst = 0
+    with nogil:
+        for i in range(nq):
+            for k in range(off1[i], off1[i + 1]):
+                out[dst] = idx1[k]
+                dst += 1
+            for k in range(seg[i], seg[i] + cnt[i]):
+                out[dst] = hits[k]
+                dst += 1
+            off[i + 1] = dst
+        for i in range(nq, n_rows):
+            off[i + 1] = dst
+    free(hits)
+    return offsets, index

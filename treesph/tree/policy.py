@@ -96,6 +96,14 @@ class TreeBuilder:
             p.reorder(tree.order, permuted={"pos": tree.pos, "mass": tree.mass})
         tree.adopt(p.pos, p.mass)
 
+    def share(self, p):
+        """The particles' positions or masses moved to new arrays with the same values (the SPH
+        halo gave them room for ghost rows): the trees read those from now on, and the old arrays go."""
+        self.hot.adopt(p.pos, p.mass)
+        if self.distributed is not None:
+            self.distributed.mass = p.mass
+            self.distributed.moved(p.pos)
+
     def update(self, state, active_fraction):
         """Rebuild or refit the tree for this step; True if rebuilt (particles then reordered,
         and under MPI moved between ranks)."""
