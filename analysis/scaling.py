@@ -3,6 +3,7 @@
     python analysis/scaling.py                     # N ~ 1e5 and 1e6, strong and weak, ~5 minutes
     python analysis/scaling.py --sizes 46 --steps 3   # quick
     python analysis/scaling.py --individual 3         # whole runs with individual time steps
+    python analysis/scaling.py --individual 3 --large-individual   # ... and Sedov 100^3 once (~35 min more)
     python analysis/scaling.py --memory               # peak memory slope per particle, 50^3 -> 100^3 (~10 min)
     python analysis/scaling.py --large 216 --steps 3  # one 2-rank run of 216^3 ~ 1e7 particles, per stage
 
@@ -141,6 +142,8 @@ INTRO = ("Parallel efficiency from 1 to 2 ranks on this 2-core machine, each sec
 INDIVIDUAL = (("Sedov 3D, 48^3, hydro only", "runs/sedov_3d.toml", ["initial_conditions.n_per_axis=48"]),
               ("Sedov 3D with self-gravity, 46^3", "runs/sedov_gravity_3d.toml",
                ["initial_conditions.n_per_axis=46", "integrator.timestep=individual"]))
+#: the issue's larger case (10^6 particles, ~20 minutes serial): with --large-individual, run once each
+INDIVIDUAL_LARGE = (("Sedov 3D, 100^3, hydro only", "runs/sedov_3d.toml", ["initial_conditions.n_per_axis=100"]),)
 
 
 def whole_run(ranks, scene, sets, out):
@@ -157,14 +160,15 @@ def whole_run(ranks, scene, sets, out):
     return {"wall": wall, "steps": int(steps), "updates": int(updates)}
 
 
-def individual(repeats, out):
+def individual(repeats, out, large=False):
     """Whole runs with individual time steps, serial and on 2 ranks alternately, `repeats` times
-    each: the median walls and the efficiency T1 / (2 T2)."""
+    each (the large case once): the median walls and the efficiency T1 / (2 T2)."""
     rows = []
-    for label, scene, sets in INDIVIDUAL:
+    for label, scene, sets in INDIVIDUAL + (INDIVIDUAL_LARGE if large else ()):
+        runs = 1 if (label, scene, sets) in INDIVIDUAL_LARGE else repeats
         walls = {1: [], 2: []}
         info = {}
-        for _ in range(repeats):
+        for _ in range(runs):
             for ranks in (1, 2):
                 r = whole_run(ranks, scene, sets, os.path.join(tempfile.gettempdir(), f"treesph_scaling_{ranks}"))
                 walls[ranks].append(r["wall"])
@@ -172,9 +176,9 @@ def individual(repeats, out):
         t1, t2 = (float(sorted(walls[k])[len(walls[k]) // 2]) for k in (1, 2))
         rows.append({"case": label, "steps": info[1]["steps"], "updates": info[1]["updates"],
                      "active": info[1]["updates"] / info[1]["steps"], "serial": t1, "two": t2,
-                     "efficiency": t1 / (2.0 * t2), "repeats": repeats})
+                     "efficiency": t1 / (2.0 * t2), "repeats": runs})
         print(f"{label}: {info[1]['steps']} steps, {info[1]['updates']} updates; serial {t1:.1f} s, 2 ranks "
-              f"{t2:.1f} s (medians of {repeats}): efficiency {t1 / (2 * t2):.0%}", flush=True)
+              f"{t2:.1f} s (medians of {runs}): efficiency {t1 / (2 * t2):.0%}", flush=True)
     return rows
 
 
@@ -297,6 +301,8 @@ def main():
                         help="instead: the peak memory slope per particle between 50^3 and 100^3, serial and 2 ranks")
     parser.add_argument("--individual", type=int, metavar="REPEATS", default=0,
                         help="instead: whole runs with individual time steps, serial against 2 ranks, REPEATS each")
+    parser.add_argument("--large-individual", action="store_true",
+                        help="with --individual: also Sedov 3D at 100^3 (once each; ~35 minutes)")
     args = parser.parse_args()
     if args.worker:
         worker(args)
@@ -312,7 +318,7 @@ def main():
             memory_docs(rows, slopes, args.steps)
         return
     if args.individual:
-        rows = individual(args.individual, args.out)
+        rows = individual(args.individual, args.out, args.large_individual)
         if args.docs:
             individual_docs(rows)
         return

@@ -227,11 +227,14 @@ class DistributedTree:
         hs, gtol = group_parameters(support if self.n else np.zeros(1), ref, tol, gstart, gcount)
         del ref      # the groups' tolerances carry the reference acceleration from here on
         # locally essential trees: everyone walks everyone else's groups over its own cells
-        all_lo = mpi.allgather(comm, glo)
-        all_hi = mpi.allgather(comm, ghi)
-        all_hs = mpi.allgather(comm, hs)
-        all_tol = mpi.allgather(comm, gtol)
-        per_rank = np.array(comm.allgather(len(gstart)), dtype=np.int64)
+        # every rank's walked groups in one message: box, softening reach and tolerance
+        groups, per_rank = mpi.allgather(comm, np.hstack([np.asarray(glo).reshape(-1, 3), np.asarray(ghi).reshape(-1, 3),
+                                                          np.asarray(hs, dtype=np.float64).reshape(-1, 1),
+                                                          np.asarray(gtol, dtype=np.float64).reshape(-1, 1)]),
+                                         with_counts=True)
+        all_lo, all_hi = np.ascontiguousarray(groups[:, :3]), np.ascontiguousarray(groups[:, 3:6])
+        all_hs, all_tol = np.ascontiguousarray(groups[:, 6]), np.ascontiguousarray(groups[:, 7])
+        del groups
         offsets = np.concatenate([[0], np.cumsum(per_rank)])
         base_tree = self._build(base)
         parts_out = []
@@ -260,38 +263,86 @@ class DistributedTree:
                       "essential_particles": len(support_all) - self.n}
         return acc[:, :self.dim], pot
 
+    #: the cell moments a step's walk needs afresh (the particles drifted); the rest of a cell --
+    #: key, particle count, children -- stays as built until the next tree build
+    MOMENT_FIELDS = (("lo", 3), ("hi", 3), ("mass", 1), ("com", 3), ("quad", 6), ("bmax", 1), ("b2", 1),
+                     ("b3", 1), ("b4", 1), ("delta", 1), ("hmax", 1))
+
+    def _base_plan(self):
+        """What the base tree's cells are, fixed from one tree build to the next (the walks refit
+        the moments, not the structure): worked out at the first gravity evaluation after a build
+        and kept, so a step with few active particles does not pay the searches and the sorts
+        over all cells again."""
+        plan = getattr(self, "_plan", None)
+        if plan is not None:
+            return plan
+        comm = self.comm
+        hot = self.hot
+        top_keys = self.top.top_keys
+        ntop = top_keys.size
+        nch = 1 << self.dim
+        below_keys, _, _ = self.top.below_top
+        idx = hot.find(below_keys)
+        mine = idx >= 0
+        below_idx = idx[mine]
+        below = {"key": mpi.allgather(comm, hot.cell_key[below_idx]),
+                 "childmask": mpi.allgather(comm, hot.cell_childmask[below_idx])}
+        order = np.argsort(below["key"])
+        nb = order.size
+        childmask = np.zeros(ntop, dtype=np.uint8)
+        if ntop:
+            childmask = ((self.top.child_counts > 0) * (1 << np.arange(nch))[None, :]).sum(axis=1).astype(np.uint8)
+        keys = np.concatenate([top_keys, below["key"][order]])
+        count = np.zeros(ntop + nb, dtype=np.int64)       # the other ranks' cells: closed, no particles here
+        if ntop:
+            count[:ntop] = self.top.child_counts.sum(axis=1)
+        own_below = np.isin(keys, below_keys[mine])
+        own_idx = np.flatnonzero(own_below)
+        start = np.zeros(ntop + nb, dtype=np.int64)
+        lidx = hot.find(keys[own_idx])
+        start[own_idx] = hot.cell_start[lidx]
+        count[own_idx] = hot.cell_count[lidx]
+        closed = np.ones(ntop + nb, dtype=np.uint8)
+        closed[:ntop] = 0
+        closed[own_idx] = 0
+        local = np.flatnonzero(~np.isin(hot.cell_key, np.concatenate([top_keys, below_keys[mine]])))
+        plan = {"ntop": ntop, "nb": nb, "below_idx": below_idx, "order": order,
+                "top_childmask": childmask, "below_childmask": below["childmask"][order],
+                "key": keys, "start": start, "count": count, "closed": closed, "local": local,
+                "own": np.concatenate([own_below, np.ones(local.size, dtype=bool)])}
+        if ntop:
+            plan["key_range"] = cell_key_range(top_keys, self.dim)
+        self._plan = plan
+        return plan
+
     def _assemble_base(self, support, local_hmax):
         """The global top (moments computed identically on every rank) + every cell just below
         the top (this rank's with their subtrees from the local tree, the others' closed)."""
         comm = self.comm
         hot = self.hot
-        dim = self.dim
-        top_keys = self.top.top_keys
-        ntop = top_keys.size
-        nch = 1 << dim
-        below_keys, _, _ = self.top.below_top
-        # the cells just below the top: each owner packs its own from its local tree
-        idx = hot.find(below_keys)
-        mine = idx >= 0
-        below = {k: mpi.allgather(comm, v) for k, v in self._pack(idx[mine], local_hmax).items()}
-        order = np.argsort(below["key"])
-        below = {k: v[order] for k, v in below.items()}
-        nb = len(below["key"])
+        plan = self._base_plan()
+        ntop, nb = plan["ntop"], plan["nb"]
+        # the cells just below the top: each owner packs its own moments, all of them in one message
+        mine = self._pack(plan["below_idx"], local_hmax)
+        packed = np.hstack([mine[name].reshape(len(plan["below_idx"]), width) for name, width in self.MOMENT_FIELDS])
+        gathered = mpi.allgather(comm, packed)[plan["order"]]
+        below, column = {}, 0
+        for name, width in self.MOMENT_FIELDS:
+            values = gathered[:, column:column + width]
+            below[name] = np.ascontiguousarray(values if width > 1 else values[:, 0])
+            column += width
+        del gathered, packed, mine
         # the top: boxes, softening and multipoles pulled from the children, in the serial order
-        childmask = np.zeros(ntop, dtype=np.uint8)
-        if ntop:
-            childmask = ((self.top.child_counts > 0) * (1 << np.arange(nch))[None, :]).sum(axis=1).astype(np.uint8)
-        cells = {"key": np.concatenate([top_keys, below["key"]]),
-                 "start": np.zeros(ntop + nb, dtype=np.int64),
+        cells = {"key": plan["key"], "start": np.zeros(ntop + nb, dtype=np.int64),
                  "count": np.zeros(ntop + nb, dtype=np.int64),
-                 "childmask": np.concatenate([childmask, below["childmask"]])}
+                 "childmask": np.concatenate([plan["top_childmask"], plan["below_childmask"]])}
         for name in ("lo", "hi", "mass", "com", "quad", "bmax", "b2", "b3", "b4", "delta", "hmax"):
             shape = below[name].shape[1:]
             cells[name] = np.concatenate([np.zeros((ntop,) + shape), below[name]])
         given = np.concatenate([np.zeros(ntop, dtype=np.uint8), np.ones(nb, dtype=np.uint8)])
-        top_tree = HashedOctTree.assemble(dim, self.root_lo, self.root_size, self.box3, np.zeros((0, 3)),
+        top_tree = HashedOctTree.assemble(self.dim, self.root_lo, self.root_size, self.box3, np.zeros((0, 3)),
                                           np.zeros(0), cells, given, given)
-        base = {"key": cells["key"], "start": cells["start"], "count": cells["count"],
+        base = {"key": plan["key"], "start": plan["start"], "count": plan["count"],
                 "childmask": cells["childmask"], "lo": top_tree.cell_lo.copy(), "hi": top_tree.cell_hi.copy(),
                 "hmax": top_tree.cell_hmax.copy(), "mass": top_tree.cell_mass.copy(),
                 "com": top_tree.cell_com.copy(), "quad": top_tree.cell_quad.copy(),
@@ -299,9 +350,8 @@ class DistributedTree:
                 "b4": top_tree.cell_b4.copy(),
                 "delta": top_tree.cell_delta.copy()}
         if ntop:
-            base["count"][:ntop] = self.top.child_counts.sum(axis=1)
             # bmax, B3, B4 of top cells: exact sums over their particles, rank after rank in key order
-            lo_key, hi_key = cell_key_range(top_keys, dim)
+            lo_key, hi_key = plan["key_range"]
             moments = np.zeros((ntop, 4))
             if comm.rank > 0:
                 comm.Recv(moments, source=comm.rank - 1, tag=71)
@@ -315,23 +365,13 @@ class DistributedTree:
                 comm.Send(moments, dest=comm.rank + 1, tag=71)
             comm.Bcast(moments, root=comm.size - 1)
             base["bmax"][:ntop], base["b2"][:ntop], base["b3"][:ntop], base["b4"][:ntop] = moments.T
-        # this rank's cells below the top: particle ranges, and their subtrees from the local tree
-        own_below = np.isin(base["key"], below_keys[mine])
-        own_idx = np.flatnonzero(own_below)
-        lidx = hot.find(base["key"][own_idx])
-        base["start"][own_idx] = hot.cell_start[lidx]
-        base["count"][own_idx] = hot.cell_count[lidx]
-        closed = np.ones(ntop + nb, dtype=np.uint8)
-        closed[:ntop] = 0
-        closed[own_idx] = 0
-        local = np.flatnonzero(~np.isin(hot.cell_key, np.concatenate([top_keys, below_keys[mine]])))
-        sub = self._pack(local, local_hmax, with_start=True)
+        # this rank's cells below the top: their subtrees from the local tree
+        sub = self._pack(plan["local"], local_hmax, with_start=True)
         for k in base:
             # field by field, each part freed as it is appended: one copy of the cells at a time
             base[k] = np.concatenate([base[k], sub.pop(k)])
-        base["closed"] = np.concatenate([closed, np.zeros(local.size, dtype=np.uint8)])
-        own = np.concatenate([own_below, np.ones(local.size, dtype=bool)])
-        return base, own
+        base["closed"] = np.concatenate([plan["closed"], np.zeros(plan["local"].size, dtype=np.uint8)])
+        return base, plan["own"]
 
     def _pack(self, idx, local_hmax, with_start=False):
         hot = self.hot
