@@ -236,11 +236,11 @@ def memory_docs(rows, slopes, steps):
             "and a step's freed temporaries then stay resident behind a live block).\n\n"
             + markdown(rows, columns, fmt)
             + f"\n\n**Slope**, default allocator: {slope_line('default')} (the target's measure: 0.5 would be a "
-            "perfect split; the rest is what a rank holds beyond its share -- halo copies, the SPH view, the "
-            "essential tree).  With the fixed mmap threshold: " + slope_line("mmap 1 MB") + ".  Per phase, a rank's "
-            "largest transients (numpy's, traced) are the SPH view of the active particles' reach (local copies and "
-            "ghosts with their own tree) and the gravity walk's merged local + essential tree; a tree rebuild moves "
-            "the particles one field at a time.  On 2 ranks the 50^3 run's 62 500 particles per rank hold their "
+            "perfect split; the rest is what a rank holds beyond its share -- the SPH ghosts, the gravity walk's "
+            "essential tree).  With the fixed mmap threshold: " + slope_line("mmap 1 MB") + ".  The SPH ghosts live "
+            "in spare rows of the particles' own arrays, with a tree of their own (the loops copy none of the rank's "
+            "particles); the gravity walk builds its merged local + essential tree at every evaluation; a tree "
+            "rebuild moves the particles one field at a time.  On 2 ranks the 50^3 run's 62 500 particles per rank hold their "
             "neighbour lists whole (fewer than `hydro.list_chunk`), the 100^3 run's hold 131 072 rows at a time: "
             "part of the 2-rank slope is that fixed cost.")
     write_page("scaling", "MPI scaling", INTRO, {"Memory per particle": body})
