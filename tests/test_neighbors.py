@@ -169,3 +169,20 @@ def test_cross_search_refuses_mismatched_arrays(rng):
         cross_neighbor_search(tree, r, act, tree, r, offsets, index, 50, 60)
     with pytest.raises(ValueError, match="source_candidates"):
         cross_neighbor_search(tree, r, act, tree, r, offsets, index, 50, 100, np.ones(3, dtype=np.uint8))
+    with pytest.raises(ValueError, match="index holds"):
+        cross_neighbor_search(tree, r, act, tree, r, np.arange(51, dtype=np.int64), index, 50, 100)
+
+
+def test_cross_search_without_ghosts_keeps_the_own_lists(rng):
+    from treesph.tree.hot import HashedOctTree
+    from treesph.tree.neighbors import cross_neighbor_search, neighbor_search
+
+    x = rng.random((300, 3))
+    tree = HashedOctTree(x, np.ones(300), 3, np.zeros(3), np.ones(3), np.zeros(3), 8)
+    r = np.full(300, 0.15)
+    act = (rng.random(300) < 0.5).astype(np.uint8)
+    offsets, index, _ = neighbor_search(tree, r, True, 32, False, act)
+    empty = HashedOctTree(np.zeros((0, 3)), np.zeros(0), 3, np.zeros(3), np.ones(3), np.zeros(3), 8)
+    out_offsets, out_index = cross_neighbor_search(tree, r, act, empty, np.zeros(0), offsets, index, 300, 310)
+    assert np.array_equal(out_offsets[:301], offsets) and np.all(out_offsets[300:] == offsets[-1])
+    assert np.array_equal(out_index, index) and len(index) > 300

@@ -29,8 +29,6 @@ class Halo:
         else:
             has_active = np.zeros(0, dtype=bool)
             reach = np.zeros(0)
-        # this rank's own active groups, for the view of its local particles (hydro/driver.py)
-        self.own_boxes = (glo[has_active], ghi[has_active], reach[has_active])
         # every rank's active boxes and reaches in one message (lo, hi, reach: 7 numbers a group)
         boxes, per_rank = mpi.allgather(comm, np.hstack([glo[has_active], ghi[has_active], reach[has_active, None]]),
                                         with_counts=True)

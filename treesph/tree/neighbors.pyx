@@ -639,9 +639,15 @@ def cross_neighbor_search(HashedOctTree queries, query_radius, active, HashedOct
                          f"{nq + 1} entries, got {rq.shape[0]}, {act.shape[0]} and {off1.shape[0]}")
     if rs.shape[0] != ns:
         raise ValueError(f"cross_neighbor_search: {ns} sources need {ns} radii, got {rs.shape[0]}")
+    if idx1.shape[0] < off1[nq] or off1[0] < 0:
+        raise ValueError(f"cross_neighbor_search: the first lists' offsets reach {off1[nq]}, their index holds "
+                         f"{idx1.shape[0]}")
     if n_rows < nq or base < nq or base + ns > n_rows or base + ns >= 2**31 - 1:
         raise ValueError(f"cross_neighbor_search: rows {n_rows} and base {base} do not hold {nq} queries and "
                          f"{ns} sources")
+    if ns == 0:
+        # no ghosts: the rows are the first lists as they are (no copy of them), the ghosts' rows empty
+        return np.concatenate([first_offsets, np.full(n_rows - nq, off1[nq], dtype=np.int64)]), first_index
     cdef const uint8_t[::1] cand
     cdef bint use_cand = source_candidates is not None
     if use_cand:
@@ -759,10 +765,14 @@ def cross_neighbor_search(HashedOctTree queries, query_radius, active, HashedOct
     if failed:
         free(hits)
         raise MemoryError("cross_neighbor_search: out of memory for the ghost neighbour lists")
-    offsets = np.zeros(n_rows + 1, dtype=np.int64)
-    cdef int64_t[::1] off = offsets
     cdef int64_t total = off1[nq] - off1[0] + n_hits
-    index = np.empty(total, dtype=np.int32)
+    try:
+        offsets = np.zeros(n_rows + 1, dtype=np.int64)
+        index = np.empty(total, dtype=np.int32)
+    except MemoryError:
+        free(hits)
+        raise
+    cdef int64_t[::1] off = offsets
     cdef int32_t[::1] out = index
     cdef int64_t dst = 0
     with nogil:
