@@ -122,7 +122,7 @@ class HydroDriver:
             view, view_tree, view_act, radius, conv = nb.density_view(p, scheme, hydro_active, list_radius,
                                                                       converged)
             need = scheme.density(view, view_tree, view_act, radius, conv)
-            converged = nb.keep_density(p, scheme, view, hydro_active, converged, conv)
+            converged = conv[:p.n]     # the loops wrote into the particles' own rows (MPI: ghosts after them)
             if int(self.comm.allreduce(int(need))) == 0:
                 break
             # h outgrew the lists of some particles (or needs more iterations): longer
@@ -135,12 +135,11 @@ class HydroDriver:
         scheme.finish_density(p, hydro_active)
         if scheme.needs_step_lengths:
             scheme.update_switches(p, hydro_active, self._step_lengths(state, hydro_active))
-        # the density pass's tree goes before the force pass (MPI: the force pass refreshes the
-        # density pass's view of the rank's reach in place, so one view is alive at a time)
+        # the density pass's tree goes before the force pass (MPI: the force pass reuses the density
+        # pass's ghost rows, refreshing what that pass changed)
         del view, view_tree, view_act, radius, conv
         view, view_act = nb.force_view(p, scheme, hydro_active)
         scheme.forces(view, view_act)
-        nb.keep_forces(p, view, hydro_active)
         p.work[hydro_active] += p.neighbours[hydro_active]
         self.comm.raise_if_any(scheme.support_problem(p, hydro_active))
         if scheme.fixed_entropy:
@@ -203,14 +202,8 @@ class LocalNeighbourhood:
     def density_view(self, p, scheme, active, list_radius, converged):
         return p, self.tree, active.view(np.uint8), list_radius, converged
 
-    def keep_density(self, p, scheme, view, active, converged, conv):
-        return converged               # the loops wrote into the particles themselves
-
     def force_view(self, p, scheme, active):
         return p, active.view(np.uint8)
-
-    def keep_forces(self, p, view, active):
-        pass
 
     def release(self, scheme):
         # the tree may be rebuilt before the next compute: hold no reference to it (the lists
@@ -308,6 +301,10 @@ class HaloNeighbourhood:
             self.trees.share(p)        # the trees read the particles' new arrays, not the old ones
         return rows, renewed
 
+    def _padded(self, values, fill):
+        """A per-particle array of the rank's rows followed by `fill` in every ghost row."""
+        return np.concatenate([values, np.full(self.halo.n_ghost, fill, dtype=values.dtype)])
+
     def _place(self, rows, ghosts, n):
         """Write the fetched ghost values (arrival order) into their rows (the ghost tree's order)."""
         for name, values in ghosts.items():
@@ -335,8 +332,8 @@ class HaloNeighbourhood:
             rows[name][n:] = 0.0                         # never read: the loops fill active rows only
         view = SimpleNamespace(n=total, **rows)
         radius = np.concatenate([list_radius, ghosts["radius"][self.ghost_order]])
-        conv = np.concatenate([converged, np.ones(n_ghost, dtype=np.uint8)])
-        act = np.concatenate([active, np.zeros(n_ghost, dtype=bool)]).view(np.uint8)
+        conv = self._padded(converged, 1)
+        act = self._padded(active, False).view(np.uint8)
         # dark matter (local or ghost) is never an SPH neighbour
         scheme.candidates = (np.concatenate([p.ptype, ghosts["ptype"][self.ghost_order]]) == GAS).view(np.uint8) \
             if self.mixed else None
@@ -344,9 +341,6 @@ class HaloNeighbourhood:
                                    DEFAULT_LEAF_SIZE, keys=keys[self.ghost_order], share=True)
         self.view = view                      # the force pass adds to this view (force_view)
         return view, HaloTrees(self.trees.hot, ghost_tree, n), act, radius, conv
-
-    def keep_density(self, p, scheme, view, active, converged, conv):
-        return conv[:p.n].copy()       # the loops wrote into the particles themselves
 
     def force_view(self, p, scheme, active):
         """The density pass's view with what that pass changed: the rank's rows are the particles'
@@ -363,12 +357,9 @@ class HaloNeighbourhood:
             rows[name][n:] = 0.0
         for name, values in rows.items():
             setattr(view, name, values)
-        act = np.concatenate([active, np.zeros(total - n, dtype=bool)]).view(np.uint8)
+        act = self._padded(active, False).view(np.uint8)
         self.view = None                  # the caller holds it now: freed with the step
         return view, act
-
-    def keep_forces(self, p, view, active):
-        pass                           # the loops added into the particles' own rows
 
     def release(self, scheme):
         """After the limiter: the lists (which index the ghosts' rows) and the halo go, so they do
@@ -382,7 +373,7 @@ class HaloNeighbourhood:
         to their owners.  Returns this rank's wake requests."""
         n = len(bins)
         n_ghost = self.halo.n_ghost
-        act = np.concatenate([active, np.zeros(n_ghost, dtype=bool)]).view(np.uint8)
+        act = self._padded(active, False).view(np.uint8)
         combined = np.empty(n + n_ghost, dtype=np.int16)
         wake_c = np.empty(n + n_ghost, dtype=np.int16)
         while True:

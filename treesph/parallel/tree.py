@@ -326,19 +326,17 @@ class DistributedTree:
         mine = self._pack(plan["below_idx"], local_hmax)
         packed = np.hstack([mine[name].reshape(len(plan["below_idx"]), width) for name, width in self.MOMENT_FIELDS])
         gathered = mpi.allgather(comm, packed)[plan["order"]]
-        below, column = {}, 0
-        for name, width in self.MOMENT_FIELDS:
-            values = gathered[:, column:column + width]
-            below[name] = np.ascontiguousarray(values if width > 1 else values[:, 0])
-            column += width
-        del gathered, packed, mine
+        del packed, mine
         # the top: boxes, softening and multipoles pulled from the children, in the serial order
         cells = {"key": plan["key"], "start": np.zeros(ntop + nb, dtype=np.int64),
                  "count": np.zeros(ntop + nb, dtype=np.int64),
                  "childmask": np.concatenate([plan["top_childmask"], plan["below_childmask"]])}
-        for name in ("lo", "hi", "mass", "com", "quad", "bmax", "b2", "b3", "b4", "delta", "hmax"):
-            shape = below[name].shape[1:]
-            cells[name] = np.concatenate([np.zeros((ntop,) + shape), below[name]])
+        column = 0
+        for name, width in self.MOMENT_FIELDS:
+            below = gathered[:, column:column + width] if width > 1 else gathered[:, column]
+            cells[name] = np.concatenate([np.zeros((ntop,) + below.shape[1:]), below])
+            column += width
+        del gathered, below
         given = np.concatenate([np.zeros(ntop, dtype=np.uint8), np.ones(nb, dtype=np.uint8)])
         top_tree = HashedOctTree.assemble(self.dim, self.root_lo, self.root_size, self.box3, np.zeros((0, 3)),
                                           np.zeros(0), cells, given, given)
