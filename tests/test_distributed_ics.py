@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from treesph.config import load_scene, validate_scene
-from treesph.scenes import box, homologous, kelvin_helmholtz, nbody, noh, square, vortex, zeldovich
+from treesph.scenes import box, homologous, kelvin_helmholtz, nbody, noh, square, stream, vortex, zeldovich
 from treesph.scenes.lattice import cubic, kept_rows
 
 RUNS = pathlib.Path(__file__).resolve().parents[1] / "runs"
@@ -140,15 +140,76 @@ def test_a_cached_star_is_read_by_rows(small_star_scene):
     assert np.allclose(np.sum(star_alone.mass[:, None] * star_alone.vel, axis=0), 0.0, atol=1e-14)
 
 
-@pytest.mark.parametrize("scene_file, n", [("pancake_2d.toml", 12), ("pancake_3d_triaxial.toml", 6), ("hdm_2d.toml", 10)])
+@pytest.mark.parametrize("scene_file, n", [("pancake_2d.toml", 12), ("pancake_3d_triaxial.toml", 6)])
 def test_zeldovich_shares(scene_file, n):
-    """Plane waves are built by each rank for its own rows; a random field (hdm_2d) is made whole
-    and cut.  Either way the shares make the serial set, and the unperturbed lattice underneath is
-    the cell-centred one (gas first, then the dark matter's)."""
+    """Plane waves are built by each rank for its own rows: the shares make the serial set, and
+    the unperturbed lattice underneath is the cell-centred one (gas first, then the dark
+    matter's).  (A random field is collective: tested under mpiexec below.)"""
     scene = load_scene(RUNS / scene_file, sets=[f"initial_conditions.n_per_axis={n}"])
     whole = assert_shares_make_the_whole(zeldovich, scene)
     dim = scene["scene"]["dimension"]
     assert whole.n % n ** dim == 0 and np.all(np.diff(whole.ptype) >= 0)
+
+
+def test_slab_fft_is_numpys_whole_grid_transform():
+    """On one rank the slab FFT is numpy's rfftn / irfftn of the whole grid, bit for bit (the same
+    lines in the same order), in 1D, 2D and 3D, odd and even n; a wrong slab is a ValueError."""
+    from treesph.parallel.fft import SlabFFT
+
+    for dim, n in ((1, 9), (2, 6), (2, 7), (3, 4), (3, 5)):
+        grid = np.random.default_rng(n).normal(size=(n,) * dim)
+        fft = SlabFFT(n, dim)
+        k = fft.forward(grid)
+        assert np.array_equal(k, np.fft.rfftn(grid))
+        assert np.array_equal(fft.inverse(k), np.fft.irfftn(k, s=grid.shape, axes=range(dim)))
+        # the wave numbers are numpy's, laid out as the block
+        kk = np.meshgrid(*([np.fft.fftfreq(n, 0.5)] * (dim - 1) + [np.fft.rfftfreq(n, 0.5)]), indexing="ij")
+        for a, g in enumerate(fft.wavenumbers(0.5)):
+            assert np.array_equal(np.broadcast_to(g, fft.k_shape), 2 * np.pi * kk[a])
+    with pytest.raises(ValueError, match="expected"):
+        SlabFFT(4, 3).forward(np.zeros((4, 4)))
+    with pytest.raises(ValueError, match="need n >= 2"):
+        SlabFFT(1, 3)
+
+
+def test_a_random_fields_particles_carry_its_density_and_a_share_needs_its_communicator():
+    """The density the gas particles carry is 1 + delta of the field their displacements make
+    (delta = -div Psi, read back by an independent FFT; its spectrum is tested in
+    test_cosmology); a share other than the communicator's is refused (the field is made
+    collectively)."""
+    scene = load_scene(RUNS / "hdm_2d.toml", sets=["initial_conditions.n_per_axis=64"])
+    particles, box, _ = zeldovich.build(scene)
+    gas = particles.ptype == 0
+    q = cubic([64, 64], [box[0] / 64] * 2, [0.0, 0.0])
+    psi = (particles.pos[gas, :2] - q + box[0] / 2) % box[0] - box[0] / 2
+    k = 2 * np.pi * np.fft.fftfreq(64, d=box[0] / 64)
+    kx, ky = np.meshgrid(k, k, indexing="ij")
+    delta_k = -1j * (kx * np.fft.fftn(psi[:, 0].reshape(64, 64)) + ky * np.fft.fftn(psi[:, 1].reshape(64, 64)))
+    delta = np.real(np.fft.ifftn(delta_k))
+    assert delta.std() > 0.05
+    assert np.allclose(particles.rho[gas] / particles.rho[gas].mean(), 1 + delta.ravel(), rtol=0, atol=2e-3)
+    with pytest.raises(ValueError, match="made collectively"):
+        zeldovich.build(scene, share=(0, 2))
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("ranks", [2, 3])
+def test_the_distributed_random_field_is_the_serial_one(ranks):
+    """Under mpiexec -n 2 and -n 3: the slab FFT is numpy's whole-grid transform and the Zeldovich
+    random field (2D hdm, 3D with a plane wave too) is the 1-rank build, bit for bit (each plane
+    of white noise has its own seeded stream; the normalisation sums planes in plane order)."""
+    from mpi_helpers import ROOT, json_lines, run_mpi
+
+    res = run_mpi([ROOT / "tests" / "mpi" / "random_field.py"], ranks=ranks)
+    assert res.returncode == 0, res.stdout + res.stderr
+    checks = json_lines(res.stdout)
+    assert len(checks) == 7
+    for c in checks:
+        if c["check"].startswith("fft"):
+            assert c["forward_bitwise"] and c["inverse_bitwise"], c
+        else:
+            assert c["ids"] and c["differing"] == [] and len(c["rank_counts"]) == ranks, c
+            assert min(c["rank_counts"]) > 0, c
 
 
 @pytest.mark.parametrize("sets", [["initial_conditions.n_particles=10000"], ['initial_conditions.model="triple"']])
@@ -159,3 +220,18 @@ def test_nbody_shares(sets):
     whole = assert_shares_make_the_whole(nbody, scene)
     assert np.allclose(np.sum(whole.mass[:, None] * whole.pos, axis=0), 0.0, atol=1e-15)
     assert np.allclose(np.sum(whole.mass[:, None] * whole.vel, axis=0), 0.0, atol=1e-15)
+
+
+def test_stream_shares():
+    """The cold stream: each rank makes its rows of the (parabola, time) lattice; the shares make
+    the serial stream, every particle on a parabola (orbital energy 0) about the hole, with the
+    sound speed of the whole stream's mean speed and the scene's Mach number."""
+    scene = load_scene(RUNS / "stream_2d.toml")
+    whole = assert_shares_make_the_whole(stream, scene)
+    mu = scene["gravity"]["G"] * scene["external"]["mass"]
+    energy, _ = stream.orbital_elements(whole.pos, whole.vel, mu)
+    assert np.abs(energy).max() < 1e-12 * mu / scene["initial_conditions"]["pericentre"]
+    gamma = scene["hydro"]["gamma"]
+    sound = np.sqrt(gamma * (gamma - 1.0) * whole.u)
+    mean_speed = np.linalg.norm(whole.vel[:, :2], axis=1).mean()
+    assert np.allclose(sound, mean_speed / scene["initial_conditions"]["mach"], rtol=1e-13)

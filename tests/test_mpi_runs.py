@@ -282,13 +282,21 @@ def test_more_files_than_ranks_is_refused_before_anything_runs(tmp_path):
     assert not list((tmp_path / "out").glob("*.hdf5"))
 
 
-@pytest.mark.parametrize("scene, key, n", [("sedov_3d.toml", "n_per_axis", 17), ("noh_2d.toml", "n_across", 37)])
-def test_distributed_initial_conditions_are_the_serial_ones(tmp_path, scene, key, n):
+RUN_SHORT = {"run": {"end_time": 0.01, "output_interval": 0.01}}
+COSMOLOGY_SHORT = {"cosmology": {"z_end": 900.0, "outputs": 1}}
+
+
+@pytest.mark.parametrize("scene, key, n, short", [("sedov_3d.toml", "n_per_axis", 17, RUN_SHORT),
+                                                  ("noh_2d.toml", "n_across", 37, RUN_SHORT),
+                                                  ("hdm_2d.toml", "n_per_axis", 17, COSMOLOGY_SHORT)])
+def test_distributed_initial_conditions_are_the_serial_ones(tmp_path, scene, key, n, short):
     """A generator that builds each rank's share itself (Sedov's lattice; Noh's lattice cut to a
-    disc) gives 2 ranks exactly the particles of 1 rank: the t = 0 snapshots hold the same
-    positions, velocities, masses, energies and IDs, bit for bit."""
-    sets = [f"initial_conditions.{key}={n}", "run.end_time=0.01", "run.output_interval=0.01"]   # unequal shares
-    serial(scene, tmp_path / "one", initial_conditions={key: n}, run={"end_time": 0.01, "output_interval": 0.01})
+    disc; a Zeldovich random field, by the distributed FFT) gives 2 ranks exactly the particles of
+    1 rank: the t = 0 snapshots hold the same positions, velocities, masses, energies and IDs, bit
+    for bit."""
+    sets = [f"initial_conditions.{key}={n}"] + [f"{section}.{k}={v}" for section, table in short.items()
+                                                 for k, v in table.items()]        # n odd: unequal shares
+    serial(scene, tmp_path / "one", initial_conditions={key: n}, **{k: dict(v) for k, v in short.items()})
     parallel(scene, tmp_path / "two", sets)
     a = by_id(load(tmp_path / "one" / "snapshot_0000.hdf5"))
     b = by_id(load(tmp_path / "two" / "snapshot_0000.hdf5"))

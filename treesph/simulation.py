@@ -129,8 +129,10 @@ class Simulation:
         if hasattr(generator, "prepare"):
             generator.prepare(scene, comm)      # one-off work the build needs (a relaxed star), collective
         if getattr(generator, "DISTRIBUTED", False):
-            # each rank builds only its own share (the first tree build moves them to their domains)
-            particles, periods, info = generator.build(scene, share=(comm.rank, comm.size))
+            # each rank builds only its own share (the first tree build moves them to their domains);
+            # a collective build (a random field's distributed FFT) is handed the communicator
+            extra = {"comm": comm} if getattr(generator, "BUILD_TAKES_COMM", False) else {}
+            particles, periods, info = generator.build(scene, share=(comm.rank, comm.size), **extra)
         else:
             particles, periods, info = generator.build(scene)
             particles = comm.share(particles)

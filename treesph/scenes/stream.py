@@ -21,6 +21,7 @@ real flow shocks (the nozzle), so its exact solution is not adiabatic.
 import numpy as np
 
 from treesph.particles import ParticleSet
+from treesph.scenes.lattice import share as lattice_share
 from treesph.schema import Field, SceneError
 
 PARAMETERS = {
@@ -113,27 +114,46 @@ def particle_count(scene):
     return ic["n_across"] * _layout(ic, scene["gravity"]["G"] * scene["external"]["mass"])[3]
 
 
-def build(scene):
+#: the generator builds a rank's share itself (build(scene, share=(rank, size))): each particle is a
+#: function of its row of the (parabola, time) lattice
+DISTRIBUTED = True
+
+
+def _rows(q, t0, dt, along, rows):
+    """(time after pericentre, pericentre) of the lattice rows `rows` (parabola-major order):
+    alternate parabolas shifted by half a time step (the shear of the infall turns that into a
+    small offset in space: the rows are nearly aligned)."""
+    across, k = np.divmod(rows, along)
+    times = t0 + ((k - 0.5 * (along - 1)) + 0.5 * (across % 2)) * dt
+    return times, q[across]
+
+
+def build(scene, share=(0, 1)):
+    """Rows [N rank / size, N (rank + 1) / size) of the stream for share = (rank, size): the
+    shares of any rank count together are the serial stream, bit for bit."""
     ic = scene["initial_conditions"]
     mu = scene["gravity"]["G"] * scene["external"]["mass"]
     q, t0, dt, along, spacing = _layout(ic, mu)
-    # a lattice in (pericentre, time), alternate parabolas shifted by half a time step (the shear
-    # of the infall turns that into a small offset in space: the rows are nearly aligned)
-    k = np.arange(along) - 0.5 * (along - 1)
-    times = t0 + (k[None, :] + 0.5 * (np.arange(len(q))[:, None] % 2)) * dt
-    pericentres = np.broadcast_to(q[:, None], times.shape)
-    pos, vel = parabolic_state(times.ravel(), pericentres.ravel(), mu)
-    n = len(pos)
+    total = len(q) * along
+    start, stop = lattice_share(total, *share)
+    pos, vel = parabolic_state(*_rows(q, t0, dt, along, np.arange(start, stop)), mu)
+    # the sound speed from the whole stream's mean speed, summed parabola by parabola in a fixed
+    # order (every rank the same number, without holding the stream)
+    speed = 0.0
+    for i in range(len(q)):
+        _, row_vel = parabolic_state(*_rows(q, t0, dt, along, np.arange(i * along, (i + 1) * along)), mu)
+        speed += float(np.linalg.norm(row_vel, axis=1).sum())
+    sound = speed / total / ic["mach"]
     mass = ic["density"] * spacing ** 2             # one lattice cell at the mean density
     gamma = scene["hydro"]["gamma"]
-    sound = float(np.linalg.norm(vel, axis=1).mean()) / ic["mach"]
-    p = ParticleSet(n, 2)
+    p = ParticleSet(stop - start, 2)
     p.pos[:, :2] = pos
     p.vel[:, :2] = vel
     p.mass[:] = mass
     p.rho[:] = ic["density"]
     p.u[:] = sound ** 2 / (gamma * (gamma - 1.0))
     p.h[:] = scene["hydro"]["eta"] * spacing
+    p.ids[:] = np.arange(start, stop)
     info = {"pericentre_passage": -t0, "mu": mu}
     return p, np.full(2, np.inf), info
 

@@ -19,7 +19,7 @@ from treesph.schema import Field, SceneError
 from treesph.exact.zeldovich import PlaneWaves
 from treesph.integrate.cosmology import CodeUnits, CosmologicalTimeline, growth_factor, make_background
 from treesph.particles import DARK_MATTER, GAS, ParticleSet
-from treesph.scenes.lattice import cubic_rows, rows_of
+from treesph.scenes.lattice import cubic_rows
 from treesph.scenes.lattice import share as lattice_share
 
 #: a comoving field: cosmology.enabled scenes take it
@@ -58,27 +58,55 @@ def check(scene):
         raise SceneError("initial_conditions = 'zeldovich': the gas is adiabatic, hydro.eos = 'ideal'")
 
 
-def _random_displacement(n, dim, box, slope, delta_rms, seed, shift):
-    """Psi (N, d) at lattice points (i + 0.5 + shift) * spacing with rms(div Psi) = delta_rms."""
-    rng = np.random.default_rng(seed)
-    shape = (n,) * dim
-    white = rng.normal(size=shape)
-    wk = np.fft.rfftn(white)
-    spacing = box / n
-    ks = [2 * np.pi * np.fft.fftfreq(n, d=spacing) for _ in range(dim - 1)]
-    ks.append(2 * np.pi * np.fft.rfftfreq(n, d=spacing))
-    grids = np.meshgrid(*ks, indexing="ij")
-    k2 = sum(g * g for g in grids)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        amp = np.where(k2 > 0, k2 ** (0.25 * slope), 0.0)   # sqrt(P) = k^(n/2)
-        delta_k = wk * amp
+def white_noise(fft, seed):
+    """Unit Gaussian noise on the rank's planes of the grid: plane i drawn from the i-th stream
+    spawned from `seed`, so a plane's numbers do not depend on which rank draws them."""
+    n, dim = fft.n, fft.dim
+    noise = np.empty(fft.real_shape)
+    for k, plane in enumerate(range(*fft.planes)):
+        noise[k] = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(plane,))).normal(
+            size=(n,) * (dim - 1))
+    return noise
+
+
+class RandomField:
+    """A Gaussian random field with P(k) ~ k^slope on the n^d lattice of a periodic box, made by
+    a distributed FFT (`treesph.parallel.fft.SlabFFT`, collective): each rank holds the field on
+    its planes of the lattice's first axis, the same numbers on any rank count.  The density
+    contrast delta(k) = k^(slope / 2) W(k) of white noise W; the displacement Psi(k) = i k / k^2
+    delta(k) (Zeldovich 1970: delta = -div Psi), scaled so that rms(delta) = delta_rms on the
+    gas lattice."""
+
+    def __init__(self, n, dim, box_length, slope, delta_rms, seed, comm=None):
+        from treesph.parallel.fft import SlabFFT
+
+        self.fft = SlabFFT(n, dim, comm)
+        self.spacing = box_length / n
+        self.k = self.fft.wavenumbers(self.spacing)
+        self.k2 = sum(g * g for g in self.k)
+        with np.errstate(divide="ignore"):
+            amplitude = np.where(self.k2 > 0, self.k2 ** (0.25 * slope), 0.0)     # sqrt(P) = k^(n/2)
+        self.delta_k = self.fft.forward(white_noise(self.fft, seed)) * amplitude
+        # the normalisation from the field on the gas lattice, its planes summed in a fixed order
+        delta = self.fft.inverse(self.delta_k * self._phase(0.0))
+        count = float(n ** dim)
+        mean = float(np.sum(self.fft.plane_sums(delta))) / count
+        std = np.sqrt(float(np.sum(self.fft.plane_sums((delta - mean) ** 2))) / count)
+        self.scale = delta_rms / std if std > 0 else 0.0
+
+    def _phase(self, shift):
         # the lattice points sit at (i + 0.5 + shift) spacing: a phase per mode
-        phase = np.exp(1j * sum(g * (0.5 + shift) * spacing for g in grids))
-        psi = [np.fft.irfftn(np.where(k2 > 0, 1j * g / k2, 0.0) * delta_k * phase, s=shape, axes=tuple(range(dim)))
-               for g in grids]
-    delta = np.fft.irfftn(delta_k * phase, s=shape, axes=tuple(range(dim)))
-    scale = delta_rms / delta.std() if delta.std() > 0 else 0.0
-    return np.stack([p.ravel() for p in psi], axis=1) * scale, delta.ravel() * scale
+        return np.exp(1j * sum(g * (0.5 + shift) * self.spacing for g in self.k))
+
+    def on_lattice(self, shift):
+        """(Psi (N_rank, d), delta (N_rank,)) at the rank's lattice points (i + 0.5 + shift)
+        spacing, in the lattice's C order."""
+        delta_k = self.delta_k * self._phase(shift)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            psi = [self.fft.inverse(np.where(self.k2 > 0, 1j * g / self.k2, 0.0) * delta_k).ravel()
+                   for g in self.k]
+        delta = self.fft.inverse(delta_k).ravel()
+        return np.stack(psi, axis=1) * self.scale, delta * self.scale
 
 
 def particle_count(scene):
@@ -87,15 +115,21 @@ def particle_count(scene):
 
 
 #: the generator builds a rank's share itself (build(scene, share=(rank, size))): plane waves are a
-#: function of each lattice point, so a rank makes its own rows; a random field needs the whole
-#: grid's FFT and is made whole on every rank and cut (a distributed FFT is not written yet)
+#: function of each lattice point, so a rank makes its own rows; a random field is made by a
+#: distributed FFT (collective: build gets the run's communicator, BUILD_TAKES_COMM), each rank
+#: holding the planes of the lattices' first axis it transforms
 DISTRIBUTED = True
+BUILD_TAKES_COMM = True
 
 
-def build(scene, share=(0, 1)):
-    """Rows [N rank / size, N (rank + 1) / size) of the particles (the gas lattice, then the dark
-    matter's) for share = (rank, size): the shares of any rank count together are the serial set,
-    bit for bit."""
+def build(scene, share=(0, 1), comm=None):
+    """The rank's particles for share = (rank, size): rows [N rank / size, N (rank + 1) / size) of
+    the particles (the gas lattice, then the dark matter's) for plane waves; for a random field
+    (collective over comm, whose rank and size `share` must be) the rows of the rank's planes
+    [n rank / size, n (rank + 1) / size) of the first axis, of each lattice.  Either way the
+    shares of any rank count together are the serial set, bit for bit, IDs included."""
+    from treesph.parallel.comm import communicator
+
     ic = scene["initial_conditions"]
     cosmo = scene["cosmology"]
     dim = scene["scene"]["dimension"]
@@ -119,13 +153,24 @@ def build(scene, share=(0, 1)):
         species.append((DARK_MATTER, 1.0 - fb, 0.5 if ic["dark_matter_lattice"] == "interleaved" else 0.0))
     per_species = n ** dim
     total = per_species * len(species)
-    random_field = ic["delta_rms"] > 0
-    # a random field is made on the whole grid (its FFT), then cut to the share below
-    start, stop = (0, total) if random_field else lattice_share(total, *share)
-    blocks = []
+    field = None
+    if ic["delta_rms"] > 0:
+        comm = communicator(comm)
+        if tuple(share) != (comm.rank, comm.size):
+            raise ValueError(f"zeldovich.build: a random field is made collectively: share = {tuple(share)} must "
+                             f"be the communicator's (rank, size) = ({comm.rank}, {comm.size})")
+        field = RandomField(n, dim, L, ic["spectrum_slope"], ic["delta_rms"], ic["seed"], comm)
+        growth_rate = float(growth_factor(background, a0)[1][0])     # f = dln D / dln a
+        plane = per_species // n
+        rows = [(k * per_species + field.fft.planes[0] * plane, k * per_species + field.fft.planes[1] * plane)
+                for k in range(len(species))]
+    else:
+        start, stop = lattice_share(total, *share)
+        rows = [(max(start, k * per_species), min(stop, (k + 1) * per_species)) for k in range(len(species))]
+    blocks, ids = [], []
     for k, (ptype, fraction, shift) in enumerate(species):
         spacing = L / n
-        first, last = max(start - k * per_species, 0), min(stop - k * per_species, per_species)
+        first, last = rows[k][0] - k * per_species, rows[k][1] - k * per_species
         if last <= first:
             continue
         q = cubic_rows([n] * dim, [spacing] * dim, [shift * spacing] * dim, first, last)
@@ -136,11 +181,10 @@ def build(scene, share=(0, 1)):
             x += pancake.displacement(q, a0)
             p += pancake.momenta(q, a0, hubble)
             overdensity = pancake.overdensity(q, a0)
-        if ic["delta_rms"] > 0:
-            psi, delta = _random_displacement(n, dim, L, ic["spectrum_slope"], ic["delta_rms"], ic["seed"], shift)
-            f = float(growth_factor(background, a0)[1][0])
+        if field is not None:
+            psi, delta = field.on_lattice(shift)
             x += psi
-            p += a0 * a0 * hubble * f * psi
+            p += a0 * a0 * hubble * growth_rate * psi
             overdensity = overdensity * (1.0 + delta)
         block = ParticleSet(len(q), dim)
         block.ptype[:] = ptype
@@ -153,14 +197,13 @@ def build(scene, share=(0, 1)):
             block.u[:] = units.internal_energy(ic["temperature"] * overdensity ** (2.0 / 3.0), gamma,
                                            scene["hydro"]["mean_molecular_weight"])
         blocks.append(block)
+        ids.append(np.arange(rows[k][0], rows[k][1]))
     if blocks:
         particles = ParticleSet.from_fields({name: np.concatenate([getattr(b, name) for b in blocks])
                                              for name in blocks[0].fields()}, dim)
+        particles.ids[:] = np.concatenate(ids)
     else:                                  # a share of no rows (more ranks than particles)
         particles = ParticleSet(0, dim)
-    particles.ids[:] = np.arange(start, start + particles.n)
-    if random_field:
-        particles = rows_of(particles, share)
     info = {"pancake": pancake, "a_start": a0, "temperature": ic["temperature"], "rho_bar": rho_bar,
             "hubble0": units.H0}
     return particles, box, info
