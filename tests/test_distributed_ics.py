@@ -192,21 +192,70 @@ def test_a_random_fields_particles_carry_its_density_and_a_share_needs_its_commu
         zeldovich.build(scene, share=(0, 2))
 
 
+def test_the_sort_by_key_on_one_rank_and_its_bad_input():
+    """One rank: sorted_share is numpy's lexsort by (key, index), cut to `count`; bad keys or
+    lengths are ValueErrors."""
+    from treesph.parallel.sort import sorted_share
+
+    rng = np.random.default_rng(2)
+    keys = rng.integers(0, 4, 200) * 0.5
+    index = rng.permutation(1000)[:200]
+    order = np.lexsort((index, keys))
+    k, i, payload, total = sorted_share(keys, index, np.arange(200), count=150)
+    assert total == 150 and np.array_equal(i, index[order[:150]]) and np.array_equal(payload, order[:150])
+    for bad in (dict(keys=-keys), dict(keys=keys * np.nan), dict(index=index[:10]), dict(count=201)):
+        args = dict(keys=keys, index=index, payload=np.arange(200))
+        args.update(bad)
+        with pytest.raises(ValueError, match="sorted_share"):
+            sorted_share(args["keys"], args["index"], args["payload"], count=args.get("count"))
+
+
+def test_a_stretch_mapped_ball_is_ranked_by_radius():
+    """The ball's points (random, lattice) come ordered by radius, the k-th moved to the radius
+    enclosing (k + 1/2) / n of the profile's mass; the random ball is uniform (its radii's cube
+    is uniform on [0, r_max^3]: Kolmogorov-Smirnov against scipy); a share without its
+    communicator is refused."""
+    from scipy import stats
+
+    from treesph.scenes.ball import stretched_ball_share, unit_ball_share
+
+    points, first, total = unit_ball_share(4000, "random", 3)
+    r = np.linalg.norm(points, axis=1)
+    assert total == 4000 and first == 0 and np.all(np.diff(r) >= 0) and r[-1] < 1.0
+    assert stats.kstest((r / r[-1]) ** 3, "uniform").pvalue > 1e-3
+    assert abs(points.mean(axis=0)).max() < 0.03                    # isotropic: no offset
+    for start in ("random", "lattice"):
+        pos, radius, _, n = stretched_ball_share(1000, start, 1, lambda f: np.sqrt(f))
+        assert np.allclose(radius ** 2, (np.arange(n) + 0.5) / n, rtol=1e-13)
+        moved = np.linalg.norm(pos, axis=1)
+        # (a lattice point at the centre stays there: it has no direction)
+        assert np.allclose(moved[moved > 0], radius[moved > 0], rtol=1e-13) and np.count_nonzero(moved == 0) <= 1
+    with pytest.raises(ValueError, match="collectively"):
+        unit_ball_share(100, "random", 1, share=(1, 2))
+
+
 @pytest.mark.mpi
 @pytest.mark.parametrize("ranks", [2, 3])
-def test_the_distributed_random_field_is_the_serial_one(ranks):
-    """Under mpiexec -n 2 and -n 3: the slab FFT is numpy's whole-grid transform and the Zeldovich
-    random field (2D hdm, 3D with a plane wave too) is the 1-rank build, bit for bit (each plane
-    of white noise has its own seeded stream; the normalisation sums planes in plane order)."""
+def test_the_collective_builds_are_the_serial_ones(ranks):
+    """Under mpiexec -n 2 and -n 3, bit for bit against one rank: the slab FFT (numpy's
+    whole-grid transform), the Zeldovich random field (2D hdm, 3D with a plane wave too: each
+    plane of white noise has its own seeded stream, the normalisation sums planes in plane
+    order), the sort by key (against lexsort, ties, a cut), the ball from a glass, random draws
+    and a lattice, and the stretch-mapped star and Evrard sphere."""
     from mpi_helpers import ROOT, json_lines, run_mpi
 
-    res = run_mpi([ROOT / "tests" / "mpi" / "random_field.py"], ranks=ranks)
+    res = run_mpi([ROOT / "tests" / "mpi" / "collective_builds.py"], ranks=ranks)
     assert res.returncode == 0, res.stdout + res.stderr
     checks = json_lines(res.stdout)
-    assert len(checks) == 7
+    assert len(checks) == 16
     for c in checks:
-        if c["check"].startswith("fft"):
+        kind = c["check"].split()[0]
+        if kind == "fft":
             assert c["forward_bitwise"] and c["inverse_bitwise"], c
+        elif kind == "sort":
+            assert c["order"] and c["payload"] and c["blocks"] and c["total"], c
+        elif kind == "ball":
+            assert c["bitwise"] and c["firsts"], c
         else:
             assert c["ids"] and c["differing"] == [] and len(c["rank_counts"]) == ranks, c
             assert min(c["rank_counts"]) > 0, c

@@ -8,6 +8,7 @@ from scipy.spatial import cKDTree
 from treesph import Simulation
 from treesph.hydro.kernel_table import DEFAULT_ETA
 from treesph.scenes import glass
+from treesph.scenes.ball import unit_ball_share
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -48,17 +49,22 @@ def test_the_glass_has_no_close_pairs_and_flat_density(made):
 def test_tiles_join_without_seams_and_the_ball_is_exact(made):
     _, unit, _ = made
     # periodic tiling is exact: across tile faces the closest pair is the glass's own
-    tiled = glass.tile(unit, 4096.0 * 8, [0.0] * 3, [1.0] * 3)        # 2 x 2 x 2 tiles of edge 1/2
+    tiled = glass.tiled_rows(unit, [2, 2, 2], 0.5, [0.0] * 3, 0, 8 * 4096)        # 2 x 2 x 2 tiles of edge 1/2
     assert len(tiled) == 8 * 4096
     inside = np.all((tiled > 0.05) & (tiled < 0.95), axis=1)
     assert nearest(tiled)[inside].min() > 0.5 / 32
-    ball = glass.ball(unit, 3000, seed=4)
-    r = np.linalg.norm(ball, axis=1)
-    assert len(ball) == 3000 and np.all(np.diff(r) >= 0.0)
+    points, first, total = unit_ball_share(3000, "glass", 4, unit)
+    r = np.linalg.norm(points, axis=1)
+    assert len(points) == total == 3000 and first == 0 and np.all(np.diff(r) >= 0.0)
     # the n innermost points of a glass at the density that puts n in the unit sphere: the
-    # outermost sits at r = 1 to within a spacing
+    # outermost sits at r = 1 to within a spacing, and no point of the tiling left out is nearer
     assert abs(r[-1] - 1.0) < (4 * np.pi / 3 / 3000) ** (1 / 3)
-    assert not np.array_equal(ball, glass.ball(unit, 3000, seed=5))   # the seed moves the tiling
+    edge = (4096 / (3000 / (4 * np.pi / 3))) ** (1 / 3)
+    offset = np.random.default_rng(4).uniform(0.0, 1.0, 3) * edge
+    every = glass.tiled_rows(unit, [6, 6, 6], edge, offset - 3 * edge, 0, 216 * 4096)
+    r_every = np.sort(np.linalg.norm(every, axis=1))
+    assert np.allclose(np.sort(r), r_every[:3000], rtol=1e-12, atol=0)
+    assert not np.array_equal(points, unit_ball_share(3000, "glass", 5, unit)[0])   # the seed moves the tiling
 
 
 def test_a_star_from_the_glass_starts_near_its_profile(made, cache, tmp_path):

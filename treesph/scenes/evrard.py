@@ -18,7 +18,7 @@ from treesph.exact.evrard import evrard_density
 from treesph.schema import Field, SceneError
 from treesph.scenes import glass
 from treesph.scenes.lattice import gas
-from treesph.scenes.star import stretch_map, unit_sphere
+from treesph.scenes.ball import stretched_ball_share
 
 PARAMETERS = {
     "mass": Field("float", 1.0, above=0.0, doc="M"),
@@ -67,16 +67,21 @@ def prepare(scene, comm):
         _glass_path(scene, True, comm)
 
 
-def build(scene):
+#: the generator builds a rank's share itself: the sphere's points are ranked by radius
+#: collectively (`treesph.scenes.ball`: build gets the run's communicator, BUILD_TAKES_COMM)
+DISTRIBUTED = True
+BUILD_TAKES_COMM = True
+
+
+def build(scene, share=(0, 1), comm=None):
     ic = scene["initial_conditions"]
     mass, radius, G = ic["mass"], ic["radius"], scene["gravity"]["G"]
-    path = _glass_path(scene, False) if ic["arrangement"] == "glass" else None
-    start = "glass" if path is not None else ic["arrangement"]
-    pos, r = stretch_map(unit_sphere(ic["n_particles"], start, ic["seed"], path),
-                         lambda fraction: radius * np.sqrt(fraction))
-    n = len(pos)
+    unit = glass.load_glass(_glass_path(scene, False)) if ic["arrangement"] == "glass" else None
+    pos, r, first, total = stretched_ball_share(ic["n_particles"], ic["arrangement"], ic["seed"],
+                                                lambda fraction: radius * np.sqrt(fraction), unit, share, comm)
     u = ic["thermal_energy"] * G * mass / radius
-    particles = gas(pos, mass / n, evrard_density(r, mass, radius), u, 3, scene["hydro"]["eta"])
+    particles = gas(pos, mass / total, evrard_density(r, mass, radius), u, 3, scene["hydro"]["eta"])
+    particles.ids[:] = np.arange(first, first + particles.n)       # the radial ranks
     # the free-fall time of the edge (pi / 2) sqrt(R^3 / 2 G M)
     info = {"free_fall_time": 0.5 * np.pi * np.sqrt(radius ** 3 / (2.0 * G * mass)),
             "binding_energy": 2.0 * G * mass ** 2 / (3.0 * radius)}

@@ -10,8 +10,8 @@ large-scale noise is suppressed (White 1996 made glasses by evolving random poin
 reversed; here SPH pressure does that job).  Made here from a cubic lattice displaced by up to
 half a spacing (uniform), an isothermal gas (c = 1) with constant alpha = 1 viscosity and velocities damped on 0.3
 box sound-crossing times, for `GLASS_TIME` crossings; tiled periodically (exact, the box is
-periodic) to fill any region at any number density: a star's ball (`ball`), or the boxes of the
-lattice scenes' `arrangement = "glass"` (`tiled_rows`, a rank's share tile by tile).
+periodic) to fill any region at any number density: a star's ball (`treesph.scenes.ball`), or the
+boxes of the lattice scenes' `arrangement = "glass"` (`tiled_rows`, a rank's share tile by tile).
 """
 import numpy as np
 
@@ -121,28 +121,3 @@ def tiled_region(unit_glass, counts, edge, origin, lo, hi):
     points = ((unit_glass[None, :, :] + corners[:, None, :]) * edge + origin).reshape(-1, dim)
     inside = np.all((points >= lo) & (points <= hi), axis=1)
     return points[inside]
-
-
-def tile(unit_glass, number_density, lo, hi, offset=(0.0, 0.0, 0.0)):
-    """Copies of the unit glass scaled to `number_density` covering the box [lo, hi] (3,) (and
-    a little beyond, to whole tiles), the tiling shifted by `offset` in tile edges."""
-    edge = (len(unit_glass) / number_density) ** (1.0 / 3.0)
-    lo = np.asarray(lo, dtype=np.float64)
-    hi = np.asarray(hi, dtype=np.float64)
-    shift = np.asarray(offset, dtype=np.float64) * edge
-    first = np.floor((lo - shift) / edge).astype(int)
-    last = np.ceil((hi - shift) / edge).astype(int)
-    corners = np.stack(np.meshgrid(*[np.arange(first[a], last[a]) for a in range(3)], indexing="ij"),
-                       axis=-1).reshape(-1, 3)
-    points = (unit_glass[None, :, :] + corners[:, None, :]) * edge + shift
-    return points.reshape(-1, 3)
-
-
-def ball(unit_glass, n, seed):
-    """The n points of the tiled glass nearest the origin, at the number density that puts about n
-    of them in the unit sphere (the tiling's origin is drawn from `seed`)."""
-    offset = np.random.default_rng(seed).uniform(0.0, 1.0, 3)
-    points = tile(unit_glass, n / (4.0 * np.pi / 3.0), [-1.1] * 3, [1.1] * 3, offset)
-    r2 = np.einsum("ij,ij->i", points, points)
-    nearest = np.argpartition(r2, n - 1)[:n]
-    return np.ascontiguousarray(points[nearest[np.argsort(r2[nearest], kind="stable")]])

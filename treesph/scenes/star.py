@@ -2,7 +2,7 @@
 
 Equal-mass particles: the innermost points of a tiled SPH glass (default;
 `treesph/scenes/glass.py`), uniform random points or the cubic lattice points inside the unit
-sphere, each moved
+sphere (ranked by radius over all ranks: `treesph/scenes/ball.py`), each moved
 radially so the mass fraction it enclosed in the uniform sphere, (r0/R)^3, is
 the polytrope's enclosed mass fraction at its new radius (Herant 1994's
 stretch map); internal energy from the polytrope's pressure, u = K rho^(1/n) /
@@ -26,8 +26,9 @@ from treesph.schema import Field, SceneError
 from treesph.exact.lane_emden import Polytrope
 from treesph.particles import GAS, ParticleSet
 from treesph.scenes import glass
+from treesph.scenes.ball import stretched_ball_share
 from treesph.scenes.cache import cache_path, cached_run, settings_problem
-from treesph.scenes.lattice import cubic, gas, rows_of, share as lattice_share
+from treesph.scenes.lattice import gas, share as lattice_share
 
 PARAMETERS = {
     "polytropic_index": Field("float", 1.5, minimum=0.0, maximum=4.9,
@@ -110,41 +111,6 @@ def check(scene):
         raise SceneError("initial_conditions.relaxed = true starts from an already relaxed star: set "
                          "relaxation.enabled = false (or relaxed = false to relax this run)")
     resolve_softening(scene, ic["polytropic_index"], ic["mass"], ic["radius"], ic["n_particles"])
-
-
-def unit_sphere(n, start, seed, glass_path=None):
-    """Points inside the unit sphere: n uniform random ones, the n innermost points of the tiled
-    glass at `glass_path` (the n-th sits at r ~ 1), or the ~n cubic lattice points."""
-    if start == "glass":
-        return glass.ball(glass.load_glass(glass_path), n, seed)
-    if start == "random":
-        rng = np.random.default_rng(seed)
-        points = np.empty((0, 3))
-        while len(points) < n:
-            trial = rng.uniform(-1.0, 1.0, size=(2 * n, 3))
-            points = np.concatenate([points, trial[np.einsum("ij,ij->i", trial, trial) < 1.0]])
-        return np.ascontiguousarray(points[:n])
-    # lattice spacing for ~n points in the unit sphere: (4 pi / 3) / dx^3 = n
-    dx = (4.0 * np.pi / 3.0 / n) ** (1.0 / 3.0)
-    m = int(np.ceil(2.0 / dx)) + 2
-    pos = cubic([m] * 3, [dx] * 3, [-0.5 * m * dx] * 3)
-    return pos[np.linalg.norm(pos, axis=1) < 1.0]
-
-
-def stretch_map(pos, radius_of_mass):
-    """Move points of the unit sphere radially so that the fraction of them a point enclosed
-    becomes the profile's enclosed mass fraction at its new radius, `radius_of_mass(fraction)`
-    (Herant 1994).  The fraction is rank-based, (k + 1/2) / n for the k-th nearest the centre, so
-    the outermost point sits just inside the surface.  Returns (positions, radii)."""
-    r0 = np.linalg.norm(pos, axis=1)
-    n = len(pos)
-    order = np.argsort(r0, kind="stable")
-    fraction = np.empty(n)
-    fraction[order] = (np.arange(n) + 0.5) / n
-    r = radius_of_mass(fraction)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        pos = np.where(r0[:, None] > 0, pos * (r / r0)[:, None], 0.0)
-    return pos, r
 
 
 def relaxation_scene(scene, index, mass, radius, n_particles, relax_time, stop_ratio, seed=1, method="damping",
@@ -254,11 +220,13 @@ def prepare(scene, comm):
 
 
 #: the generator builds a rank's share itself (build(scene, share=(rank, size))): a relaxed star is
-#: read by rows from its cache; an unrelaxed one (a relaxation's own start) is built whole and cut
+#: read by rows from its cache; an unrelaxed one (a relaxation's own start) is ranked by radius
+#: collectively (`treesph.scenes.ball`: build gets the run's communicator, BUILD_TAKES_COMM)
 DISTRIBUTED = True
+BUILD_TAKES_COMM = True
 
 
-def build(scene, share=(0, 1)):
+def build(scene, share=(0, 1), comm=None):
     ic = scene["initial_conditions"]
     star = Polytrope(ic["polytropic_index"], ic["mass"], ic["radius"], scene["gravity"]["G"])
     info = {"polytrope": star, "dynamical_time": star.dynamical_time, "central_density": star.rho_c}
@@ -269,16 +237,17 @@ def build(scene, share=(0, 1)):
                                                 ic["relax_timestep"], claim=False, start=ic["relax_start"],
                                                 entropy=ic["relax_entropy"]))
         return load_relaxed(info["relaxed_star"], share), np.full(3, np.inf), info
-    glass_path = None
+    unit = None
     if ic["start"] == "glass":
-        glass_path = glass.glass_file(scene["hydro"], glass.glass_side(ic["n_particles"]), ic["star_cache"],
-                                      claim=False)
-    pos, r = stretch_map(unit_sphere(ic["n_particles"], ic["start"], ic["seed"], glass_path), star.radius_of_mass)
-    n = len(pos)
+        unit = glass.load_glass(glass.glass_file(scene["hydro"], glass.glass_side(ic["n_particles"]),
+                                                 ic["star_cache"], claim=False))
+    pos, r, first, total = stretched_ball_share(ic["n_particles"], ic["start"], ic["seed"], star.radius_of_mass,
+                                                unit, share, comm)
     rho = star.density(r)
     u = star.internal_energy(rho, scene["hydro"]["gamma"])
-    particles = gas(pos, star.mass / n, rho, u, 3, scene["hydro"]["eta"])
-    return rows_of(particles, share), np.full(3, np.inf), info
+    particles = gas(pos, star.mass / total, rho, u, 3, scene["hydro"]["eta"])
+    particles.ids[:] = np.arange(first, first + particles.n)       # the radial ranks
+    return particles, np.full(3, np.inf), info
 
 
 def central_density(pos, mass, rho, fraction=0.05):
