@@ -23,7 +23,6 @@ import math
 import astropy.units as u
 import numpy as np
 from astropy import constants as const
-from astropy import cosmology as acosmo
 
 PROTON_MASS_G = float(const.m_p.to(u.g).value)
 BOLTZMANN_ERG_K = float(const.k_B.to(u.erg / u.K).value)
@@ -73,6 +72,9 @@ H0_CODE = GADGET_UNITS.H0
 
 def make_background(section):
     """An astropy FLRW model from the scene's [cosmology] section."""
+    # imported here: astropy.cosmology (and the scipy it loads) takes ~2.5 s, paid only by comoving runs
+    from astropy import cosmology as acosmo
+
     model = section["model"]
     h = section["hubble"]
     om, ol = section["omega_matter"], section["omega_lambda"]
