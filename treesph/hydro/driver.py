@@ -317,7 +317,7 @@ class HaloNeighbourhood:
 
         dtree = self.trees.distributed
         self.view = None
-        self.halo = Halo(self.comm.raw, self.trees.hot, dtree.groups, list_radius, active)
+        self.halo = Halo(self.comm.raw, self.trees.hot, dtree.active_groups(active), list_radius, active)
         n, n_ghost = p.n, self.halo.n_ghost
         total = n + n_ghost
         inputs = DENSITY_INPUTS + tuple(scheme.density_fields)

@@ -16,16 +16,40 @@ from treesph.parallel import mpi
 from treesph.tree.neighbors import particles_near_boxes
 
 
+def group_rows(start, count):
+    """The rows of the groups (start, count), concatenated, and each group's offset in them."""
+    offsets = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
+    rows = np.arange(int(np.sum(count)), dtype=np.int64) + np.repeat(start - offsets, count)
+    return rows, offsets
+
+
+def group_boxes(pos3, start, count):
+    """Tight boxes (lo, hi), (g, 3) each, of the groups (start, count) of rows of pos3: computed over
+    those groups' rows only (min and max are exact, so the same numbers as over the whole array)."""
+    if not len(start):
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    if start[0] == 0 and start[-1] + count[-1] == len(pos3) and np.array_equal(start[1:], start[:-1] + count[:-1]):
+        # every group, back to back: one pass over the rows as they are
+        return np.minimum.reduceat(pos3, start, axis=0), np.maximum.reduceat(pos3, start, axis=0)
+    rows, offsets = group_rows(start, count)
+    sub = pos3[rows]
+    return np.minimum.reduceat(sub, offsets, axis=0), np.maximum.reduceat(sub, offsets, axis=0)
+
+
 class Halo:
     def __init__(self, comm, hot, groups, radius, active):
-        """hot: this rank's tree (its particles in key order); groups: (start, count, lo, hi);
-        radius: (n,) search radius of every local particle; active: (n,) bool."""
+        """hot: this rank's tree (its particles in key order); groups: (start, count, lo, hi), every
+        group holding an active particle among them (others are skipped); radius: (n,) search
+        radius of every local particle; active: (n,) bool.  The work is that of the given groups'
+        rows, not of the rank's particle count."""
         self.comm = comm
         n = len(radius)
         gstart, gcount, glo, ghi = groups
         if len(gstart) and n:
-            has_active = np.add.reduceat(active.astype(np.int64), gstart) > 0
-            reach = np.maximum.reduceat(np.where(active, radius, 0.0), gstart)
+            rows, offsets = group_rows(gstart, gcount)
+            live = active[rows]
+            has_active = np.add.reduceat(live.astype(np.int64), offsets) > 0
+            reach = np.maximum.reduceat(np.where(live, radius[rows], 0.0), offsets)
         else:
             has_active = np.zeros(0, dtype=bool)
             reach = np.zeros(0)

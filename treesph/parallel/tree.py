@@ -20,6 +20,7 @@ import numpy as np
 from treesph import validate
 from treesph.parallel import mpi
 from treesph.parallel.decomposition import Domains, TopTree, cell_key_range, key_levels
+from treesph.parallel.halos import group_boxes
 from treesph.tree.api import (DEFAULT_GRAVITY_GROUP, DEFAULT_LEAF_SIZE, DEFAULT_NEIGHBOR_GROUP,
                               SPLINE_SUPPORT_PER_EPS, root_box_from_extent)
 from treesph.tree.hot import HashedOctTree
@@ -165,11 +166,11 @@ class DistributedTree:
         """The particles drifted (same order, same ranks): new positions for groups and essential trees."""
         self.pos3 = pos3
         self.pos = pos3[:, :self.dim]
-        self._groups()
 
     # -- groups --------------------------------------------------------------------------
     def _groups(self):
-        """This rank's groups: particle ranges and tight boxes, as the serial tree has them."""
+        """This rank's groups' particle ranges, as the serial tree has them (their boxes follow the
+        positions: `active_groups`)."""
         g0, g1 = self.group_range
         lo_key = self.top.group_lo_key[g0:g1]
         hi_key = self.top.group_hi_key[g0:g1]
@@ -178,12 +179,24 @@ class DistributedTree:
         count = end - start
         if np.any(count != self.top.group_count[g0:g1]):
             raise AssertionError("a group is split across ranks; the decomposition is broken")
-        box_lo = np.zeros((len(start), 3))
-        box_hi = np.zeros((len(start), 3))
-        if len(start):
-            box_lo = np.minimum.reduceat(self.pos3, start, axis=0)
-            box_hi = np.maximum.reduceat(self.pos3, start, axis=0)
-        self.groups = (start.astype(np.int64), count.astype(np.int64), box_lo, box_hi)
+        self.group_start, self.group_count = start.astype(np.int64), count.astype(np.int64)
+
+    @property
+    def groups(self):
+        """(start, count, lo, hi) of every group of this rank, boxes at the current positions."""
+        return self.active_groups(None)
+
+    def active_groups(self, active):
+        """(start, count, lo, hi) of the groups holding a particle of `active` ((n,) bool; None:
+        every group), their tight boxes at the current positions.  Costs what those groups hold,
+        not the rank's particle count (individual time steps: a step's few active groups)."""
+        start, count = self.group_start, self.group_count
+        if active is not None and len(start):
+            rows = np.flatnonzero(active)
+            live = np.unique(np.searchsorted(start, rows, side="right") - 1)
+            start, count = start[live], count[live]
+        lo, hi = group_boxes(self.pos3, start, count)
+        return start, count, lo, hi
 
     # -- gravity -------------------------------------------------------------------------
     def gravity(self, theta=0.5, softening=0.0, *, criterion="bh", tolerance=None, relative=True,
@@ -220,10 +233,7 @@ class DistributedTree:
         self.hot.build_moments()
         local_hmax = cell_support_max(self.hot, support) if self.n else np.zeros(self.hot.n_cells)
         base, own_mask = self._assemble_base(support, local_hmax)
-        gstart, gcount, glo, ghi = self.groups
-        if active is not None and len(gstart):
-            live = np.add.reduceat(np.asarray(active, dtype=np.int64), gstart) > 0
-            gstart, gcount, glo, ghi = gstart[live], gcount[live], glo[live], ghi[live]
+        gstart, gcount, glo, ghi = self.active_groups(active)
         hs, gtol = group_parameters(support if self.n else np.zeros(1), ref, tol, gstart, gcount)
         del ref      # the groups' tolerances carry the reference acceleration from here on
         # locally essential trees: everyone walks everyone else's groups over its own cells
