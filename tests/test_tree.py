@@ -143,3 +143,29 @@ def test_a_run_tree_shares_the_particle_arrays(tmp_path):
                                 run={"output_dir": str(tmp_path)})
     sim.step()
     assert sim.tree.hot.pos is sim.particles.pos and sim.tree.hot.mass is sim.particles.mass
+
+
+@pytest.mark.parametrize("dim, n, group_size", [(3, 30000, 64), (3, 5000, 16), (2, 20000, 32), (1, 3000, 16), (3, 40, 64)])
+def test_the_global_top_forms_the_serial_trees_groups(dim, n, group_size):
+    """The domain decomposition's groups (TopTree, from counts of key ranges alone) are the ones
+    the serial tree forms (HashedOctTree.groups): the same particle ranges, a clustered and a
+    uniform population, every dimension; and their work is the particles' summed.  (A group size
+    below the leaf size, 12, is not one the runs use: the serial tree cannot split its leaves.)"""
+    from mpi4py import MPI
+
+    from treesph.parallel.decomposition import TopTree
+    from treesph.tree.api import DEFAULT_LEAF_SIZE
+    from treesph.tree.hot import HashedOctTree
+
+    rng = np.random.default_rng(n + dim)
+    pos = np.zeros((n, 3))
+    pos[:, :dim] = np.concatenate([rng.normal(0.5, 0.04, (n // 2, dim)), rng.uniform(0, 1, (n - n // 2, dim))]).clip(0, 0.999)
+    tree = HashedOctTree(pos, np.ones(n), dim, np.zeros(3), np.ones(3), np.zeros(3), DEFAULT_LEAF_SIZE)
+    start, count, _, _ = tree.groups(group_size)
+    keys = tree.keys.copy()
+    work = rng.uniform(0.5, 2.0, n)
+    top = TopTree(MPI.COMM_SELF, keys, work, dim, group_size)
+    assert np.array_equal(top.group_count, count)
+    assert np.array_equal(np.searchsorted(keys, top.group_lo_key, side="left"), start)
+    assert np.array_equal(np.searchsorted(keys, top.group_hi_key, side="right"), start + count)
+    assert np.allclose(top.group_work, np.add.reduceat(work, start), rtol=1e-12)

@@ -61,6 +61,7 @@ class TopTree:
         level = 0
         if self.n_total <= group_size:
             frontier = frontier[:0]
+            self._root_work = float(comm.allreduce(float(cum[-1])))     # the one group's (the root's)
         while frontier.size:
             ck = (frontier[:, None] << np.uint64(dim)) | np.arange(nch, dtype=np.uint64)[None, :]
             shift = np.uint64(dim * (bits - level - 1))
@@ -97,41 +98,45 @@ class TopTree:
         self._groups()
 
     def _groups(self):
-        """The serial tree's groups (tree.hot.groups), from the global counts."""
+        """The serial tree's groups (tree.hot.groups), from the global counts: walking the top cells
+        depth first, each non-empty child that is not a top cell joins the group of the sibling
+        before it if that sibling started or joined one, no top cell lies between them, and the
+        group stays within group_size; otherwise it starts a group.  Done for all top cells at
+        once, octant by octant (a group never spans two parents), then the groups in key order."""
         dim, gs = self.dim, self.group_size
         nch = 1 << dim
-        index = {int(k): i for i, k in enumerate(self.top_keys)}
-        first, last, count, work = [], [], [], []
         if self.top_keys.size == 0:
             # everything is one group: the root
-            first, last, count, work = [1], [1], [self.n_total], [0.0]
+            first, last = np.array([1], dtype=np.uint64), np.array([1], dtype=np.uint64)
+            self.group_count = np.array([self.n_total], dtype=np.int64)
+            self.group_work = np.array([self._root_work])
         else:
-            def visit(i):
-                run = False
-                for o in range(nch):
-                    c = int(self.child_counts[i, o])
-                    if c == 0:
-                        continue
-                    key = int(self.child_keys[i, o])
-                    if key in index:
-                        run = False
-                        visit(index[key])
-                    elif run and count[-1] + c <= gs:
-                        last[-1] = key
-                        count[-1] += c
-                        work[-1] += float(self.child_work[i, o])
-                    else:
-                        first.append(key)
-                        last.append(key)
-                        count.append(c)
-                        work.append(float(self.child_work[i, o]))
-                        run = True
-
-            visit(0)
-        self.group_first = np.array(first, dtype=np.uint64)
-        self.group_last = np.array(last, dtype=np.uint64)
-        self.group_count = np.array(count, dtype=np.int64)
-        self.group_work = np.array(work, dtype=np.float64)
+            counts, child_keys = self.child_counts, self.child_keys
+            is_top = np.isin(child_keys, self.top_keys) & (counts > 0)
+            leaf = (counts > 0) & ~is_top
+            starts = np.zeros(counts.shape, dtype=bool)
+            run = np.zeros(len(counts), dtype=bool)             # the previous sibling is in a group
+            size = np.zeros(len(counts), dtype=np.int64)        # and that group's count so far
+            for o in range(nch):
+                c = counts[:, o]
+                joins = leaf[:, o] & run & (size + c <= gs)
+                starts[:, o] = leaf[:, o] & ~joins
+                size = np.where(joins, size + c, np.where(starts[:, o], c, size))
+                run = np.where(is_top[:, o], False, run | leaf[:, o])
+            # the leaves in key order (a depth-first walk visits them so); a group's members follow
+            # one another in that order, its first one starting it
+            keys, member_counts = child_keys[leaf], counts[leaf]
+            member_work, member_starts = self.child_work[leaf], starts[leaf]
+            order = np.argsort(cell_key_range(keys, dim)[0], kind="stable")
+            keys, member_counts = keys[order], member_counts[order]
+            member_work, member_starts = member_work[order], member_starts[order]
+            heads = np.flatnonzero(member_starts)
+            tails = np.concatenate([heads[1:], [len(keys)]]) - 1
+            first, last = keys[heads], keys[tails]
+            self.group_count = np.add.reduceat(member_counts, heads).astype(np.int64)
+            self.group_work = np.add.reduceat(member_work, heads).astype(np.float64)
+        self.group_first = first
+        self.group_last = last
         lo, _ = cell_key_range(self.group_first, dim)
         _, hi = cell_key_range(self.group_last, dim)
         self.group_lo_key = lo
