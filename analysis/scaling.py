@@ -146,39 +146,71 @@ INDIVIDUAL = (("Sedov 3D, 48^3, hydro only", "runs/sedov_3d.toml", ["initial_con
 INDIVIDUAL_LARGE = (("Sedov 3D, 100^3, hydro only", "runs/sedov_3d.toml", ["initial_conditions.n_per_axis=100"]),)
 
 
-def whole_run(ranks, scene, sets, out):
-    """Wall time of one whole run (the process, start to end) and its printed steps and updates."""
+def _command(ranks, scene, sets, out):
+    launch = [sys.executable] if ranks == 1 else ["mpiexec", "-n", str(ranks), sys.executable]
+    return launch + ["-m", "treesph", "run", scene, "--out", out, "--overwrite"] + [a for k in sets for a in ("--set", k)]
+
+
+def _summary(stdout):
     import re
 
-    launch = [sys.executable] if ranks == 1 else ["mpiexec", "-n", str(ranks), sys.executable]
-    cmd = launch + ["-m", "treesph", "run", scene, "--out", out, "--overwrite"] + [a for k in sets for a in ("--set", k)]
-    t0 = time.perf_counter()
-    done = subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, text=True).stdout
-    wall = time.perf_counter() - t0
-    line = [x for x in done.splitlines() if x.startswith("done:")][-1]
+    line = [x for x in stdout.splitlines() if x.startswith("done:")][-1]
     steps, updates = re.search(r"(\d+) steps, (\d+) particle updates", line).groups()
-    return {"wall": wall, "steps": int(steps), "updates": int(updates)}
+    return int(steps), int(updates)
+
+
+def whole_run(ranks, scene, sets, out):
+    """Wall time of one whole run (the process, start to end) and its printed steps and updates."""
+    t0 = time.perf_counter()
+    done = subprocess.run(_command(ranks, scene, sets, out), cwd=ROOT, check=True, capture_output=True, text=True).stdout
+    wall = time.perf_counter() - t0
+    steps, updates = _summary(done)
+    return {"wall": wall, "steps": steps, "updates": updates}
+
+
+def serial_pair(scene, sets, out):
+    """Mean wall time of two serial runs of the same scene started together, one per core: what
+    each core delivers while the other is busy too (shared memory bandwidth and cache, the host's
+    own load), the ceiling a 2-rank run of the same work can reach."""
+    t0 = time.perf_counter()
+    logs = [tempfile.TemporaryFile(mode="w+") for _ in range(2)]
+    procs = [subprocess.Popen(_command(1, scene, sets, f"{out}_{k}"), cwd=ROOT, stdout=logs[k],
+                              stderr=subprocess.STDOUT, text=True) for k in range(2)]
+    walls = [None, None]
+    while None in walls:                   # each process's own wall, whichever ends first
+        for k, proc in enumerate(procs):
+            if walls[k] is None and proc.poll() is not None:
+                walls[k] = time.perf_counter() - t0
+                if proc.returncode:
+                    logs[k].seek(0)
+                    raise subprocess.CalledProcessError(proc.returncode, proc.args, logs[k].read())
+        time.sleep(0.02)
+    return 0.5 * (walls[0] + walls[1])
 
 
 def individual(repeats, out, large=False):
-    """Whole runs with individual time steps, serial and on 2 ranks alternately, `repeats` times
-    each (the large case once): the median walls and the efficiency T1 / (2 T2)."""
+    """Whole runs with individual time steps -- serial, on 2 ranks, and two serial runs at once --
+    in turn, `repeats` times each (the large case once): the median walls, the efficiency
+    T1 / (2 T2), the machine's ceiling T1 / T1(two at once) and the efficiency against it."""
     rows = []
     for label, scene, sets in INDIVIDUAL + (INDIVIDUAL_LARGE if large else ()):
         runs = 1 if (label, scene, sets) in INDIVIDUAL_LARGE else repeats
-        walls = {1: [], 2: []}
+        walls = {1: [], 2: [], "pair": []}
         info = {}
         for _ in range(runs):
             for ranks in (1, 2):
                 r = whole_run(ranks, scene, sets, os.path.join(tempfile.gettempdir(), f"treesph_scaling_{ranks}"))
                 walls[ranks].append(r["wall"])
                 info[ranks] = r
-        t1, t2 = (float(sorted(walls[k])[len(walls[k]) // 2]) for k in (1, 2))
+            walls["pair"].append(serial_pair(scene, sets, os.path.join(tempfile.gettempdir(), "treesph_scaling_pair")))
+        t1, t2, tp = (float(sorted(walls[k])[len(walls[k]) // 2]) for k in (1, 2, "pair"))
         rows.append({"case": label, "steps": info[1]["steps"], "updates": info[1]["updates"],
                      "active": info[1]["updates"] / info[1]["steps"], "serial": t1, "two": t2,
-                     "efficiency": t1 / (2.0 * t2), "repeats": runs})
+                     "efficiency": t1 / (2.0 * t2), "pair": tp, "ceiling": t1 / tp, "loaded": tp / (2.0 * t2),
+                     "repeats": runs})
         print(f"{label}: {info[1]['steps']} steps, {info[1]['updates']} updates; serial {t1:.1f} s, 2 ranks "
-              f"{t2:.1f} s (medians of {runs}): efficiency {t1 / (2 * t2):.0%}", flush=True)
+              f"{t2:.1f} s, two serial at once {tp:.1f} s (medians of {runs}): efficiency {t1 / (2 * t2):.0%}, "
+              f"ceiling {t1 / tp:.0%}, against the ceiling {tp / (2 * t2):.0%}", flush=True)
     return rows
 
 
@@ -279,12 +311,20 @@ def individual_docs(rows):
 
     write_page("scaling", "MPI scaling", INTRO, {"Individual time steps": (
         "Whole runs as users run them (individual block steps, each `treesph run` process timed from start to "
-        "end, output included), serial and on 2 ranks in alternation on this machine, medians; efficiency = "
-        "T(1) / (2 T(2)).  Particles active per step = updates / steps.\n\n"
+        "end, output included), serial, on 2 ranks, and two serial runs of the same scene started together, in "
+        "turn on this machine, medians.  Efficiency = T(1) / (2 T(2)), the target's measure.  The two serial "
+        "runs at once show what a core of this machine delivers while the other one is busy as well (the "
+        "memory bandwidth and cache they share, the host's own load): ceiling = T(1) / T(two at once) is the "
+        "best efficiency a 2-rank run of the same work could reach here, and T(two at once) / (2 T(2)) is the "
+        "efficiency against that ceiling -- what the parallel code itself loses (halo exchanges, waiting in "
+        "collectives for the slower rank, the distributed tree).  Particles active per step = updates / "
+        "steps.\n\n"
         + markdown(rows, [("case", "case"), ("steps", "steps"), ("updates", "particle updates"),
                           ("active", "active per step"), ("serial", "serial [s]"), ("two", "2 ranks [s]"),
-                          ("efficiency", "efficiency"), ("repeats", "runs each")],
-                   {"active": ".0f", "serial": ".1f", "two": ".1f", "efficiency": ".0%"}))})
+                          ("pair", "two serial at once [s]"), ("efficiency", "efficiency"),
+                          ("ceiling", "ceiling"), ("loaded", "against the ceiling"), ("repeats", "runs each")],
+                   {"active": ".0f", "serial": ".1f", "two": ".1f", "pair": ".1f", "efficiency": ".0%",
+                    "ceiling": ".0%", "loaded": ".0%"}))})
 
 
 def main():
