@@ -169,3 +169,17 @@ def test_the_global_top_forms_the_serial_trees_groups(dim, n, group_size):
     assert np.array_equal(np.searchsorted(keys, top.group_lo_key, side="left"), start)
     assert np.array_equal(np.searchsorted(keys, top.group_hi_key, side="right"), start + count)
     assert np.allclose(top.group_work, np.add.reduceat(work, start), rtol=1e-12)
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_key_levels_are_the_place_holder_bits_position(dim):
+    """A cell key at level L is a place-holder bit 1 << (d L) above d L path bits: key_levels
+    recovers L for random keys at every level, the root (key 1) at level 0."""
+    from treesph.parallel.decomposition import key_levels
+
+    rng = np.random.default_rng(dim)
+    level = rng.integers(0, 63 // dim + 1, 50000)
+    bit = np.left_shift(np.uint64(1), (level * dim).astype(np.uint64))
+    keys = bit | (rng.integers(0, 2 ** 63, 50000, dtype=np.uint64) & (bit - np.uint64(1)))
+    assert np.array_equal(key_levels(keys, dim), level)
+    assert key_levels(np.array([1], dtype=np.uint64), dim)[0] == 0
