@@ -251,3 +251,19 @@ def test_shock_tube_shares_make_the_whole_tube(scene_file):
         shares = [shocktube.build(scene, share=(r, size))[0] for r in range(size)]
         for name in ("pos", "vel", "u", "ids", "mass", "h", "rho"):
             assert np.array_equal(getattr(whole, name), np.concatenate([getattr(s, name) for s in shares])), name
+
+
+def test_time_step_criteria_in_blocks_are_the_whole_sets(tmp_path, monkeypatch):
+    """A large active set's time steps are worked out in blocks (bounded temporaries): the same
+    steps, bit for bit, as one pass over the set, with gravity's and the hydro's criteria."""
+    from treesph.integrate import timestep
+
+    sim = Simulation.from_scene(RUNS / "sedov_gravity_3d.toml", quiet=True, run={"output_dir": str(tmp_path)},
+                                initial_conditions={"n_per_axis": 12})
+    sim.initialise()
+    active = np.ones(sim.particles.n, dtype=bool)
+    active[::7] = False
+    whole = sim.criteria(sim.state, active)
+    monkeypatch.setattr(timestep, "BLOCK", 100)
+    assert np.array_equal(sim.criteria(sim.state, active), whole)
+    assert whole.shape == (np.count_nonzero(active),) and np.all(whole > 0) and np.isfinite(whole).all()

@@ -22,6 +22,10 @@ from treesph.particles import GAS
 from treesph.tree.api import SPLINE_SUPPORT_PER_EPS
 
 
+#: particles per block of a large active set (as the kicks')
+BLOCK = 65536
+
+
 class TimestepCriteria:
     def __init__(self, scene, components, stepper, periods, dim, hydro):
         self.factor = scene["integrator"]["acceleration_factor"]
@@ -38,10 +42,29 @@ class TimestepCriteria:
         self.max_dln_a = scene["cosmology"]["max_dln_a"]
 
     def __call__(self, state, active):
-        """(n_active,) longest steps in the time variable."""
+        """(n_active,) longest steps in the time variable.  A large active set (global steps, a
+        synchronisation) is taken in blocks of BLOCK particles, so the criteria's temporaries stay
+        a few MB instead of ~70 bytes per particle of the set."""
         p = state.particles
         tau = float(self.stepper.tau(self.stepper.time_ticks))
         a = float(self.timeline.a(tau))
+        spacing = self.box_side
+        if np.isfinite(spacing):
+            spacing /= state.comm.allreduce(p.n) ** (1.0 / self.dim)      # (collective: once, not per block)
+        rows = np.flatnonzero(active)
+        if rows.size <= BLOCK:
+            return self._steps(state, active, tau, a, spacing)
+        out = np.empty(rows.size)
+        mask = np.zeros(p.n, dtype=bool)
+        for start in range(0, rows.size, BLOCK):
+            block = rows[start:start + BLOCK]
+            mask[block] = True
+            out[start:start + BLOCK] = self._steps(state, mask, tau, a, spacing)
+            mask[block] = False
+        return out
+
+    def _steps(self, state, active, tau, a, spacing):
+        p = state.particles
         n_active = int(active.sum())
         dt = np.full(n_active, np.inf)
         for component in self.components:
@@ -51,9 +74,6 @@ class TimestepCriteria:
         amag = np.linalg.norm(p.acc[active], axis=1) / a
         if self.stepper.split_gravity:
             amag = amag + np.linalg.norm(p.acc_grav[active], axis=1) / (a * a)
-        spacing = self.box_side
-        if np.isfinite(spacing):
-            spacing /= state.comm.allreduce(p.n) ** (1.0 / self.dim)
         soft = self.softening_support
         fallback = soft if soft > 0 else (0.05 * spacing if np.isfinite(spacing) else 0.0)
         length = np.where(gas, p.h[active] if self.hydro else fallback, fallback) * a
