@@ -322,6 +322,14 @@ class DistributedTree:
                 "own": np.concatenate([own_below, np.ones(local.size, dtype=bool)])}
         if ntop:
             plan["key_range"] = cell_key_range(top_keys, self.dim)
+        # what the merge with the essential cells reads of the base at every evaluation: the base's
+        # keys in merge order's terms (first full-depth key, level), and its other ranks' cells
+        # (the only ones a received cell can replace: the others' below-top placeholders)
+        all_keys = np.concatenate([keys, hot.cell_key[local]])
+        plan["first_key"], _ = cell_key_range(all_keys, self.dim)
+        plan["level"] = key_levels(all_keys, self.dim)
+        plan["placeholders"] = np.flatnonzero(~plan["own"][:ntop + nb]) if ntop + nb else np.zeros(0, dtype=np.int64)
+        plan["placeholders"] = plan["placeholders"][plan["placeholders"] >= ntop]
         self._plan = plan
         return plan
 
@@ -445,13 +453,19 @@ class DistributedTree:
         incoming = {k: cells[k] for k in CELL_FIELDS}
         incoming["start"] = pstart.astype(np.int64)
         incoming["closed"] = cells["closed"]
-        # a received cell replaces the closed placeholder of the same key in the base
-        keep = ~np.isin(base["key"], incoming["key"])
-        # the root first and every parent before its children: sort by (first key, level)
-        keys = np.concatenate([base["key"][keep], incoming["key"]])
-        lo, _ = cell_key_range(keys, self.dim)
-        order = np.lexsort((key_levels(keys, self.dim), lo))
-        del keys, lo
+        # a received cell replaces the closed placeholder of the same key in the base (another
+        # rank's cell below the top: the only base cells another rank sends)
+        plan = self._plan
+        keep = np.ones(len(base["key"]), dtype=bool)
+        slots = plan["placeholders"]
+        keep[slots[np.isin(base["key"][slots], incoming["key"])]] = False
+        # the root first and every parent before its children: sort by (first key, level), the
+        # base's own worked out once per tree build
+        first_key, _ = cell_key_range(incoming["key"], self.dim)
+        lo = np.concatenate([plan["first_key"][keep], first_key])
+        level = np.concatenate([plan["level"][keep], key_levels(incoming["key"], self.dim)])
+        order = np.lexsort((level, lo))
+        del lo, level, first_key
         # field by field, each base field freed once merged: the cells are held once, not three times
         merged = {}
         for k in list(CELL_FIELDS) + ["start", "closed"]:
