@@ -177,14 +177,22 @@ def serial_pair(scene, sets, out):
     procs = [subprocess.Popen(_command(1, scene, sets, f"{out}_{k}"), cwd=ROOT, stdout=logs[k],
                               stderr=subprocess.STDOUT, text=True) for k in range(2)]
     walls = [None, None]
-    while None in walls:                   # each process's own wall, whichever ends first
-        for k, proc in enumerate(procs):
-            if walls[k] is None and proc.poll() is not None:
-                walls[k] = time.perf_counter() - t0
-                if proc.returncode:
-                    logs[k].seek(0)
-                    raise subprocess.CalledProcessError(proc.returncode, proc.args, logs[k].read())
-        time.sleep(0.02)
+    try:
+        while None in walls:                   # each process's own wall, whichever ends first
+            for k, proc in enumerate(procs):
+                if walls[k] is None and proc.poll() is not None:
+                    walls[k] = time.perf_counter() - t0
+                    if proc.returncode:
+                        logs[k].seek(0)
+                        raise subprocess.CalledProcessError(proc.returncode, proc.args, logs[k].read())
+            time.sleep(0.02)
+    finally:
+        for proc in procs:                     # a failed run does not leave the other one running
+            if proc.poll() is None:
+                proc.terminate()
+                proc.wait()
+        for log in logs:
+            log.close()
     return 0.5 * (walls[0] + walls[1])
 
 

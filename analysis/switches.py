@@ -10,7 +10,8 @@ the Price (2008) conductivity switch; and, for the contact tests, alpha = 1 with
 alpha_u = 1.  Errors:
   sod1d   runs/sod_1d.toml: L1(rho) on |x - 1| < 0.5, the contact's pressure blip max |P - P*|,
           and where alpha sits (undisturbed gas, the shock)
-  gresho  runs/gresho_2d.toml to t = 1: L1(v_phi) on r < 0.4 against the steady profile
+  gresho  runs/gresho_2d.toml to t = 1, on its lattice and on the glass arrangement: L1(v_phi) on
+          r < 0.4 against the steady profile
   sod3d   runs/sod_3d.toml (gamma = 1.4), on its lattices and on the glass arrangement: L1(rho)
           on |x - 1| < 0.4
   sedov   runs/sedov_3d.toml to t = 0.05: shock radius against the similarity solution
@@ -99,7 +100,8 @@ def sod1d(name, settings, n, tmp):
 
 
 def gresho(name, settings, n, tmp):
-    sim, wall = timed("gresho_2d.toml", tmp, {**settings, "initial_conditions": {"n_per_axis": n},
+    ic = arranged(name, "gresho_2d.toml", {"n_per_axis": n})
+    sim, wall = timed("gresho_2d.toml", tmp, {**settings, "initial_conditions": ic,
                                               "run": {"end_time": 1.0, "output_interval": 1.0}})
     p = sim.particles
     d = p.pos[:, :2] - 0.5
@@ -181,9 +183,10 @@ TESTS = {
               "`runs/sod_1d.toml` (γ = 1.4, t = 0.2), resolution = particles per unit length on the left; "
               "blip = max |P − P*| at the contact (1.1 < x < 1.28; P* = 0.30313); α where no wave has been "
               "(0.42 < x < 0.58) and at the shock (1.25 < x < 1.45)."),
-    "gresho": (gresho, (32, 64, 128), (32, 64), SCHEMES, "L1(v_φ)",
-               "`runs/gresho_2d.toml` (P₀ = 5, Wendland C4) to t = 1 (0.8 turns of the ring), resolution = "
-               "particles across the unit box; L1(v_φ) over r < 0.4 against the steady profile."),
+    "gresho": (gresho, (32, 64, 128), (32, 64), ON_GLASS, "L1(v_φ)",
+               "`runs/gresho_2d.toml` (P₀ = 5, Wendland C4) to t = 1 (0.8 turns of the ring) on its lattice and "
+               "(rows marked glass) on tiles of a cached 2D glass, resolution = particles across the unit box; "
+               "L1(v_φ) over r < 0.4 against the steady profile."),
     "sod3d": (sod3d, (48, 96), (48,), ON_GLASS, "L1(ρ)",
               "`runs/sod_3d.toml` (γ = 1.4, t = 0.2) on its lattices and (rows marked glass) with "
               "`initial_conditions.arrangement = \"glass\"`, resolution = left-state particles per unit "

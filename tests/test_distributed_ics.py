@@ -240,14 +240,15 @@ def test_the_collective_builds_are_the_serial_ones(ranks):
     """Under mpiexec -n 2 and -n 3, bit for bit against one rank: the slab FFT (numpy's
     whole-grid transform), the Zeldovich random field (2D hdm, 3D with a plane wave too: each
     plane of white noise has its own seeded stream, the normalisation sums planes in plane
-    order), the sort by key (against lexsort, ties, a cut), the ball from a glass, random draws
-    and a lattice, and the stretch-mapped star and Evrard sphere."""
+    order; a grid of 2 planes on 3 ranks, where one rank has none), the sort by key (against
+    lexsort, ties, a cut), the ball from a glass, random draws and a lattice, and the
+    stretch-mapped star and Evrard sphere."""
     from mpi_helpers import ROOT, json_lines, run_mpi
 
     res = run_mpi([ROOT / "tests" / "mpi" / "collective_builds.py"], ranks=ranks)
     assert res.returncode == 0, res.stdout + res.stderr
     checks = json_lines(res.stdout)
-    assert len(checks) == 16
+    assert len(checks) == 17
     for c in checks:
         kind = c["check"].split()[0]
         if kind == "fft":
@@ -258,7 +259,11 @@ def test_the_collective_builds_are_the_serial_ones(ranks):
             assert c["bitwise"] and c["firsts"], c
         else:
             assert c["ids"] and c["differing"] == [] and len(c["rank_counts"]) == ranks, c
-            assert min(c["rank_counts"]) > 0, c
+            if "n_per_axis=2" in c["check"]:
+                # 2 planes on `ranks` ranks: the ranks without one hold nothing but took part
+                assert sorted(c["rank_counts"])[-2:] == [4, 4] and sum(c["rank_counts"]) == 8, c
+            else:
+                assert min(c["rank_counts"]) > 0, c
 
 
 @pytest.mark.parametrize("sets", [["initial_conditions.n_particles=10000"], ['initial_conditions.model="triple"']])

@@ -208,6 +208,36 @@ def test_a_glass_sedov_box_is_flat_and_carries_the_blast_exactly(cache, tmp_path
     assert np.mean(sim.particles.rho) == pytest.approx(1.0, rel=0.01)
 
 
+def test_a_glass_gresho_box_is_flat_and_in_its_share(cache, tmp_path):
+    """The Gresho vortex on tiles of a 2D glass: the shares make the whole tiled glass, the SPH
+    density is flat and the velocities are the exact profile at the glass points."""
+    from treesph.config import SceneError, load_scene
+    from treesph.scenes import vortex
+
+    sets = ["initial_conditions.n_per_axis=32", "initial_conditions.arrangement=glass",
+            f"initial_conditions.glass_cache={cache}"]
+    scene = load_scene(ROOT / "runs" / "gresho_2d.toml", sets=sets)
+    vortex.prepare(scene, None)
+    whole, _, _ = vortex.build(scene)
+    assert whole.n == 32 ** 2 and np.array_equal(whole.ids, np.arange(whole.n))
+    side = glass.tile_side(32, scene["hydro"])
+    unit = glass.load_glass(glass.glass_file(scene["hydro"], side, cache, claim=False, dim=2), 2)
+    assert np.array_equal(whole.pos[:, :2], glass.tiled_rows(unit, [32 // side] * 2, side / 32, [0.0, 0.0], 0, 32 ** 2))
+    shares = [vortex.build(scene, share=(rank, 3))[0] for rank in range(3)]
+    assert np.array_equal(np.vstack([s.pos for s in shares]), whole.pos)
+    d = whole.pos[:, :2] - 0.5
+    r = np.hypot(d[:, 0], d[:, 1])
+    v_exact, _ = vortex.profile(r, scene["initial_conditions"]["background_pressure"])
+    assert np.allclose(np.hypot(whole.vel[:, 0], whole.vel[:, 1]), v_exact, rtol=1e-12, atol=1e-15)
+    sim = Simulation.from_scene(ROOT / "runs" / "gresho_2d.toml", quiet=True, run={"output_dir": str(tmp_path)},
+                                sets=sets)
+    sim.initialise()
+    assert np.std(sim.particles.rho) / np.mean(sim.particles.rho) < 0.01
+    assert np.mean(sim.particles.rho) == pytest.approx(1.0, rel=0.01)
+    with pytest.raises(SceneError, match="n_per_axis = 34 has no divisor"):
+        load_scene(ROOT / "runs" / "gresho_2d.toml", sets=sets[1:] + ["initial_conditions.n_per_axis=34"])
+
+
 @pytest.mark.parametrize("sets,message", [
     (["initial_conditions.n_per_axis=34"], r"n_per_axis = 34 has no divisor between 6"),
     (["physics.boundary=open"], r"arrangement = 'glass' needs scene.dimension = 2 or 3 and physics.boundary"),

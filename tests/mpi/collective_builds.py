@@ -73,6 +73,8 @@ for start in ("glass", "random", "lattice"):
 
 FIELDS = ("pos", "vel", "mass", "rho", "u", "h", "ptype")
 BUILDS = ((zeldovich, "hdm_2d.toml", ["initial_conditions.n_per_axis=17"]),
+          # more ranks than planes (under -n 3): a rank without planes still takes part in the transforms
+          (zeldovich, "hdm_2d.toml", ["initial_conditions.n_per_axis=2"]),
           (zeldovich, "pancake_3d.toml", ["initial_conditions.n_per_axis=9", "initial_conditions.delta_rms=0.05"]),
           (star, "star_relax.toml", ["initial_conditions.n_particles=700", "initial_conditions.start=random"]),
           (star, "star_relax.toml", ["initial_conditions.n_particles=700", "initial_conditions.start=lattice"]),

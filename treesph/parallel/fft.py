@@ -5,8 +5,9 @@ transforms the lines; this module only moves the data, so that every line is tra
 by one rank: the forward transform does the last axes on each rank's planes (numpy's rfftn of the
 slab), hands each rank a range of the second axis in one alltoallv (the transpose), and does the
 first axis there; the inverse runs the same steps backwards.  numpy's rfftn and irfftn of a whole
-grid go through the axes in exactly this order, one line at a time, so the result is the whole
-grid's transform bit for bit, on any number of ranks.
+grid go through the axes in exactly this order, one line at a time (numpy 2's implementation,
+which the MPI tests check), so the result is the whole grid's transform bit for bit, on any
+number of ranks.
 
 In k-space a rank holds every k_x, its own range of the second axis's wave numbers and, in 3D,
 all of the last axis's n // 2 + 1 (the rfft's half).  A 1D line has no second axis to split: its
@@ -89,7 +90,8 @@ class SlabFFT:
     def plane_sums(self, real):
         """The sums of the grid's planes (n,), each plane summed alone and the ranks' gathered in
         plane order: a reduction whose rounding does not depend on the rank count."""
-        return self.comm.allgather_array(np.asarray(real).reshape(len(real), -1).sum(axis=1))
+        real = np.asarray(real)
+        return self.comm.allgather_array(real.reshape(real.shape[0], int(np.prod(real.shape[1:]))).sum(axis=1))
 
     # -- the transposes --------------------------------------------------------------------
     def _exchange(self, pieces, shapes):

@@ -33,7 +33,8 @@ def _bisect(comm, count_at_most, targets, upper):
 
 
 def sorted_share(keys, index, payload, comm=None, count=None):
-    """(keys, index, payload rows, total) of the rank's block of the global order by (key, index).
+    """(keys, index, payload rows, count) of the rank's block of the global order by (key, index),
+    count the length of the kept order (every row's, or `count`).
 
     keys: float64 >= 0 (finite); index: int64 >= 0, unique over all ranks (ties of the key go by
     index); payload: an array of the same length (rows move with their keys); count: keep only
@@ -42,11 +43,14 @@ def sorted_share(keys, index, payload, comm=None, count=None):
     keys = np.ascontiguousarray(keys, dtype=np.float64)
     index = np.ascontiguousarray(index, dtype=np.int64)
     payload = np.ascontiguousarray(payload)
+    problem = None
     if not (len(keys) == len(index) == len(payload)):
-        raise ValueError(f"sorted_share: keys, index and payload have {len(keys)}, {len(index)} and "
-                         f"{len(payload)} rows")
-    if len(keys) and (not np.all(np.isfinite(keys)) or keys.min() < 0 or index.min() < 0):
-        raise ValueError("sorted_share: keys must be finite and >= 0, indices >= 0")
+        problem = (f"sorted_share: keys, index and payload have {len(keys)}, {len(index)} and {len(payload)} "
+                   "rows")
+    elif len(keys) and (not np.all(np.isfinite(keys)) or keys.min() < 0 or index.min() < 0):
+        problem = "sorted_share: keys must be finite and >= 0, indices >= 0"
+    comm.raise_if_any(problem, ValueError)            # every rank stops, none waits in a collective
+    keys = keys + 0.0                                 # -0.0 (bits 1 << 63) becomes +0.0
     order = np.lexsort((index, keys))
     keys, index, payload = keys[order], index[order], payload[order]
     bits = keys.view(np.int64)                      # monotonic in the key for keys >= 0

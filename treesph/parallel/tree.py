@@ -192,9 +192,9 @@ class DistributedTree:
         not the rank's particle count (individual time steps: a step's few active groups)."""
         start, count = self.group_start, self.group_count
         if active is not None and len(start):
-            rows = np.flatnonzero(active)
-            live = np.unique(np.searchsorted(start, rows, side="right") - 1)
-            start, count = start[live], count[live]
+            hit = np.zeros(len(start), dtype=bool)
+            hit[np.searchsorted(start, np.flatnonzero(active), side="right") - 1] = True
+            start, count = start[hit], count[hit]
         lo, hi = group_boxes(self.pos3, start, count)
         return start, count, lo, hi
 

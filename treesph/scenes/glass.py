@@ -30,6 +30,30 @@ def glass_side(n_particles):
     return 16 if n_particles <= 20000 else 32
 
 
+#: the most particles per edge of a glass tile filling a periodic box (a lattice scene's `arrangement = "glass"`)
+TILE_LARGEST = 16
+
+
+def tile_side(n_per_axis, hydro):
+    """Particles per edge of the glass tile that fills a periodic box of n_per_axis particles per
+    edge with whole tiles: the largest divisor of n_per_axis in [the kernel's minimum, 16], or None."""
+    sides = [s for s in range(minimum_side(hydro), TILE_LARGEST + 1) if n_per_axis % s == 0]
+    return max(sides) if sides else None
+
+
+def tile_side_problem(scene, n_per_axis, key="n_per_axis"):
+    """Why a periodic box of n_per_axis per edge cannot be tiled with glass (a message), or None."""
+    if scene["scene"]["dimension"] == 1 or scene["physics"]["boundary"] != "periodic":
+        return ("initial_conditions.arrangement = 'glass' needs scene.dimension = 2 or 3 and physics.boundary = "
+                f"'periodic' (whole periodic tiles), got dimension {scene['scene']['dimension']}, boundary "
+                f"{scene['physics']['boundary']!r}")
+    if tile_side(n_per_axis, scene["hydro"]) is None:
+        return (f"initial_conditions.{key} = {n_per_axis} has no divisor between {minimum_side(scene['hydro'])} "
+                f"(the fewest per glass edge the kernel's support allows) and {TILE_LARGEST} for arrangement = "
+                "'glass'; use a multiple of 8, 12 or 16")
+    return None
+
+
 def glass_kernel(hydro):
     """The kernel and eta that make the glass for a scene whose [hydro] table is `hydro`: its own
     if it is a Wendland kernel, else Wendland C2 at its default eta.  The B-splines' gradient

@@ -17,16 +17,6 @@ def share(n, rank, size):
     return n * rank // size, n * (rank + 1) // size
 
 
-def rows_of(particles, share_of):
-    """The block of rows `share(n, *share_of)` of a particle set built whole (a generator that
-    cannot build a share alone keeps its own rows this way)."""
-    if share_of[1] == 1:
-        return particles
-    keep = np.zeros(particles.n, dtype=bool)
-    keep[slice(*share(particles.n, *share_of))] = True
-    return particles.subset(keep)
-
-
 def cubic_rows(counts, spacings, origin, start, stop):
     """Rows [start, stop) of `cubic(counts, spacings, origin)` (the same points in the same order,
     C order over the axes), without building the others: a rank's share of a lattice."""

@@ -32,7 +32,6 @@ PARAMETERS = {
                              "n_per_axis^d particles all the same"),
     "glass_cache": Field("str", "out/glass", doc="arrangement = 'glass': where the glasses are kept"),
 }
-GLASS_LARGEST = 16
 
 
 def check(scene):
@@ -42,23 +41,14 @@ def check(scene):
         raise SceneError(f"initial_conditions = 'sedov' needs hydro.eos = 'ideal', got {scene['hydro']['eos']!r}")
     ic = scene["initial_conditions"]
     if ic["arrangement"] == "glass":
-        if scene["scene"]["dimension"] == 1 or scene["physics"]["boundary"] != "periodic":
-            raise SceneError("initial_conditions.arrangement = 'glass' needs scene.dimension = 2 or 3 and "
-                             f"physics.boundary = 'periodic' (whole periodic tiles), got dimension "
-                             f"{scene['scene']['dimension']}, boundary {scene['physics']['boundary']!r}")
-        if glass_side(scene) is None:
-            fewest = glass.minimum_side(scene["hydro"])
-            raise SceneError(f"initial_conditions.n_per_axis = {ic['n_per_axis']} has no divisor between {fewest} "
-                             f"(the fewest per glass edge the kernel's support allows) and {GLASS_LARGEST} for "
-                             "arrangement = 'glass'; use a multiple of 8, 12 or 16")
+        problem = glass.tile_side_problem(scene, ic["n_per_axis"])
+        if problem:
+            raise SceneError(problem)
 
 
 def glass_side(scene):
-    """Particles per edge of the glass tile: the largest divisor of n_per_axis in [the kernel's
-    minimum, 16], or None."""
-    n = scene["initial_conditions"]["n_per_axis"]
-    sides = [s for s in range(glass.minimum_side(scene["hydro"]), GLASS_LARGEST + 1) if n % s == 0]
-    return max(sides) if sides else None
+    """Particles per edge of the glass tile (`treesph.scenes.glass.tile_side`), or None."""
+    return glass.tile_side(scene["initial_conditions"]["n_per_axis"], scene["hydro"])
 
 
 def prepare(scene, comm):

@@ -5,8 +5,9 @@ the box as an isolated rotating ring (boundary "open", the 2D angular-momentum b
 ASPH and tensor SPH: a periodic box exchanges angular momentum with its images, so only an
 isolated body has a conserved L_z).
 
-A lattice of uniform density rho = 1 filling the box, or inside r < outer_radius about
-(0.5, 0.5) when open, azimuthal velocity
+A lattice (or, in the box, tiles of a cached SPH glass: `arrangement = "glass"`) of uniform
+density rho = 1 filling the box, or inside r < outer_radius about (0.5, 0.5) when open,
+azimuthal velocity
     v_phi = 5 r (r < 0.2),  2 - 5 r (0.2 <= r < 0.4),  0 beyond,
 and the pressure that balances the centrifugal force, dP/dr = rho v_phi^2 / r:
     P = P0 + 12.5 r^2                              (r < 0.2)
@@ -23,13 +24,18 @@ conserve it to the integrator's accuracy, ASPH's are not radial.
 import numpy as np
 
 from treesph.schema import Field, SceneError
-from treesph.scenes.lattice import gas, kept_rows
+from treesph.scenes import glass
+from treesph.scenes.lattice import gas, kept_rows, share as lattice_share
 
 PARAMETERS = {
     "n_per_axis": Field("int", 64, minimum=8, doc="lattice points across the box"),
     "background_pressure": Field("float", 5.0, above=0.0, doc="P0"),
     "outer_radius": Field("float", 0.5, above=0.4,
                           doc="physics.boundary = 'open': the gas fills r < outer_radius (periodic: the box)"),
+    "arrangement": Field("str", "lattice", allowed=["lattice", "glass"],
+                         doc="lattice: the square lattice; glass: tiles of a cached 2D SPH glass (periodic box only), "
+                             "n_per_axis^2 particles all the same"),
+    "glass_cache": Field("str", "out/glass", doc="arrangement = 'glass': where the glasses are kept"),
 }
 
 ORBIT = 2.0 * np.pi * 0.2
@@ -45,6 +51,23 @@ def check(scene):
                          f"{scene['physics']['boundary']!r}")
     if scene["hydro"]["eos"] != "ideal":
         raise SceneError(f"initial_conditions = 'vortex' needs hydro.eos = 'ideal', got {scene['hydro']['eos']!r}")
+    ic = scene["initial_conditions"]
+    if ic["arrangement"] == "glass":
+        problem = glass.tile_side_problem(scene, ic["n_per_axis"])
+        if problem:
+            raise SceneError(problem)
+
+
+def _glass_path(scene, comm=None, claim=False):
+    ic = scene["initial_conditions"]
+    return glass.glass_file(scene["hydro"], glass.tile_side(ic["n_per_axis"], scene["hydro"]), ic["glass_cache"],
+                            comm, claim=claim, dim=2)
+
+
+def prepare(scene, comm):
+    """Make (or find) the glass before the build reads it (collective)."""
+    if scene["initial_conditions"]["arrangement"] == "glass":
+        _glass_path(scene, comm, claim=True)
 
 
 def profile(r, p0):
@@ -90,7 +113,14 @@ def build(scene, share=(0, 1)):
     def keep(q):
         return np.ones(len(q), dtype=bool) if periodic else np.hypot(q[:, 0] - 0.5, q[:, 1] - 0.5) < ic["outer_radius"]
 
-    pos, first, _ = kept_rows(counts, [1.0 / n] * 2, origin, keep, share)
+    if ic["arrangement"] == "glass":
+        # whole tiles of the periodic glass fill the periodic box: the share is a block of its rows
+        side = glass.tile_side(n, scene["hydro"])
+        first, stop = lattice_share(n * n, *share)
+        pos = glass.tiled_rows(glass.load_glass(_glass_path(scene), 2), [n // side] * 2, side / n, [0.0, 0.0],
+                               first, stop)
+    else:
+        pos, first, _ = kept_rows(counts, [1.0 / n] * 2, origin, keep, share)
     d = pos - 0.5
     r = np.hypot(d[:, 0], d[:, 1])
     v, P = profile(r, ic["background_pressure"])

@@ -75,7 +75,8 @@ class RandomField:
     its planes of the lattice's first axis, the same numbers on any rank count.  The density
     contrast delta(k) = k^(slope / 2) W(k) of white noise W; the displacement Psi(k) = i k / k^2
     delta(k) (Zeldovich 1970: delta = -div Psi), scaled so that rms(delta) = delta_rms on the
-    gas lattice."""
+    unshifted (gas) lattice: one amplitude for both species, the dark matter's interleaved lattice
+    sampling the same field half a spacing off."""
 
     def __init__(self, n, dim, box_length, slope, delta_rms, seed, comm=None):
         from treesph.parallel.fft import SlabFFT
@@ -171,6 +172,8 @@ def build(scene, share=(0, 1), comm=None):
     for k, (ptype, fraction, shift) in enumerate(species):
         spacing = L / n
         first, last = rows[k][0] - k * per_species, rows[k][1] - k * per_species
+        # the field's transforms are collective: every rank makes them, with or without planes
+        psi, delta = field.on_lattice(shift) if field is not None else (None, None)
         if last <= first:
             continue
         q = cubic_rows([n] * dim, [spacing] * dim, [shift * spacing] * dim, first, last)
@@ -182,7 +185,6 @@ def build(scene, share=(0, 1), comm=None):
             p += pancake.momenta(q, a0, hubble)
             overdensity = pancake.overdensity(q, a0)
         if field is not None:
-            psi, delta = field.on_lattice(shift)
             x += psi
             p += a0 * a0 * hubble * growth_rate * psi
             overdensity = overdensity * (1.0 + delta)
