@@ -240,10 +240,17 @@ class BlockStepper:
         allowed steps dt (time variable, > 0; 0 marks a collapse), then global steps or the
         limiter and its wake-ups, and alignment to the timeline."""
         p = state.particles
-        with np.errstate(divide="ignore"):
-            bins = np.where(dt > 0.0, np.ceil(np.log2(self.dt_max / np.where(dt > 0.0, dt, 1.0)) - 1e-12),
-                            self.max_bins + 1).astype(np.int64)
-        bins = np.maximum(bins, 0)
+        # the same operations as one expression, in place: two arrays of the active set's length, not six
+        collapsed = ~(dt > 0.0)
+        x = np.where(collapsed, 1.0, dt)
+        np.divide(self.dt_max, x, out=x)
+        np.log2(x, out=x)
+        x -= 1e-12
+        np.ceil(x, out=x)
+        x[collapsed] = self.max_bins + 1
+        bins = x.astype(np.int64)
+        del x
+        np.maximum(bins, 0, out=bins)
         message = None
         if bins.max(initial=0) > self.max_bins:
             i = np.flatnonzero(active)[int(np.argmax(bins))]
