@@ -100,6 +100,13 @@ class Communicator:
         fields = mpi.gather_fields(self.raw, particles.fields(), root=root)
         return ParticleSet.from_fields(fields, particles.dim) if self.rank == root else None
 
+    def check_share(self, share, what):
+        """A collective build's share must be this communicator's (rank, size): every rank takes
+        part in it, so a share of another rank count (built alone) is refused (ValueError)."""
+        if tuple(share) != (self.rank, self.size):
+            raise ValueError(f"{what} is made collectively: share = {tuple(share)} must be the communicator's "
+                             f"(rank, size) = ({self.rank}, {self.size})")
+
     # -- failures ---------------------------------------------------------------------------
     def raise_if_any(self, message, error=RunError):
         """Raise `error(message)` on every rank if any rank has a message (the first rank's wins).

@@ -328,8 +328,7 @@ class DistributedTree:
         all_keys = np.concatenate([keys, hot.cell_key[local]])
         plan["first_key"], _ = cell_key_range(all_keys, self.dim)
         plan["level"] = key_levels(all_keys, self.dim)
-        plan["placeholders"] = np.flatnonzero(~plan["own"][:ntop + nb]) if ntop + nb else np.zeros(0, dtype=np.int64)
-        plan["placeholders"] = plan["placeholders"][plan["placeholders"] >= ntop]
+        plan["placeholders"] = ntop + np.flatnonzero(~plan["own"][ntop:ntop + nb])
         self._plan = plan
         return plan
 
@@ -455,7 +454,7 @@ class DistributedTree:
         incoming["closed"] = cells["closed"]
         # a received cell replaces the closed placeholder of the same key in the base (another
         # rank's cell below the top: the only base cells another rank sends)
-        plan = self._plan
+        plan = self._base_plan()
         keep = np.ones(len(base["key"]), dtype=bool)
         slots = plan["placeholders"]
         keep[slots[np.isin(base["key"][slots], incoming["key"])]] = False

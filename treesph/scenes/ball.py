@@ -69,9 +69,7 @@ def unit_ball_share(n, start, seed, unit_glass=None, share=(0, 1), comm=None):
     unit_glass: the glass's points in the unit cube (`treesph.scenes.glass.load_glass`).
     Collective over comm, whose (rank, size) `share` must be."""
     comm = communicator(comm)
-    if tuple(share) != (comm.rank, comm.size):
-        raise ValueError(f"unit_ball_share: the ball is ranked by radius collectively: share = {tuple(share)} "
-                         f"must be the communicator's (rank, size) = ({comm.rank}, {comm.size})")
+    comm.check_share(share, "unit_ball_share: the ball, ranked by radius,")
     count = n
     if start == "glass":
         points, index = _glass_candidates(n, seed, unit_glass, share)

@@ -89,7 +89,8 @@ class RandomField:
             amplitude = np.where(self.k2 > 0, self.k2 ** (0.25 * slope), 0.0)     # sqrt(P) = k^(n/2)
         self.delta_k = self.fft.forward(white_noise(self.fft, seed)) * amplitude
         # the normalisation from the field on the gas lattice, its planes summed in a fixed order
-        delta = self.fft.inverse(self.delta_k * self._phase(0.0))
+        # (that field is kept: the gas lattice's delta is this one, scaled)
+        self._unshifted_delta = delta = self.fft.inverse(self.delta_k * self._phase(0.0))
         count = float(n ** dim)
         mean = float(np.sum(self.fft.plane_sums(delta))) / count
         std = np.sqrt(float(np.sum(self.fft.plane_sums((delta - mean) ** 2))) / count)
@@ -106,8 +107,8 @@ class RandomField:
         with np.errstate(divide="ignore", invalid="ignore"):
             psi = [self.fft.inverse(np.where(self.k2 > 0, 1j * g / self.k2, 0.0) * delta_k).ravel()
                    for g in self.k]
-        delta = self.fft.inverse(delta_k).ravel()
-        return np.stack(psi, axis=1) * self.scale, delta * self.scale
+        delta = self._unshifted_delta if shift == 0.0 else self.fft.inverse(delta_k)
+        return np.stack(psi, axis=1) * self.scale, delta.ravel() * self.scale
 
 
 def particle_count(scene):
@@ -157,9 +158,7 @@ def build(scene, share=(0, 1), comm=None):
     field = None
     if ic["delta_rms"] > 0:
         comm = communicator(comm)
-        if tuple(share) != (comm.rank, comm.size):
-            raise ValueError(f"zeldovich.build: a random field is made collectively: share = {tuple(share)} must "
-                             f"be the communicator's (rank, size) = ({comm.rank}, {comm.size})")
+        comm.check_share(share, "zeldovich.build: a random field")
         field = RandomField(n, dim, L, ic["spectrum_slope"], ic["delta_rms"], ic["seed"], comm)
         growth_rate = float(growth_factor(background, a0)[1][0])     # f = dln D / dln a
         plane = per_species // n
