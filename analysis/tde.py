@@ -1,7 +1,7 @@
 """What a tidal-disruption run produced, from its snapshots alone.
 
     python analysis/tde.py OUTDIR [--out DIR]      # one run (e.g. treesph run runs/tde.toml); DIR = OUTDIR/analysis
-    python analysis/tde.py --scan [--betas 0.6 0.8 1 1.5 2 3] [--polytropes 1.5 3] [--n 1000]
+    python analysis/tde.py --scan [--betas ...] [--polytropes 1.5 3] [--n 20000] [--ranks 2]
     python analysis/tde.py --resolution 500 1000 2000 4000
     python analysis/tde.py --relativistic [--betas 1 5] [--n 2000]
 
@@ -21,10 +21,11 @@ hole); the late-time slope of Mdot against -5/3; the periapsis advance and nodal
 precession per orbit of the bound debris (the stream's precession; zero for
 Newton's hole).  With --relativistic: the same encounter about Newton's hole and
 Kerr holes of spin 0 and 0.9 (prograde, retrograde) at beta = 1 and 5.  With --scan: Delta M / M against beta for each polytrope
-(n = 1.5 and n = 3 structures) and the critical beta of full
-disruption (no core: the self-bound remnant's peak density below
-tde.CORE_DENSITY_FRACTION = 2% of the star's initial central density), against Guillochon & Ramirez-Ruiz
-(2013): 0.9 and 1.85; both structures evolve with gamma = 5/3 gas, as theirs.
+(n = 1.5 and n = 3 structures, GRR13's grids unless --betas) from the
+self-bound remnant, each run followed until the remnant has converged
+(scan_point), against Guillochon & Ramirez-Ruiz (2013)'s fits and critical
+beta 0.9 and 1.85 and Mainetti et al. (2017)'s 0.92 and 2.01; both structures
+evolve with gamma = 5/3 gas, as theirs (tde_scan.json, .png).
 With --resolution: Delta M / M and the dM/deps width at beta = 1 against N and
 wall time (tde_resolution.json, .png).  Writes tde.json and tde.png (or tde_scan.*), in days,
 R_sun, erg, g/cm^3 and M_sun/yr (with the Eddington rate) when the scene has physical units;
@@ -419,46 +420,151 @@ def reusable(outdir, final, sets):
     return True
 
 
-def scan(betas, polytropes, n, out):
-    from treesph.simulation import Simulation
+#: Guillochon & Ramirez-Ruiz (2013)'s fits of Delta M / M(beta), their appendix: exp[(A + B beta + C beta^2) /
+#: (1 + D beta + E beta^2)] for the gamma = 5/3 (n = 1.5) and gamma = 4/3 (n = 3) structures, valid up to their
+#: critical beta_d (1 above it; the 5/3 denominator has a pole at beta ~ 0.97)
+GRR13_FITS = {1.5: ((3.1647, -6.3777, 3.1797), (-3.4137, 2.4616), 0.9),
+              3.0: ((12.996, -31.149, 12.865), (-5.3232, 6.4262), 1.85)}
+#: Mainetti et al. (2017)'s critical beta (GIZMO, the self-bound mass converged in time)
+MAINETTI_BETA_D = {1.5: 0.92, 3.0: 2.01}
+#: a scan run goes at least this long after pericentre (ten time units to part the debris, then one
+#: convergence window), then CONVERGENCE_WINDOW t_dyn more at a time until the remnant has converged
+#: (tde.remnant_convergence), at most SCAN_MAX_AFTER after pericentre
+SCAN_MIN_AFTER, SCAN_MAX_AFTER = 10.0 + tde.CONVERGENCE_WINDOW, 50.0
+#: the remnant counts as gone (the star fully disrupted) below this fraction of the star's mass
+GONE = 0.01
+#: issue 14's grids, GRR13's own
+SCAN_BETAS = {1.5: [0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 1.0, 1.5],
+              3.0: [1.0, 1.2, 1.4, 1.6, 1.8, 1.85, 2.0, 2.5]}
 
-    rows = []
+
+def grr13_mass_lost(index, beta):
+    """Delta M / M of Guillochon & Ramirez-Ruiz (2013)'s fit for structure `index` (1.5 or 3) at beta."""
+    (a, b, c), (d, e), beta_d = GRR13_FITS[index]
+    beta = np.asarray(beta, dtype=np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        fit = np.exp((a + b * beta + c * beta ** 2) / (1.0 + d * beta + e * beta ** 2))
+    return np.where(beta >= beta_d, 1.0, np.minimum(fit, 1.0))
+
+
+def critical_beta(points):
+    """The smallest beta of full disruption from (beta, Delta M / M) points: where Delta M / M, interpolated
+    linearly in beta, first reaches 1 - GONE; None if no point does, or the first point already does."""
+    points = sorted(points)
+    for (b0, m0), (b1, m1) in zip(points, points[1:]):
+        if m1 >= 1.0 - GONE > m0:
+            return b0 + (1.0 - GONE - m0) * (b1 - b0) / (m1 - m0)
+    return None
+
+
+def _tde_run(ranks, sets, outdir, restart=None):
+    """One `treesph run` of runs/tde.toml (or a restart of its last snapshot) on `ranks` ranks, quiet."""
+    import subprocess
+    import sys
+
+    launch = [sys.executable] if ranks == 1 else ["mpiexec", "-n", str(ranks), sys.executable]
+    source = ["--restart", str(restart)] if restart else [str(ROOT / "runs" / "tde.toml"), "--out", str(outdir),
+                                                          "--overwrite"]
+    subprocess.run(launch + ["-m", "treesph", "run", *source, "--quiet"] + [a for k in sets for a in ("--set", k)],
+                   cwd=ROOT, check=True)
+
+
+def scan_point(index, beta, n, out, ranks=1):
+    """One encounter of the scan followed until its self-bound remnant has converged: run to SCAN_MIN_AFTER
+    after pericentre, then restarted CONVERGENCE_WINDOW t_dyn further at a time until the remnant's mass
+    changes by less than CONVERGENCE_CHANGE of the star's per window (or SCAN_MAX_AFTER); a finished point
+    of the same scene in `out` is reused (scan_point.json).  Also the retired 2% core criterion ten time
+    units after pericentre, for comparison."""
+    r_t = 100.0
+    t_peri = tde.orbit_state(1e6, r_t / beta, 1.0, 3.0 * r_t)[2]
+    t_dyn = 1.0                  # sqrt(R^3 / G M) of the 1 R_sun, 1 M_sun star with G = 1
+    outdir = pathlib.Path(out) / f"scan_n{index}_b{beta}_N{n}"
+    record = outdir / "scan_point.json"
+    sets = [f"initial_conditions.polytropic_index={index}", f"hydro.gamma={5.0 / 3.0!r}",
+            f"initial_conditions.beta={beta}", f"initial_conditions.n_particles={n}", "run.output_interval=1.0"]
+    if record.exists() and reusable(outdir, outdir / "snapshot_0000.hdf5", sets):
+        return json.loads(record.read_text())
+    t0 = time.perf_counter()
+    end = float(np.ceil(t_peri + SCAN_MIN_AFTER))
+    _tde_run(ranks, sets + [f"run.end_time={end}"], outdir)
+    while True:
+        history = tde.remnant_history(outdir)
+        final, change, converged = tde.remnant_convergence(history, t_dyn)
+        if converged or final < GONE or end >= t_peri + SCAN_MAX_AFTER:
+            break
+        end += tde.CONVERGENCE_WINDOW * t_dyn
+        _tde_run(ranks, [f"run.end_time={end}"], outdir, restart=series(outdir)[-1])
+    wall = time.perf_counter() - t0
+    snaps = series(outdir)
+    initial = np.asarray(load(snaps[0]).raw["Density"])
+    rho_c = float(np.mean(np.sort(initial)[::-1][:10]))
+    at = min(snaps, key=lambda path: abs(float(load(path).header["Time"]) - (t_peri + 10.0)))
+    core, core_bound, peak = tde.surviving_core(load(at), rho_c)
+    row = {"n": index, "beta": beta, "particles": n, "ranks": ranks, "pericentre_time": t_peri,
+           "mass_lost": 1.0 - final, "change": change, "converged": bool(converged), "gone": bool(final < GONE),
+           "t_end": history[-1][0], "history": history, "core_mass_lost": 1.0 - core_bound if core else 1.0,
+           "core": bool(core), "core_peak_density": peak, "grr13": float(grr13_mass_lost(index, beta)),
+           "wall_s": wall}
+    record.write_text(json.dumps(row, indent=1))
+    return row
+
+
+def scan(betas, polytropes, n, out, ranks=1):
+    """Delta M / M(beta) for each structure (gamma = 5/3 gas for both, as Guillochon & Ramirez-Ruiz 2013),
+    each point followed in time to convergence (scan_point); the critical beta per structure."""
+    rows, critical = [], {}
     for index in polytropes:
-        gamma = 5.0 / 3.0          # the gas of both structures, as Guillochon & Ramirez-Ruiz (2013)
-        for beta in betas:
-            r_t = 100.0
-            t_peri = tde.orbit_state(1e6, r_t / beta, 1.0, 3.0 * r_t)[2]
-            end = float(np.ceil(t_peri + 10.0))
-            outdir = pathlib.Path(out) / f"scan_n{index}_b{beta}"
-            sets = [f"initial_conditions.polytropic_index={index}", f"hydro.gamma={gamma!r}",
-                    f"initial_conditions.beta={beta}", f"initial_conditions.n_particles={n}",
-                    f"run.end_time={end}", "run.output_interval=1.0"]
-            t0 = time.perf_counter()
-            final = outdir / f"snapshot_{int(end):04d}.hdf5"
-            if not reusable(outdir, final, sets):     # a finished run of the same scene in `out` is reused
-                Simulation.from_scene(ROOT / "runs" / "tde.toml", sets=sets, quiet=True, overwrite=True,
-                                      run={"output_dir": str(outdir)}).run()
-            wall = time.perf_counter() - t0
-            initial = load(outdir / "snapshot_0000.hdf5").raw["Density"]
-            rho_c = float(np.mean(np.sort(initial)[::-1][:10]))
-            core, bound_fraction, peak = tde.surviving_core(load(final), rho_c)
-            lost = 1.0 - bound_fraction if core else 1.0
-            rows.append({"n": index, "beta": beta, "mass_lost": float(lost), "bound_set": bound_fraction,
-                         "core_peak_density": peak, "core": bool(core), "wall_s": wall})
-            print(f"n = {index}, beta = {beta}: Delta M / M = {lost:.3f} (bound set {bound_fraction:.3f}, its peak "
-                  f"density {peak:.3g} of the star's: {'a core' if core else 'no core'}; {wall:.0f} s)", flush=True)
-    critical = {}
-    for index in polytropes:
-        mine = sorted((r for r in rows if r["n"] == index), key=lambda r: r["beta"])
-        last_core = max((r["beta"] for r in mine if r["core"]), default=None)
-        first_full = min((r["beta"] for r in mine if not r["core"] and (last_core is None or r["beta"] > last_core)),
-                         default=None)
-        critical[index] = (last_core, first_full)
-    print(f"critical beta bracket (last beta with a core, first without): {critical}  (Guillochon & "
-          f"Ramirez-Ruiz 2013: 0.9 for n = 1.5, 1.85 for n = 3)")
+        for beta in betas[index] if isinstance(betas, dict) else betas:
+            row = scan_point(index, beta, n, out, ranks)
+            rows.append(row)
+            trend = ("converged" if row["converged"] else "gone" if row["gone"] else
+                     f"not converged: {row['change']:+.3f} over the last 10 t_dyn" if row["change"] is not None
+                     else "no trend")
+            print(f"n = {index}, beta = {beta}: Delta M / M = {row['mass_lost']:.3f} at t = {row['t_end']:.4g} "
+                  f"({trend}); GRR13's fit {row['grr13']:.3f}; the 2% core criterion {row['core_mass_lost']:.3f} "
+                  f"({row['wall_s']:.0f} s)", flush=True)
+        critical[index] = critical_beta([(r["beta"], r["mass_lost"]) for r in rows if r["n"] == index])
+    print(f"critical beta (Delta M / M reaches {1 - GONE:g}): {critical}  (Guillochon & Ramirez-Ruiz 2013: "
+          f"{ {k: v[2] for k, v in GRR13_FITS.items()} }; Mainetti et al. 2017: {MAINETTI_BETA_D})", flush=True)
+    os.makedirs(out, exist_ok=True)
     with open(os.path.join(out, "tde_scan.json"), "w") as f:
-        json.dump({"rows": rows, "critical_beta": critical}, f, indent=1)
+        json.dump({"rows": rows, "critical_beta": {str(k): v for k, v in critical.items()}}, f, indent=1)
     return rows, critical
+
+
+def scan_chart(rows, critical, png):
+    """Delta M / M against beta per structure, with GRR13's fits and both papers' critical beta."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    indices = sorted({r["n"] for r in rows})
+    fig, axes = plt.subplots(1, len(indices), figsize=(5.2 * len(indices), 4.0), squeeze=False)
+    for ax, index in zip(axes[0], indices):
+        mine = sorted((r for r in rows if r["n"] == index), key=lambda r: r["beta"])
+        b = np.array([r["beta"] for r in mine])
+        grid = np.linspace(min(b.min(), 0.5), b.max() * 1.05, 300)
+        ax.plot(grid, grr13_mass_lost(index, grid), "k-", lw=1, label="Guillochon & Ramirez-Ruiz (2013) fit")
+        done = np.array([r["converged"] or r["gone"] for r in mine])
+        m = np.array([r["mass_lost"] for r in mine])
+        ax.plot(b[done], m[done], "o", color="C0", label="treesph, converged")
+        if (~done).any():
+            ax.plot(b[~done], m[~done], "o", mfc="none", color="C0", label="treesph, still changing (lower bound)")
+        ax.plot(b, [r["core_mass_lost"] for r in mine], "x", color="C3", ms=5, label="2% core criterion (retired)")
+        ax.axvline(MAINETTI_BETA_D[index], color="C2", ls=":", label=f"Mainetti et al. (2017) β_d = "
+                   f"{MAINETTI_BETA_D[index]}")
+        if critical.get(index):
+            ax.axvline(critical[index], color="C0", ls="--", label=f"treesph β_d = {critical[index]:.2f}")
+        ax.set_xlabel("penetration factor β")
+        ax.set_ylabel("ΔM/M")
+        ax.set_ylim(0, 1.05)
+        ax.set_title(f"n = {index} polytrope, γ = 5/3 gas, N = {mine[0]['particles']:,}")
+        ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+    return png
 
 
 #: the holes of the relativistic comparison (issue 15): (label, the scene's --set lines)
@@ -680,6 +786,7 @@ def main():
     parser.add_argument("--betas", type=float, nargs="+")
     parser.add_argument("--polytropes", type=float, nargs="+", default=[1.5, 3.0])
     parser.add_argument("--n", type=int, default=1000)
+    parser.add_argument("--ranks", type=int, default=1, help="--scan: MPI ranks per run (mpiexec)")
     parser.add_argument("--resolution", type=int, nargs="*", help="particle numbers of a beta = 1 resolution study")
     parser.add_argument("--relativistic", action="store_true",
                         help="Newton's hole against Kerr holes (a = 0, 0.9 prograde and retrograde) at --betas (default 1 5)")
@@ -730,17 +837,37 @@ def main():
                        ("width_over_frozen_in", "dM/dε std / ΔE")],
                        {"wall_s": ".0f", "mass_lost": ".2f", "core_peak_density": ".3f", "width_over_frozen_in": ".3f"}))
     elif args.scan:
-        rows, critical = scan(args.betas or [0.6, 0.8, 1.0, 1.5, 2.0, 3.0], args.polytropes, args.n, args.out)
-        brackets = "; ".join(f"n = {k}: ({a}, {b}]" for k, (a, b) in critical.items())
-        section = ("β scan", f"{args.n} particles, both structures with γ = 5/3 gas, 10 time units after pericentre; "
-                   "a star survives if its self-bound remnant keeps a core (peak density ≥ "
-                   f"{tde.CORE_DENSITY_FRACTION:.0%} of the star's initial central density), else ΔM/M = 1.  "
-                   f"Critical β brackets (last with a core, first without): {brackets} — Guillochon & Ramirez-Ruiz "
-                   "(2013): 0.9 (n = 1.5) and 1.85 (n = 3); Mainetti et al. (2017): 0.92 and 2.01.\n\n"
-                   + _table(rows, [("n", "polytrope n"), ("beta", "β"), ("mass_lost", "ΔM/M"),
-                                   ("bound_set", "self-bound set"), ("core_peak_density", "its peak density / star's"),
-                                   ("wall_s", "wall [s]")],
-                            {"mass_lost": ".2f", "bound_set": ".3f", "core_peak_density": ".3f", "wall_s": ".0f"}))
+        betas = {k: args.betas for k in args.polytropes} if args.betas else {k: SCAN_BETAS[k] for k in args.polytropes}
+        rows, critical = scan(betas, args.polytropes, args.n, args.out, args.ranks)
+        png = scan_chart(rows, critical, os.path.join(args.out, "tde_scan.png"))
+        if args.docs:
+            import shutil
+
+            shutil.copyfile(png, ROOT / "docs" / "images" / "tde_scan.png")
+        brackets = "; ".join(f"n = {k}: {'%.2f' % v if v else 'not bracketed'}" for k, v in critical.items())
+        table_rows = [dict(r, trend=("converged" if r["converged"] else "gone" if r["gone"] else
+                                     "no window" if r["change"] is None else f"{r['change']:+.3f}"))
+                      for r in rows]
+        section = ("β scan", (
+            f"{args.n:,} particles on {args.ranks} rank(s), both structures with γ = 5/3 gas (as Guillochon & "
+            "Ramirez-Ruiz 2013, GRR13), 1 M☉, 1 R☉, a 10⁶ M☉ hole, parabolic.  ΔM/M = 1 − the self-bound "
+            "remnant's mass (`treesph.scenes.tde.remnant_of`: bound by its own potential and the kinetic energy in "
+            "its frame, thermal energy left out, as GRR13 and Mainetti et al. 2017) at the run's end: each run goes "
+            f"to {SCAN_MIN_AFTER:g} time units (t_dyn) after pericentre and is then restarted "
+            f"{tde.CONVERGENCE_WINDOW:g} t_dyn further at a time until the remnant's mass changes by less than "
+            f"{tde.CONVERGENCE_CHANGE:.0%} of the star's over the last {tde.CONVERGENCE_WINDOW:g} t_dyn (\"converged\"), "
+            f"falls below {GONE:.0%} (\"gone\"), or {SCAN_MAX_AFTER:g} t_dyn after pericentre have passed (the "
+            "column then gives the last window's change: a still-shrinking remnant makes ΔM/M a lower bound).  "
+            "The retired criterion (a core of peak density ≥ 2% of the star's initial central density ten time "
+            "units after pericentre, else ΔM/M = 1) is shown beside it.  Critical β (ΔM/M interpolated to "
+            f"{1 - GONE:g}): {brackets}; GRR13: 0.9 (n = 1.5) and 1.85 (n = 3); Mainetti et al. (2017): 0.92 and "
+            "2.01.\n\n" + _table(table_rows, [
+                ("n", "polytrope n"), ("beta", "β"), ("mass_lost", "ΔM/M"), ("grr13", "GRR13 fit"),
+                ("t_end", "at t ="), ("trend", "change, last 10 t_dyn"), ("core_mass_lost", "2% core criterion"),
+                ("core_peak_density", "its peak density / star's"), ("wall_s", "wall [s]")],
+                {"mass_lost": ".3f", "grr13": ".3f", "t_end": ".3g", "core_mass_lost": ".2f",
+                 "core_peak_density": ".3f", "wall_s": ".0f"})
+            + "\n![ΔM/M against β](../images/tde_scan.png)\n"))
     elif args.outdir:
         r = one_run(args.outdir, args.out)
         section = ("The main job", (

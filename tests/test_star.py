@@ -91,9 +91,23 @@ def test_relaxation_settles_a_small_star(tmp_path):
     # fixed-entropy relaxation: every particle keeps the polytrope's K (n = 1.5, gamma = 5/3:
     # A = K for all), u = K rho^(2/3) / (2/3) at its SPH density
     assert np.abs(p.u / (star.K * p.rho ** (2.0 / 3.0) / (2.0 / 3.0)) - 1.0).max() < 1e-12
-    # a relaxation restarts (the snapshot's scene carries the resolved damping time)
+    # the relative Salmon-Warren tolerance's scale is each particle's last |a_grav| (GADGET's OldAcc), not its
+    # total acceleration, which pressure nearly cancels in the relaxed star: against direct summation at
+    # the end (every particle evaluated there) the scale agrees to the walk's own error, tolerance 1e-3
+    # (measured: p99 1.0e-3), while |a| is a small fraction of it (median 0.0073)
+    from treesph.gravity.direct import direct_sum
+    from treesph.tree.api import SPLINE_SUPPORT_PER_EPS
+
+    g = sim.scene["gravity"]
+    exact, _ = direct_sum(p.pos, p.mass, np.full(p.n, SPLINE_SUPPORT_PER_EPS * g["softening"]),
+                          np.arange(p.n, dtype=np.int64), g["G"])
+    a_grav = np.linalg.norm(exact, axis=1)
+    assert np.percentile(np.abs(p.acc_grav_norm / a_grav - 1.0), 99) < 5e-3
+    assert np.median(np.linalg.norm(p.acc, axis=1) / a_grav) < 0.1
+    # a relaxation restarts (the snapshot's scene carries the resolved damping time), with the scale
     again = Simulation.from_snapshot(tmp_path / "snapshot_0001.hdf5", quiet=True)
     assert again.damping_time == pytest.approx(0.3 * star.dynamical_time)
+    assert again.gravity.scale_ready and np.all(again.particles.acc_grav_norm > 0.0)
 
 
 def test_shifting_relaxation_moves_particles_from_rest(tmp_path):

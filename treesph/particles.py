@@ -45,6 +45,7 @@ FIELDS = {
 #: unused axes; q = sqrt(r^T M r) / h), and what its evolution reads from the density pass
 OPTIONAL_FIELDS = {
     "acc_grav": (3, np.float64),            # comoving runs: -grad(phi), kicked by int dt / a
+    "acc_grav_norm": (0, np.float64),       # relative Salmon-Warren tolerance: the last |a_grav| (GADGET's OldAcc)
     "curl_v": (3, np.float64),              # the Balsara factor's input (Balsara or Cullen-Dehnen viscosity)
     "balsara": (0, np.float64),             # Balsara (1995) |div v| / (|div v| + |curl v| + ...), else 1
     "shape": (9, np.float64),

@@ -73,6 +73,8 @@ class Simulation:
         from treesph.gravity.driver import make_gravity
 
         self.gravity = make_gravity(scene, self.timeline, self.comm, self.dim, self.periods)
+        if hasattr(self.gravity, "attach"):
+            self.gravity.attach(particles)
         if scene["external"]["kind"] != "none":
             from treesph.gravity.external import make_external
 
@@ -86,7 +88,8 @@ class Simulation:
             self.relaxation = Relaxation(scene, self.info, self.hydro)
         # gravity before hydrodynamics: the walk's merged essential tree is then not alive beside the
         # SPH view's tree, which the limiter needs after both (each pass adds to acc, so the order
-        # changes no bit: a + b = b + a)
+        # changes no bit: a + b = b + a); and the relative Salmon-Warren tolerance reads |a_grav|
+        # off the rows compute() has just zeroed, before any other component adds to them
         self.components = [c for c in (self.gravity, self.hydro, self.external, self.relaxation) if c is not None]
         self.tree = TreeBuilder(self.comm, self.dim, self.periods, self.state.box3)
         self.criteria = TimestepCriteria(scene, self.components, self.stepper, self.periods, self.dim, has_hydro)

@@ -13,8 +13,12 @@
 Each adds -grad(phi) of the active particles to their acceleration (to
 `acc_grav` in comoving runs, which kick gravity by int dt / a) and stores phi
 (the potential energy is 1/2 sum m phi).  The Salmon-Warren criterion's
-relative tolerance refers to each particle's last acceleration, which
-`begin` records before the force evaluation overwrites it.
+relative tolerance refers to each particle's last *self-gravity* acceleration
+|a_grav| (GADGET-2's OldAcc), kept in the particle field `acc_grav_norm`, not to
+its total acceleration: in a star in hydrostatic equilibrium pressure cancels
+gravity, and the relaxed 2e4-particle star's total is 0.55% of its gravity (median),
+so a tolerance relative to it opened 6x as many cells (11,900 interactions per
+particle against 2,000, p99 force error 2e-5 against 1.1e-3 for tolerance 1e-3).
 """
 import numpy as np
 
@@ -40,25 +44,44 @@ class SelfGravity:
     """What every solver shares: settings, the reference acceleration, energy and potential."""
 
     timing = "gravity"
-    #: the snapshot dataset self-gravity owns, for every particle type
-    snapshot_datasets_all_types = ("Potential",)
 
     def __init__(self, scene, timeline):
         self.settings = scene["gravity"]
         self.split = timeline.cosmological    # comoving: gravity kicks separately (acc_grav)
-        self.reference = None
+        #: the relative Salmon-Warren criterion keeps each particle's last |a_grav| (8 B/particle)
+        self.relative = self.settings["criterion"] == "sw"
+        #: whether every particle has an |a_grav| yet (a fresh run: after its first evaluation)
+        self.scale_ready = False
+        #: the snapshot datasets self-gravity owns, for every particle type
+        self.snapshot_datasets_all_types = ("Potential",) + (("TreesphGravityAccelerationNorm",) if self.relative
+                                                             else ())
 
-    def begin(self, state, active):
-        """Last step's accelerations: the scale of the relative Salmon-Warren tolerance."""
-        p = state.particles
-        if self.settings["criterion"] != "sw":
-            return                              # only the relative criterion reads it (24 B/particle)
-        self.reference = p.acc + p.acc_grav if self.split else p.acc.copy()
+    def attach(self, p):
+        """The relative criterion's field: a restart's snapshot brings it (TreesphGravityAccelerationNorm),
+        so the restarted walk opens what the straight run's opens; otherwise the first evaluation
+        takes its scale from a Barnes-Hut pre-pass."""
+        if self.relative:
+            self.scale_ready = "acc_grav_norm" in p.names
+            p.enable("acc_grav_norm")
 
     def last_accelerations(self, state):
-        """The relative Salmon-Warren tolerance's scale: last step's accelerations, once there are any
-        (None: the first force evaluation, where a Barnes-Hut pre-pass supplies it)."""
-        return self.reference if self.settings["criterion"] == "sw" and state.initialised else None
+        """The relative Salmon-Warren tolerance's scale, (n, 1): each particle's last |a_grav| (a view,
+        no copy), once there are any (None: a Barnes-Hut pre-pass supplies it)."""
+        return state.particles.acc_grav_norm[:, None] if self.relative and self.scale_ready else None
+
+    def keep_scale(self, p, rows, acc):
+        """Record |a_grav| of the evaluated rows (acc: their self-gravity accelerations) for the next
+        evaluations' relative tolerance."""
+        if self.relative:
+            p.acc_grav_norm[rows] = np.sqrt(np.einsum("ij,ij->i", acc, acc))
+            self.scale_ready = True
+
+    def keep_scale_in_place(self, p, active):
+        """keep_scale after a walk that added straight into p.acc: the simulation runs gravity first,
+        on rows it has just zeroed, so p.acc of the active rows is their self-gravity alone."""
+        if self.relative:
+            rows = np.flatnonzero(active) if active is not None else slice(None)
+            self.keep_scale(p, rows, p.acc[rows])
 
     def energy(self, p):
         """The local part of 1/2 sum m phi."""
@@ -106,26 +129,26 @@ class TreeGravity(SelfGravity):
         hot = tree.hot
         support = np.full(p.n, SPLINE_SUPPORT_PER_EPS * g["softening"])
         ref = self.last_accelerations(state)
-        if g["criterion"] == "sw" and ref is None:
+        if self.relative and ref is None:
             ref, _, _, _ = tree_gravity(hot, support, g["G"], 0.7, "bh", 0.0, None, DEFAULT_GRAVITY_GROUP)
         # straight into the particles' arrays (the walk adds acc and work, sets phi of the active)
         tree_gravity(hot, support, g["G"], g["theta"], g["criterion"], g["tolerance"],
-                     ref if g["criterion"] == "sw" else None, DEFAULT_GRAVITY_GROUP,
+                     ref if self.relative else None, DEFAULT_GRAVITY_GROUP,
                      active=_subset(active), out=(p.acc, p.potential, p.work))
-        self.reference = ref = None           # its memory goes before the next step's peak
+        ref = None           # a pre-pass's memory goes before the next step's peak
+        self.keep_scale_in_place(p, _subset(active))
 
 
 class DistributedGravity(SelfGravity):
     def compute(self, state, tree, active):
         g = self.settings
         p = state.particles
-        dim = state.dim
         ref = self.last_accelerations(state)
         tree.distributed.gravity(theta=g["theta"], softening=g["softening"], criterion=g["criterion"],
-                                 tolerance=g["tolerance"], G=g["G"],
-                                 reference_acceleration=None if ref is None else ref[:, :dim],
+                                 tolerance=g["tolerance"], G=g["G"], reference_acceleration=ref,
                                  active=_subset(active), out=(p.acc, p.potential, p.work))
-        self.reference = ref = None
+        ref = None
+        self.keep_scale_in_place(p, _subset(active))
 
 
 class MeshGravity(SelfGravity):
@@ -144,12 +167,12 @@ class MeshGravity(SelfGravity):
 
     def compute(self, state, tree, active):
         p = state.particles
-        previous = p.acc_grav if self.split else self.reference
         acc, pot = self.solver.accelerations(p.pos, p.mass, active=active, ids=p.ids,
-                                             reference=previous if state.initialised else None)
-        self.reference = previous = None
+                                             reference=self.last_accelerations(state))
         if self.solver.work is not None:
             p.work += self.solver.work
+        rows = np.flatnonzero(active) if active is not None else slice(None)
+        self.keep_scale(p, rows, acc[rows])
         if self.split:
             p.acc_grav[active] = acc[active]
             p.potential[active] = pot[active]

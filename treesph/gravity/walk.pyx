@@ -262,7 +262,8 @@ def tree_gravity(HashedOctTree tree, support, double G, double theta, str criter
     """Accelerations (N, 3), potentials (N,) and interactions per particle (N,), all in key order.
 
     support: (N,) spline softening support per particle in key order.
-    reference_acc: (N, 3) in key order for the relative "sw" tolerance, or None
+    reference_acc: (N, 3) accelerations or (N, 1) magnitudes in key order for the relative "sw"
+    tolerance (only each row's norm counts), or None
     (then `tolerance` is absolute).  groups: explicit (start, count, lo, hi)
     (a distributed tree's groups; default: the tree's own), cell_hmax: each
     cell's largest softening support (default: from the particles).  Only the

@@ -86,6 +86,7 @@ DATASETS = {
     "VelocityGradient": "velocity_gradient",   # asph/tensor only: dv_a/dx_b (N x 3 x 3)
     "ConductivityAlpha": "alpha_u",    # conductivity.switch only: each particle's alpha_u
     "TreesphVelocityDivergencePrevious": "div_v_previous",   # cullen_dehnen only: div v at the last step end
+    "TreesphGravityAccelerationNorm": "acc_grav_norm",   # gravity.criterion = "sw" only: the last |a_grav|
 }
 
 #: what the integrator owns, for every particle type
@@ -96,7 +97,8 @@ CORE_DATASETS = ("Coordinates", "Velocities", "Masses", "ParticleIDs", "Accelera
 CHECKPOINT_DATASETS = ("TreesphVelocityHalf", "TreesphEnergyHalf")
 
 #: datasets only some runs write (a restart without them starts those fields afresh)
-OPTIONAL_DATASETS = ("SmoothingMetric", "VelocityGradient", "TreesphWork", "TreesphTreeKey") + CHECKPOINT_DATASETS
+OPTIONAL_DATASETS = ("SmoothingMetric", "VelocityGradient", "TreesphWork", "TreesphTreeKey",
+                     "TreesphGravityAccelerationNorm") + CHECKPOINT_DATASETS
 
 def _flatten(table, prefix=""):
     out = {}

@@ -203,7 +203,8 @@ class DistributedTree:
                 reference_acceleration=None, G=1.0, active=None, out=None):
         """Accelerations (n, d) and potentials (n,) of this rank's particles (same rules as Tree.gravity).
 
-        active: (n,) bool or None (all).  Only the groups holding an active particle are walked, and
+        reference_acceleration: (n, d) accelerations or (n, 1) magnitudes, the relative "sw"
+        tolerance's scale (None: a Barnes-Hut pre-pass).  active: (n,) bool or None (all).  Only the groups holding an active particle are walked, and
         only they are sent to the other ranks to mark what they need, so the essential trees and
         the walks shrink with the active set (individual time steps); rows of inactive particles
         are zero.  out: (acc (n, 3), pot, work) to add the accelerations and work to and set the
@@ -226,7 +227,9 @@ class DistributedTree:
                 else:
                     ref3 = np.asarray(reference_acceleration, dtype=np.float64)
                 ref = np.ascontiguousarray(ref3)
-                if ref.shape[1] != 3:
+                # only the rows' norms count: (n, 1) magnitudes (the gravity component's |a_grav|) or
+                # (n, d) accelerations, padded to 3 columns
+                if ref.shape[1] not in (1, 3):
                     ref = np.zeros((self.n, 3))
                     ref[:, :self.dim] = ref3
             theta = 0.0
