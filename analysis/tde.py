@@ -422,9 +422,10 @@ def reusable(outdir, final, sets):
 
 #: Guillochon & Ramirez-Ruiz (2013)'s fits of Delta M / M(beta), their appendix: exp[(A + B beta + C beta^2) /
 #: (1 + D beta + E beta^2)] for the gamma = 5/3 (n = 1.5) and gamma = 4/3 (n = 3) structures, valid up to their
-#: critical beta_d (1 above it; the 5/3 denominator has a pole at beta ~ 0.97)
-GRR13_FITS = {1.5: ((3.1647, -6.3777, 3.1797), (-3.4137, 2.4616), 0.9),
-              3.0: ((12.996, -31.149, 12.865), (-5.3232, 6.4262), 1.85)}
+#: critical beta_d (1 above it; the 5/3 denominator has a pole at beta ~ 0.97), from their smallest simulated
+#: beta (0.5 and 0.6; the 4/3 denominator has another pole at 0.54)
+GRR13_FITS = {1.5: ((3.1647, -6.3777, 3.1797), (-3.4137, 2.4616), 0.9, 0.5),
+              3.0: ((12.996, -31.149, 12.865), (-5.3232, 6.4262), 1.85, 0.6)}
 #: Mainetti et al. (2017)'s critical beta (GIZMO, the self-bound mass converged in time)
 MAINETTI_BETA_D = {1.5: 0.92, 3.0: 2.01}
 #: a scan run goes at least this long after pericentre (ten time units to part the debris, then one
@@ -440,21 +441,33 @@ SCAN_BETAS = {1.5: [0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 1.0, 1.5],
 
 def grr13_mass_lost(index, beta):
     """Delta M / M of Guillochon & Ramirez-Ruiz (2013)'s fit for structure `index` (1.5 or 3) at beta."""
-    (a, b, c), (d, e), beta_d = GRR13_FITS[index]
+    (a, b, c), (d, e), beta_d, _ = GRR13_FITS[index]
     beta = np.asarray(beta, dtype=np.float64)
     with np.errstate(over="ignore", invalid="ignore"):
         fit = np.exp((a + b * beta + c * beta ** 2) / (1.0 + d * beta + e * beta ** 2))
     return np.where(beta >= beta_d, 1.0, np.minimum(fit, 1.0))
 
 
-def critical_beta(points):
-    """The smallest beta of full disruption from (beta, Delta M / M) points: where Delta M / M, interpolated
-    linearly in beta, first reaches 1 - GONE; None if no point does, or the first point already does."""
+def beta_at(points, level):
+    """The smallest beta where Delta M / M, interpolated linearly in beta between (beta, Delta M / M) points,
+    reaches `level`; None if no point does, or the first point already does."""
     points = sorted(points)
     for (b0, m0), (b1, m1) in zip(points, points[1:]):
-        if m1 >= 1.0 - GONE > m0:
-            return b0 + (1.0 - GONE - m0) * (b1 - b0) / (m1 - m0)
+        if m1 >= level > m0:
+            return b0 + (level - m0) * (b1 - b0) / (m1 - m0)
     return None
+
+
+def grr13_beta_at(index, level):
+    """Where Guillochon & Ramirez-Ruiz's fit reaches `level` (below their beta_d it rises monotonically)."""
+    _, _, beta_d, smallest = GRR13_FITS[index]
+    grid = np.linspace(smallest, beta_d, 20001)
+    return float(grid[np.argmax(grr13_mass_lost(index, grid) >= level)])
+
+
+#: besides full disruption (1 - GONE), the beta where Delta M / M = 0.9: GRR13's fit reaches it just below
+#: their beta_d, and a finite resolution's leftover clump does not keep a run from it
+LEVEL = 0.9
 
 
 def _tde_run(ranks, sets, outdir, restart=None):
@@ -523,9 +536,12 @@ def scan(betas, polytropes, n, out, ranks=1):
             print(f"n = {index}, beta = {beta}: Delta M / M = {row['mass_lost']:.3f} at t = {row['t_end']:.4g} "
                   f"({trend}); GRR13's fit {row['grr13']:.3f}; the 2% core criterion {row['core_mass_lost']:.3f} "
                   f"({row['wall_s']:.0f} s)", flush=True)
-        critical[index] = critical_beta([(r["beta"], r["mass_lost"]) for r in rows if r["n"] == index])
-    print(f"critical beta (Delta M / M reaches {1 - GONE:g}): {critical}  (Guillochon & Ramirez-Ruiz 2013: "
-          f"{ {k: v[2] for k, v in GRR13_FITS.items()} }; Mainetti et al. 2017: {MAINETTI_BETA_D})", flush=True)
+        points = [(r["beta"], r["mass_lost"]) for r in rows if r["n"] == index]
+        critical[index] = {"full": beta_at(points, 1.0 - GONE), "level": beta_at(points, LEVEL),
+                           "grr13_level": grr13_beta_at(index, LEVEL)}
+    print(f"critical beta (Delta M / M reaches {1 - GONE:g}, and {LEVEL:g} against GRR13's fit): {critical}  "
+          f"(Guillochon & Ramirez-Ruiz 2013: { {k: v[2] for k, v in GRR13_FITS.items()} }; Mainetti et al. 2017: "
+          f"{MAINETTI_BETA_D})", flush=True)
     os.makedirs(out, exist_ok=True)
     with open(os.path.join(out, "tde_scan.json"), "w") as f:
         json.dump({"rows": rows, "critical_beta": {str(k): v for k, v in critical.items()}}, f, indent=1)
@@ -544,7 +560,7 @@ def scan_chart(rows, critical, png):
     for ax, index in zip(axes[0], indices):
         mine = sorted((r for r in rows if r["n"] == index), key=lambda r: r["beta"])
         b = np.array([r["beta"] for r in mine])
-        grid = np.linspace(min(b.min(), 0.5), b.max() * 1.05, 300)
+        grid = np.linspace(max(min(b.min(), 0.5), GRR13_FITS[index][3]), b.max() * 1.05, 300)
         ax.plot(grid, grr13_mass_lost(index, grid), "k-", lw=1, label="Guillochon & Ramirez-Ruiz (2013) fit")
         done = np.array([r["converged"] or r["gone"] for r in mine])
         m = np.array([r["mass_lost"] for r in mine])
@@ -554,8 +570,13 @@ def scan_chart(rows, critical, png):
         ax.plot(b, [r["core_mass_lost"] for r in mine], "x", color="C3", ms=5, label="2% core criterion (retired)")
         ax.axvline(MAINETTI_BETA_D[index], color="C2", ls=":", label=f"Mainetti et al. (2017) β_d = "
                    f"{MAINETTI_BETA_D[index]}")
-        if critical.get(index):
-            ax.axvline(critical[index], color="C0", ls="--", label=f"treesph β_d = {critical[index]:.2f}")
+        if critical.get(index, {}).get("full"):
+            ax.axvline(critical[index]["full"], color="C0", ls="--", label=f"treesph β_d = {critical[index]['full']:.2f}")
+        if critical.get(index, {}).get("level"):
+            ax.plot([critical[index]["level"]], [LEVEL], "s", color="C0", mfc="none", ms=9,
+                    label=f"treesph ΔM/M = {LEVEL:g} at β = {critical[index]['level']:.2f}")
+            ax.plot([critical[index]["grr13_level"]], [LEVEL], "s", color="k", mfc="none", ms=9,
+                    label=f"GRR13 fit: at β = {critical[index]['grr13_level']:.2f}")
         ax.set_xlabel("penetration factor β")
         ax.set_ylabel("ΔM/M")
         ax.set_ylim(0, 1.05)
@@ -844,7 +865,11 @@ def main():
             import shutil
 
             shutil.copyfile(png, ROOT / "docs" / "images" / "tde_scan.png")
-        brackets = "; ".join(f"n = {k}: {'%.2f' % v if v else 'not bracketed'}" for k, v in critical.items())
+        def at(value):
+            return f"{value:.2f}" if value else "not reached"
+
+        brackets = "; ".join(f"n = {k}: {at(v['full'])} (ΔM/M = {LEVEL:g} at β = {at(v['level'])}, GRR13's fit at "
+                             f"{v['grr13_level']:.2f})" for k, v in critical.items())
         table_rows = [dict(r, trend=("converged" if r["converged"] else "gone" if r["gone"] else
                                      "no window" if r["change"] is None else f"{r['change']:+.3f}"))
                       for r in rows]
@@ -859,9 +884,9 @@ def main():
             f"falls below {GONE:.0%} (\"gone\"), or {SCAN_MAX_AFTER:g} t_dyn after pericentre have passed (the "
             "column then gives the last window's change: a still-shrinking remnant makes ΔM/M a lower bound).  "
             "The retired criterion (a core of peak density ≥ 2% of the star's initial central density ten time "
-            "units after pericentre, else ΔM/M = 1) is shown beside it.  Critical β (ΔM/M interpolated to "
-            f"{1 - GONE:g}): {brackets}; GRR13: 0.9 (n = 1.5) and 1.85 (n = 3); Mainetti et al. (2017): 0.92 and "
-            "2.01.\n\n" + _table(table_rows, [
+            "units after pericentre, else ΔM/M = 1) is shown beside it.  Critical β (ΔM/M interpolated in β "
+            f"to {1 - GONE:g}): {brackets}; GRR13: 0.9 (n = 1.5) and 1.85 (n = 3); Mainetti et al. (2017): 0.92 "
+            "and 2.01.\n\n" + _table(table_rows, [
                 ("n", "polytrope n"), ("beta", "β"), ("mass_lost", "ΔM/M"), ("grr13", "GRR13 fit"),
                 ("t_end", "at t ="), ("trend", "change, last 10 t_dyn"), ("core_mass_lost", "2% core criterion"),
                 ("core_peak_density", "its peak density / star's"), ("wall_s", "wall [s]")],

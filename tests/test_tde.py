@@ -224,3 +224,15 @@ def test_a_wide_passage_conserves_energy(tmp_path, cache):
         worst = max(worst, abs(sim.conservation()[0]))
     assert len(np.unique(sim.particles.bin)) > 1
     assert worst < 1e-3, worst
+
+
+def test_remnant_convergence_judges_the_last_ten_dynamical_times():
+    # the beta scan stops a run when its self-bound remnant changes by < 1% of the star per 10 t_dyn
+    slow = [(float(t), 0.6 - 0.0005 * t) for t in range(31)]        # 0.5% per 10 t_dyn: converged
+    final, change, converged = tde.remnant_convergence(slow, 1.0)
+    assert converged and final == pytest.approx(0.585) and change == pytest.approx(-0.005)
+    fast = [(float(t), 0.6 - 0.002 * t) for t in range(31)]         # 2% per 10 t_dyn: still shrinking
+    assert not tde.remnant_convergence(fast, 1.0)[2]
+    # the window is in dynamical times: with t_dyn = 2 the last 20 time units count
+    assert tde.remnant_convergence(slow, 2.0)[1] == pytest.approx(-0.01)
+    assert tde.remnant_convergence(fast[:5], 1.0)[1:] == (None, False)   # shorter than one window: no trend
