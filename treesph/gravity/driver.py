@@ -48,13 +48,19 @@ class SelfGravity:
     def __init__(self, scene, timeline):
         self.settings = scene["gravity"]
         self.split = timeline.cosmological    # comoving: gravity kicks separately (acc_grav)
-        #: the relative Salmon-Warren criterion keeps each particle's last |a_grav| (8 B/particle)
-        self.relative = self.settings["criterion"] == "sw"
+        #: the relative Salmon-Warren criterion of a tree walk keeps each particle's last |a_grav|
+        #: (8 B/particle; direct summation and a mesh alone have no tolerance)
+        self.relative = self.settings["criterion"] == "sw" and self.walks
         #: whether every particle has an |a_grav| yet (a fresh run: after its first evaluation)
         self.scale_ready = False
-        #: the snapshot datasets self-gravity owns, for every particle type
-        self.snapshot_datasets_all_types = ("Potential",) + (("TreesphGravityAccelerationNorm",) if self.relative
-                                                             else ())
+
+    #: whether the solver walks a tree (with an opening criterion)
+    walks = True
+
+    @property
+    def snapshot_datasets_all_types(self):
+        """The snapshot datasets self-gravity owns, for every particle type."""
+        return ("Potential",) + (("TreesphGravityAccelerationNorm",) if self.relative else ())
 
     def attach(self, p):
         """The relative criterion's field: a restart's snapshot brings it (TreesphGravityAccelerationNorm),
@@ -106,6 +112,8 @@ def _subset(active):
 
 
 class DirectGravity(SelfGravity):
+    walks = False
+
     def compute(self, state, tree, active):
         from treesph.gravity.direct import direct_sum
 
@@ -155,6 +163,8 @@ class MeshGravity(SelfGravity):
     """Periodic boxes: TreePM (tree + mesh) or PM; 1D: exact sheets."""
 
     def __init__(self, scene, timeline, comm, dim, periods):
+        # only TreePM's short-range part walks a tree (PM and 1D sheets are exact sums)
+        self.walks = scene["physics"]["gravity"] == "treepm" and dim > 1
         super().__init__(scene, timeline)
         from treesph.gravity.periodic import PeriodicGravity
 
