@@ -1,7 +1,7 @@
 """What a tidal-disruption run produced, from its snapshots alone.
 
     python analysis/tde.py OUTDIR [--out DIR]      # one run (e.g. treesph run runs/tde.toml); DIR = OUTDIR/analysis
-    python analysis/tde.py --scan [--betas ...] [--polytropes 1.5 3] [--n 20000] [--ranks 2]
+    python analysis/tde.py --scan [--betas ...] [--polytropes 1.5 3] [--n 2000] [--ranks 2]
     python analysis/tde.py --resolution 500 1000 2000 4000
     python analysis/tde.py --relativistic [--betas 1 5] [--n 2000]
 
@@ -491,12 +491,15 @@ def scan_point(index, beta, n, out, ranks=1):
     r_t = 100.0
     t_peri = tde.orbit_state(1e6, r_t / beta, 1.0, 3.0 * r_t)[2]
     t_dyn = 1.0                  # sqrt(R^3 / G M) of the 1 R_sun, 1 M_sun star with G = 1
-    outdir = pathlib.Path(out) / f"scan_n{index}_b{beta}_N{n}"
+    # absolute: the runs are launched from the repository's root
+    outdir = pathlib.Path(out).resolve() / f"scan_n{index}_b{beta}_N{n}"
     record = outdir / "scan_point.json"
     sets = [f"initial_conditions.polytropic_index={index}", f"hydro.gamma={5.0 / 3.0!r}",
             f"initial_conditions.beta={beta}", f"initial_conditions.n_particles={n}", "run.output_interval=1.0"]
-    if record.exists() and reusable(outdir, outdir / "snapshot_0000.hdf5", sets):
-        return json.loads(record.read_text())
+    if record.exists():
+        if reusable(outdir, outdir / "snapshot_0000.hdf5", sets):
+            return json.loads(record.read_text())
+        record.unlink()         # made with another scene: an interrupted rerun must not find it
     t0 = time.perf_counter()
     end = float(np.ceil(t_peri + SCAN_MIN_AFTER))
     _tde_run(ranks, sets + [f"run.end_time={end}"], outdir)
@@ -805,7 +808,8 @@ def main():
     parser.add_argument("outdir", nargs="?")
     parser.add_argument("--scan", action="store_true")
     parser.add_argument("--betas", type=float, nargs="+")
-    parser.add_argument("--polytropes", type=float, nargs="+", default=[1.5, 3.0])
+    parser.add_argument("--polytropes", type=float, nargs="+", default=[1.5, 3.0], choices=[1.5, 3.0],
+                        help="the structures GRR13 fit (n = 1.5 and 3)")
     parser.add_argument("--n", type=int, default=1000)
     parser.add_argument("--ranks", type=int, default=1, help="--scan: MPI ranks per run (mpiexec)")
     parser.add_argument("--resolution", type=int, nargs="*", help="particle numbers of a beta = 1 resolution study")
@@ -866,7 +870,7 @@ def main():
 
             shutil.copyfile(png, ROOT / "docs" / "images" / "tde_scan.png")
         def at(value):
-            return f"{value:.2f}" if value else "not reached"
+            return f"{value:.2f}" if value else "not bracketed"
 
         brackets = "; ".join(f"n = {k}: {at(v['full'])} (ΔM/M = {LEVEL:g} at β = {at(v['level'])}, GRR13's fit at "
                              f"{v['grr13_level']:.2f})" for k, v in critical.items())
@@ -874,7 +878,7 @@ def main():
                                      "no window" if r["change"] is None else f"{r['change']:+.3f}"))
                       for r in rows]
         section = ("β scan", (
-            f"{args.n:,} particles on {args.ranks} rank(s), both structures with γ = 5/3 gas (as Guillochon & "
+            f"{args.n:,} particles on {'/'.join(str(k) for k in sorted({r['ranks'] for r in rows}))} rank(s) per run, both structures with γ = 5/3 gas (as Guillochon & "
             "Ramirez-Ruiz 2013, GRR13), 1 M☉, 1 R☉, a 10⁶ M☉ hole, parabolic.  ΔM/M = 1 − the self-bound "
             "remnant's mass (`treesph.scenes.tde.remnant_of`: bound by its own potential and the kinetic energy in "
             "its frame, thermal energy left out, as GRR13 and Mainetti et al. 2017) at the run's end: each run goes "

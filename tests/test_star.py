@@ -108,6 +108,20 @@ def test_relaxation_settles_a_small_star(tmp_path):
     again = Simulation.from_snapshot(tmp_path / "snapshot_0001.hdf5", quiet=True)
     assert again.damping_time == pytest.approx(0.3 * star.dynamical_time)
     assert again.gravity.scale_ready and np.all(again.particles.acc_grav_norm > 0.0)
+    # a snapshot written before the scale existed: the restart starts from its |acc|, never from zero
+    import shutil
+
+    import h5py
+
+    older = tmp_path / "older"
+    older.mkdir()
+    shutil.copy(tmp_path / "snapshot_0001.hdf5", older / "snapshot_0001.hdf5")
+    with h5py.File(older / "snapshot_0001.hdf5", "a") as f:
+        del f["PartType0/TreesphGravityAccelerationNorm"]
+    old = Simulation.from_snapshot(older / "snapshot_0001.hdf5", sets=[f"run.output_dir=\"{older}\""], quiet=True)
+    q = old.particles
+    assert old.gravity.scale_ready and np.all(q.acc_grav_norm > 0.0)
+    assert np.allclose(q.acc_grav_norm, np.linalg.norm(q.acc, axis=1), rtol=1e-14, atol=0.0)
 
 
 def test_shifting_relaxation_moves_particles_from_rest(tmp_path):

@@ -74,7 +74,7 @@ class Simulation:
 
         self.gravity = make_gravity(scene, self.timeline, self.comm, self.dim, self.periods)
         if hasattr(self.gravity, "attach"):
-            self.gravity.attach(particles)
+            self.gravity.attach(particles, restarted)
         if scene["external"]["kind"] != "none":
             from treesph.gravity.external import make_external
 

@@ -62,13 +62,19 @@ class SelfGravity:
         """The snapshot datasets self-gravity owns, for every particle type."""
         return ("Potential",) + (("TreesphGravityAccelerationNorm",) if self.relative else ())
 
-    def attach(self, p):
+    def attach(self, p, restarted=False):
         """The relative criterion's field: a restart's snapshot brings it (TreesphGravityAccelerationNorm),
-        so the restarted walk opens what the straight run's opens; otherwise the first evaluation
-        takes its scale from a Barnes-Hut pre-pass."""
+        so the restarted walk opens what the straight run's opens; a fresh run's first evaluation (of
+        every particle) takes its scale from a Barnes-Hut pre-pass.  A restart from a snapshot written
+        before the field existed starts from the snapshot's |acc| (the scale those runs used), each row
+        replaced by its own |a_grav| at its next evaluation: every row has a scale, never zero."""
         if self.relative:
-            self.scale_ready = "acc_grav_norm" in p.names
+            have = "acc_grav_norm" in p.names
             p.enable("acc_grav_norm")
+            if restarted and not have:
+                p.acc_grav_norm[:] = np.sqrt(np.einsum("ij,ij->i", p.acc, p.acc))
+                have = True
+            self.scale_ready = have
 
     def last_accelerations(self, state):
         """The relative Salmon-Warren tolerance's scale, (n, 1): each particle's last |a_grav| (a view,

@@ -113,8 +113,9 @@ class PeriodicGravity:
 
         active: (n,) bool, the particles that need forces (default all; the mesh
         always takes every particle's mass); ids break ties in the tree order;
-        reference: last accelerations (n, 3) for the relative Salmon-Warren
-        tolerance of the short-range walk (None: a Barnes-Hut pre-pass)."""
+        reference: last accelerations (n, 3), or their magnitudes (n, 1), for the
+        relative Salmon-Warren tolerance of the short-range walk (None: a Barnes-Hut
+        pre-pass)."""
         pos3 = np.asarray(pos3, dtype=np.float64)
         mass = np.asarray(mass, dtype=np.float64)
         n_total = self.comm.allreduce(len(mass))
