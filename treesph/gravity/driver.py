@@ -67,7 +67,8 @@ class SelfGravity:
         so the restarted walk opens what the straight run's opens; a fresh run's first evaluation (of
         every particle) takes its scale from a Barnes-Hut pre-pass.  A restart from a snapshot written
         before the field existed starts from the snapshot's |acc| (the scale those runs used), each row
-        replaced by its own |a_grav| at its next evaluation: every row has a scale, never zero."""
+        replaced by its own |a_grav| at its next evaluation, not from zeros (a group's tolerance is its
+        smallest scale: a zero would make its walk a direct sum)."""
         if self.relative:
             have = "acc_grav_norm" in p.names
             p.enable("acc_grav_norm")
