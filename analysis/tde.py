@@ -503,8 +503,9 @@ def scan_point(index, beta, n, out, ranks=1):
     t0 = time.perf_counter()
     end = float(np.ceil(t_peri + SCAN_MIN_AFTER))
     _tde_run(ranks, sets + [f"run.end_time={end}"], outdir)
+    history = []
     while True:
-        history = tde.remnant_history(outdir)
+        history += tde.remnant_history(outdir, after=history[-1][0] if history else None)
         final, change, converged = tde.remnant_convergence(history, t_dyn)
         if converged or final < GONE or end >= t_peri + SCAN_MAX_AFTER:
             break
@@ -514,7 +515,8 @@ def scan_point(index, beta, n, out, ranks=1):
     snaps = series(outdir)
     initial = np.asarray(load(snaps[0]).raw["Density"])
     rho_c = float(np.mean(np.sort(initial)[::-1][:10]))
-    at = min(snaps, key=lambda path: abs(float(load(path).header["Time"]) - (t_peri + 10.0)))
+    # the history has one entry per snapshot, in their order
+    at = snaps[int(np.argmin([abs(t - (t_peri + 10.0)) for t, _ in history]))]
     core, core_bound, peak = tde.surviving_core(load(at), rho_c)
     row = {"n": index, "beta": beta, "particles": n, "ranks": ranks, "pericentre_time": t_peri,
            "mass_lost": 1.0 - final, "change": change, "converged": bool(converged), "gone": bool(final < GONE),
@@ -525,6 +527,13 @@ def scan_point(index, beta, n, out, ranks=1):
     return row
 
 
+def trend(row):
+    """A scan point's remnant at its run's end: converged, gone, or its change over the last window."""
+    if row["converged"] or row["gone"]:
+        return "converged" if row["converged"] else "gone"
+    return "no window" if row["change"] is None else f"{row['change']:+.3f}"
+
+
 def scan(betas, polytropes, n, out, ranks=1):
     """Delta M / M(beta) for each structure (gamma = 5/3 gas for both, as Guillochon & Ramirez-Ruiz 2013),
     each point followed in time to convergence (scan_point); the critical beta per structure."""
@@ -533,11 +542,8 @@ def scan(betas, polytropes, n, out, ranks=1):
         for beta in betas[index] if isinstance(betas, dict) else betas:
             row = scan_point(index, beta, n, out, ranks)
             rows.append(row)
-            trend = ("converged" if row["converged"] else "gone" if row["gone"] else
-                     f"not converged: {row['change']:+.3f} over the last 10 t_dyn" if row["change"] is not None
-                     else "no trend")
             print(f"n = {index}, beta = {beta}: Delta M / M = {row['mass_lost']:.3f} at t = {row['t_end']:.4g} "
-                  f"({trend}); GRR13's fit {row['grr13']:.3f}; the 2% core criterion {row['core_mass_lost']:.3f} "
+                  f"(change over the last 10 t_dyn: {trend(row)}); GRR13's fit {row['grr13']:.3f}; the 2% core criterion {row['core_mass_lost']:.3f} "
                   f"({row['wall_s']:.0f} s)", flush=True)
         points = [(r["beta"], r["mass_lost"]) for r in rows if r["n"] == index]
         critical[index] = {"full": beta_at(points, 1.0 - GONE), "level": beta_at(points, LEVEL),
@@ -874,9 +880,7 @@ def main():
 
         brackets = "; ".join(f"n = {k}: {at(v['full'])} (ΔM/M = {LEVEL:g} at β = {at(v['level'])}, GRR13's fit at "
                              f"{v['grr13_level']:.2f})" for k, v in critical.items())
-        table_rows = [dict(r, trend=("converged" if r["converged"] else "gone" if r["gone"] else
-                                     "no window" if r["change"] is None else f"{r['change']:+.3f}"))
-                      for r in rows]
+        table_rows = [dict(r, trend=trend(r)) for r in rows]
         section = ("β scan", (
             f"{args.n:,} particles on {'/'.join(str(k) for k in sorted({r['ranks'] for r in rows}))} rank(s) per run, both structures with γ = 5/3 gas (as Guillochon & "
             "Ramirez-Ruiz 2013, GRR13), 1 M☉, 1 R☉, a 10⁶ M☉ hole, parabolic.  ΔM/M = 1 − the self-bound "

@@ -41,7 +41,7 @@ def make_gravity(scene, timeline, comm, dim, periods):
 
 
 class SelfGravity:
-    """What every solver shares: settings, the reference acceleration, energy and potential."""
+    """What every solver shares: settings, the relative tolerance's scale, energy and potential."""
 
     timing = "gravity"
 
@@ -73,7 +73,7 @@ class SelfGravity:
             have = "acc_grav_norm" in p.names
             p.enable("acc_grav_norm")
             if restarted and not have:
-                p.acc_grav_norm[:] = np.sqrt(np.einsum("ij,ij->i", p.acc, p.acc))
+                p.acc_grav_norm[:] = _row_norms(p.acc)
                 have = True
             self.scale_ready = have
 
@@ -82,19 +82,15 @@ class SelfGravity:
         no copy), once there are any (None: a Barnes-Hut pre-pass supplies it)."""
         return state.particles.acc_grav_norm[:, None] if self.relative and self.scale_ready else None
 
-    def keep_scale(self, p, rows, acc):
-        """Record |a_grav| of the evaluated rows (acc: their self-gravity accelerations) for the next
-        evaluations' relative tolerance."""
+    def keep_scale(self, p, active, acc):
+        """Record |a_grav| of the evaluated rows (active: (n,) bool, None: all) for the next evaluations'
+        relative tolerance; acc (n, 3): a solver's own accelerations, or p.acc right after a walk that
+        added straight into it (the simulation runs gravity first, on rows it has just zeroed, so
+        those rows are their self-gravity alone)."""
         if self.relative:
-            p.acc_grav_norm[rows] = np.sqrt(np.einsum("ij,ij->i", acc, acc))
+            rows = slice(None) if active is None else np.flatnonzero(active)
+            p.acc_grav_norm[rows] = _row_norms(acc[rows])
             self.scale_ready = True
-
-    def keep_scale_in_place(self, p, active):
-        """keep_scale after a walk that added straight into p.acc: the simulation runs gravity first,
-        on rows it has just zeroed, so p.acc of the active rows is their self-gravity alone."""
-        if self.relative:
-            rows = np.flatnonzero(active) if active is not None else slice(None)
-            self.keep_scale(p, rows, p.acc[rows])
 
     def energy(self, p):
         """The local part of 1/2 sum m phi."""
@@ -111,6 +107,11 @@ class SelfGravity:
             return
         p.acc[active] += acc[active]
         p.potential[active] = pot[active]
+
+
+def _row_norms(acc):
+    """|a| of every row of an (n, 3) array."""
+    return np.sqrt(np.einsum("ij,ij->i", acc, acc))
 
 
 def _subset(active):
@@ -150,8 +151,7 @@ class TreeGravity(SelfGravity):
         tree_gravity(hot, support, g["G"], g["theta"], g["criterion"], g["tolerance"],
                      ref if self.relative else None, DEFAULT_GRAVITY_GROUP,
                      active=_subset(active), out=(p.acc, p.potential, p.work))
-        ref = None           # a pre-pass's memory goes before the next step's peak
-        self.keep_scale_in_place(p, _subset(active))
+        self.keep_scale(p, _subset(active), p.acc)
 
 
 class DistributedGravity(SelfGravity):
@@ -162,8 +162,7 @@ class DistributedGravity(SelfGravity):
         tree.distributed.gravity(theta=g["theta"], softening=g["softening"], criterion=g["criterion"],
                                  tolerance=g["tolerance"], G=g["G"], reference_acceleration=ref,
                                  active=_subset(active), out=(p.acc, p.potential, p.work))
-        ref = None
-        self.keep_scale_in_place(p, _subset(active))
+        self.keep_scale(p, _subset(active), p.acc)
 
 
 class MeshGravity(SelfGravity):
@@ -188,8 +187,7 @@ class MeshGravity(SelfGravity):
                                              reference=self.last_accelerations(state))
         if self.solver.work is not None:
             p.work += self.solver.work
-        rows = np.flatnonzero(active) if active is not None else slice(None)
-        self.keep_scale(p, rows, acc[rows])
+        self.keep_scale(p, active, acc)
         if self.split:
             p.acc_grav[active] = acc[active]
             p.potential[active] = pot[active]

@@ -211,14 +211,17 @@ def remnant_of(x, v, m, phi, softening, G, iterations=50):
     return bound, xc, vc
 
 
-def remnant_history(outdir):
-    """[(t, self-bound fraction of the star's mass)] over a run's snapshots."""
+def remnant_history(outdir, after=None):
+    """[(t, self-bound fraction of the star's mass)] over a run's snapshots (only those later than
+    `after`: a run that was continued adds its new snapshots to the history it has)."""
     from treesph.io import load
     from treesph.io.snapshot import series
 
     out = []
     for path in series(outdir):
         snap = load(path)
+        if after is not None and float(snap.header["Time"]) <= after:
+            continue
         bound, _, _ = remnant(snap)
         m = np.asarray(snap.raw["Masses"])
         out.append((float(snap.header["Time"]), float(m[bound].sum() / m.sum())))
